@@ -1,0 +1,314 @@
+"""From one FlatModel to config.h, model.c and modelDescription.xml.
+
+`FmuLayout` assigns every variable its value reference, causality, variability and
+ScalarVariable index once; the C templates and the XML template are rendered from the
+same layout, so value references, XML and C cannot drift. Equations are printed with
+SymPy's C99 printer after common-subexpression elimination; the Jacobian for
+fmi2GetDirectionalDerivative is differentiated symbolically from the same expressions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import uuid
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import jinja2
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+
+from smarobot.models.flat import FlatModel, Variable
+from smarobot.models.units import parse_unit
+
+TEMPLATES = Path(__file__).parent / "templates"
+
+# Parameters of the embedded CoSimulation integrator, added to every FMU.
+SOLVER_PARAMS = [
+    Variable("solver.rtol", "parameter", "1", "relative tolerance of the CoSimulation integrator "
+             "(Dormand-Prince 5(4)); fmi2SetupExperiment's tolerance takes precedence", 1e-6, 1e-14, 0.1),
+    Variable("solver.atol", "parameter", "1", "absolute tolerance of the CoSimulation integrator",
+             1e-9, 1e-300, 1.0),
+    Variable("solver.max_step", "parameter", "s", "largest internal step of the CoSimulation integrator "
+             "(0: no limit)", 0.0, 0.0, None),
+]
+
+_KIND = {"time": "VK_TIME", "parameter": "VK_PARAMETER", "input": "VK_INPUT", "state": "VK_STATE",
+         "derivative": "VK_DERIVATIVE", "memory": "VK_MEMORY", "output": "VK_OUTPUT", "local": "VK_LOCAL"}
+_ATTRS = {  # causality, variability, initial
+    "time": ("independent", "continuous", None),
+    "parameter": ("parameter", "fixed", "exact"),
+    "input": ("input", "continuous", None),
+    "state": ("local", "continuous", "exact"),
+    "derivative": ("local", "continuous", "calculated"),
+    "memory": ("local", "discrete", "exact"),
+    "output": ("output", "continuous", "calculated"),
+    "local": ("local", "continuous", "calculated"),
+}
+
+
+def smarobot_version() -> str:
+    try:
+        return version("smarobot")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+@dataclass
+class FmuVariable:
+    name: str
+    kind: str
+    vr: int
+    unit: str
+    description: str = ""
+    start: float | None = None
+    min: float | None = None
+    max: float | None = None
+    expr: sp.Expr | None = None
+    derivative_of: int | None = None      # ScalarVariable index of the state (derivatives only)
+    symbol: sp.Symbol | None = None
+
+    @property
+    def index(self) -> int:               # 1-based ScalarVariable index
+        return self.vr + 1
+
+    @property
+    def causality(self):
+        return _ATTRS[self.kind][0]
+
+    @property
+    def variability(self):
+        return _ATTRS[self.kind][1]
+
+    @property
+    def initial(self):
+        return _ATTRS[self.kind][2]
+
+    @property
+    def c_kind(self):
+        return _KIND[self.kind]
+
+    @property
+    def c_name(self) -> str:
+        return "vr_" + re.sub(r"\W", "_", self.name.replace("der(", "der_").rstrip(")"))
+
+
+def model_identifier(name: str) -> str:
+    ident = re.sub(r"\W", "_", name)
+    if not ident or ident[0].isdigit():
+        ident = "M_" + ident
+    return ident
+
+
+@dataclass
+class FmuLayout:
+    """Every FMU variable in value-reference order (vr 0 is time)."""
+
+    model: FlatModel
+    variables: list = field(default_factory=list)
+
+    def __post_init__(self):
+        m = self.model
+        add = self._add
+        add("time", "time", "s", "simulation time")
+        for v in m.params:
+            add(v.name, "parameter", v.unit, v.description, v.start, v.min, v.max, symbol=v.symbol)
+        for v in SOLVER_PARAMS:
+            add(v.name, "parameter", v.unit, v.description, v.start, v.min, v.max, symbol=v.symbol)
+        for v in m.inputs:
+            add(v.name, "input", v.unit, v.description, v.start, v.min, v.max, symbol=v.symbol)
+        self.states = [add(v.name, "state", v.unit, v.description, v.start, v.min, v.max, symbol=v.symbol)
+                       for v in m.states]
+        self.derivatives = []
+        for s, v in zip(self.states, m.states):
+            unit = _derivative_unit(v.unit)
+            self.derivatives.append(add(f"der({v.name})", "derivative", unit, f"time derivative of {v.name}",
+                                        expr=v.expr, derivative_of=s.index))
+        for v in m.memories:
+            add(v.name, "memory", v.unit, v.description, v.start, symbol=v.symbol)
+        self.outputs = [add(v.name, "output", v.unit, v.description, expr=v.expr) for v in m.outputs]
+        self.locals = [add(v.name, "local", v.unit, v.description, expr=v.expr) for v in m.locals]
+        self.by_name = {v.name: v for v in self.variables}
+        self.inputs = [v for v in self.variables if v.kind == "input"]
+        self.params = [v for v in self.variables if v.kind == "parameter"]
+
+    def _add(self, name, kind, unit, description, start=None, vmin=None, vmax=None, expr=None,
+             derivative_of=None, symbol=None):
+        v = FmuVariable(name, kind, len(self.variables), unit, description, start, vmin, vmax, expr,
+                        derivative_of, symbol)
+        self.variables.append(v)
+        return v
+
+    @property
+    def identifier(self) -> str:
+        return model_identifier(self.model.name)
+
+    def vr(self, name: str) -> int:
+        return self.by_name[name].vr
+
+    def units(self) -> dict:
+        units = {}
+        for v in self.variables:
+            if v.unit not in units:
+                units[v.unit] = parse_unit(v.unit).base_unit_attributes()
+        return dict(sorted(units.items()))
+
+
+def _derivative_unit(unit: str) -> str:
+    if unit == "1":
+        return "1/s"
+    return f"({unit})/s" if any(ch in unit for ch in "./") else f"{unit}/s"
+
+
+# --- C printing -----------------------------------------------------------------------
+class _CPrinter(C99CodePrinter):
+    """C99 with symbols mapped to array slots and compact ternaries for Piecewise."""
+
+    def __init__(self, names: dict):
+        super().__init__()
+        self._names = names
+
+    def _print_Symbol(self, expr):
+        return self._names.get(expr) or super()._print_Symbol(expr)
+
+    def _print_Piecewise(self, expr):
+        if expr.args[-1].cond != sp.true:
+            raise ValueError(f"Piecewise without a default branch cannot be compiled: {expr}")
+        text = self._print(expr.args[-1].expr)
+        for e, c in reversed(expr.args[:-1]):
+            text = f"(({self._print(c)}) ? ({self._print(e)}) : ({text}))"
+        return text
+
+
+def _prepare(expr: sp.Expr) -> sp.Expr:
+    """Rewrite what C cannot print: Heaviside (from differentiating Min/Max), DiracDelta."""
+    expr = sp.sympify(expr)
+    if expr.has(sp.DiracDelta):
+        expr = expr.replace(sp.DiracDelta, lambda *a: sp.S.Zero)
+    if expr.has(sp.Heaviside):
+        expr = expr.replace(sp.Heaviside, lambda a, *rest: sp.Piecewise((1, a > 0), (0, True)))
+    return expr
+
+
+def c_statements(printer: _CPrinter, targets: list, exprs: list, indent: str = "    ") -> str:
+    """`target = expr;` lines, sharing common subexpressions as local constants."""
+    if not exprs:
+        return ""
+    subs, reduced = sp.cse([_prepare(e) for e in exprs], symbols=sp.numbered_symbols("s"), order="none")
+    lines = [f"{indent}const double {s} = {printer.doprint(e)};" for s, e in subs]
+    lines += [f"{indent}{t} = {printer.doprint(e)};" for t, e in zip(targets, reduced)]
+    return "\n".join(lines)
+
+
+def _c_double(x, missing: str = "0.0") -> str:
+    if x is None:
+        return missing
+    x = float(x)
+    if x == float("inf"):
+        return "INFINITY"
+    if x == float("-inf"):
+        return "-INFINITY"
+    return repr(x) if ("." in repr(x) or "e" in repr(x)) else repr(x) + ".0"
+
+
+def _c_string(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+# --- rendering -------------------------------------------------------------------------
+def _environment() -> jinja2.Environment:
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATES), undefined=jinja2.StrictUndefined,
+                             autoescape=jinja2.select_autoescape(enabled_extensions=("xml.j2",)),
+                             keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True)
+    env.filters["c_double"] = _c_double
+    env.filters["c_string"] = _c_string
+    env.filters["xml_number"] = lambda x: repr(float(x))
+    return env
+
+
+def _dependencies(expr, knowns: dict) -> str:
+    """Space-separated ScalarVariable indices of the knowns an expression depends on."""
+    used = sp.sympify(expr).free_symbols
+    return " ".join(str(i) for i in sorted(idx for sym, idx in knowns.items() if sym in used))
+
+
+@dataclass
+class Generated:
+    files: dict          # file name -> text: config.h, model.c, modelDescription.xml
+    guid: str
+    layout: FmuLayout
+
+
+def generate(model: FlatModel) -> Generated:
+    """Render config.h, model.c and modelDescription.xml for a flat model."""
+    layout = FmuLayout(model)
+    names = {model.time: "time"}
+    for v in layout.variables:
+        if v.kind == "state":
+            names[v.symbol] = f"x[{v.vr - layout.states[0].vr}]"
+        elif v.kind in ("parameter", "input", "memory"):
+            names[v.symbol] = f"r[{v.c_name}]"
+    p = _CPrinter(names)
+
+    computed = layout.outputs + layout.locals
+    rows, cols, jac = model.jacobian()
+    ncols = len(cols)
+    jac_entries = [(i * ncols + j, jac[i, j]) for i in range(jac.rows) for j in range(jac.cols) if jac[i, j] != 0]
+
+    updates = []
+    for k, ev in enumerate(model.events):
+        assigns = []
+        for j, (name, expr) in enumerate(ev.updates.items()):
+            target = layout.by_name[name]
+            slot = names[target.symbol]
+            assigns.append({"tmp": f"e{k}_{j}", "target": slot, "expr": expr, "is_state": target.kind == "state"})
+        body = c_statements(p, [a["tmp"] for a in assigns], [a["expr"] for a in assigns], indent="        ")
+        updates.append({"index": k, "assigns": assigns, "body": body})
+
+    state_syms = {v.symbol: v.index for v in layout.states}
+    input_syms = {v.symbol: v.index for v in layout.inputs}
+    param_syms = {v.symbol: v.index for v in layout.params if v.symbol is not None}
+    time_idx = {model.time: 1}
+    knowns = {**time_idx, **state_syms, **input_syms}
+    initial_knowns = {**knowns, **param_syms}
+    structure = {
+        "outputs": [(v.index, _dependencies(v.expr, knowns)) for v in layout.outputs],
+        "derivatives": [(v.index, _dependencies(v.expr, knowns)) for v in layout.derivatives],
+        "initial": sorted([(v.index, _dependencies(v.expr, initial_knowns))
+                           for v in layout.outputs + layout.derivatives]),
+    }
+
+    ctx = {
+        "layout": layout, "model": model, "version": smarobot_version(), "identifier": layout.identifier,
+        "n_states": len(layout.states), "n_inputs": len(layout.inputs), "n_events": len(model.events),
+        "n_rows": len(rows), "n_cols": ncols,
+        "vr_state0": 1 + len(layout.params) + len(layout.inputs),
+        "derivatives_code": c_statements(p, [f"dx[{i}]" for i in range(len(layout.states))],
+                                         [v.expr for v in layout.derivatives]),
+        "indicators_code": c_statements(p, [f"z[{i}]" for i in range(len(model.events))],
+                                        [e.indicator for e in model.events]),
+        "computed_code": c_statements(p, [f"r[{v.c_name}]" for v in computed], [v.expr for v in computed]),
+        "jacobian_code": c_statements(p, [f"J[{k}]" for k, _ in jac_entries], [e for _, e in jac_entries]),
+        "updates": updates,
+        "jac_row_vrs": [v.c_name for v in layout.derivatives + layout.outputs],
+        "jac_col_vrs": [v.c_name for v in layout.states + layout.inputs],
+        "structure": structure,
+        "units": layout.units(),
+        "experiment": model.experiment,
+        "source_files": ["model.c", "fmi2_api.c", "solver.c"],
+    }
+    ctx["vr_der0"] = ctx["vr_state0"] + len(layout.states)
+    env = _environment()
+    model_c = env.get_template("model.c.j2").render(ctx)
+    ctx["guid"] = "{PENDING}"
+    xml_draft = env.get_template("modelDescription.xml.j2").render(ctx)
+    digest = hashlib.sha256((model_c + xml_draft).encode()).hexdigest()
+    ctx["guid"] = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "smarobot:" + digest)) + "}"
+    files = {
+        "config.h": env.get_template("config.h.j2").render(ctx),
+        "model.c": model_c,
+        "modelDescription.xml": env.get_template("modelDescription.xml.j2").render(ctx),
+    }
+    return Generated(files, ctx["guid"], layout)

@@ -1,0 +1,688 @@
+/* The FMI 2.0 API of every smarobot FMU: call-sequence state machine, argument checks,
+ * logging, FMU state, directional derivatives, and the ModelExchange and CoSimulation
+ * entry points. Model specifics come from config.h and model.c only.
+ *
+ * Conventions:
+ * - A misuse (illegal call sequence, bad argument, non-finite or out-of-range value)
+ *   returns fmi2Error with a log message and changes nothing.
+ * - A numerical failure inside fmi2DoStep puts the instance into the Error state; a
+ *   restored FMU state (fmi2SetFMUstate) or fmi2Reset makes it usable again.
+ * - Messages that accompany fmi2Error are always passed to the logger; loggingOn and
+ *   the categories switch the debug categories (logEvents, logStatusWarning).
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "smarobot_fmu.h"
+
+#define ANY_BUT_START (S_INSTANTIATED | S_INIT_MODE | S_EVENT_MODE | S_CONT_TIME_MODE | S_STEP_COMPLETE | \
+                       S_STEP_IN_PROGRESS | S_STEP_FAILED | S_STEP_CANCELED | S_TERMINATED | S_ERROR)
+#define AFTER_INIT (S_INIT_MODE | S_EVENT_MODE | S_CONT_TIME_MODE | S_STEP_COMPLETE | S_STEP_FAILED | \
+                    S_STEP_CANCELED | S_TERMINATED | S_ERROR)
+#define MASK_GET_REAL AFTER_INIT
+#define MASK_SET_REAL (S_INSTANTIATED | S_INIT_MODE | S_EVENT_MODE | S_CONT_TIME_MODE | S_STEP_COMPLETE)
+#define MASK_FMU_STATE (S_INSTANTIATED | S_INIT_MODE | S_EVENT_MODE | S_CONT_TIME_MODE | S_STEP_COMPLETE | \
+                        S_STEP_FAILED | S_STEP_CANCELED | S_TERMINATED | S_ERROR)
+#define MASK_CS_STATUS (S_STEP_COMPLETE | S_STEP_IN_PROGRESS | S_STEP_FAILED | S_TERMINATED | S_ERROR)
+#define MASK_ME_QUERY (S_INIT_MODE | S_EVENT_MODE | S_CONT_TIME_MODE | S_TERMINATED | S_ERROR)
+#define MAX_EVENT_ITERATIONS 100
+#define EVENT_EPSILON 1e-9
+
+static const char SERIAL_MAGIC[8] = {'S', 'M', 'R', 'O', 'B', 'O', 'T', '1'};
+typedef struct { char magic[8]; uint64_t token; uint64_t size; } SerialHeader;
+
+static const char *state_name(ModelState s) {
+    switch (s) {
+    case S_START_END: return "StartAndEnd";
+    case S_INSTANTIATED: return "Instantiated";
+    case S_INIT_MODE: return "InitializationMode";
+    case S_EVENT_MODE: return "EventMode";
+    case S_CONT_TIME_MODE: return "ContinuousTimeMode";
+    case S_STEP_COMPLETE: return "StepComplete";
+    case S_STEP_IN_PROGRESS: return "StepInProgress";
+    case S_STEP_FAILED: return "StepFailed";
+    case S_STEP_CANCELED: return "StepCanceled";
+    case S_TERMINATED: return "Terminated";
+    case S_ERROR: return "Error";
+    default: return "Fatal";
+    }
+}
+
+static const char *kind_name(VarKind k) {
+    static const char *const names[] = {"the independent variable", "a parameter", "an input",
+                                        "a continuous state", "a state derivative", "a discrete state",
+                                        "an output", "a calculated local variable"};
+    return names[k];
+}
+
+/* --- logging ------------------------------------------------------------------------- */
+void log_message(ModelInstance *c, fmi2Status status, unsigned category, const char *fmt, ...) {
+    char text[1024], escaped[2048];
+    const char *cat = category == LOG_EVENTS ? "logEvents" : category == LOG_WARNING ? "logStatusWarning"
+                                                                                     : "logStatusError";
+    size_t j = 0;
+    va_list ap;
+    if (!c || !c->cb.logger || !(c->log_mask & category)) return;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    /* The message is a format string for the importer: a literal '%' must be doubled. */
+    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    c->cb.logger(c->cb.componentEnvironment, c->name, status, cat, escaped);
+}
+
+#define ERR(...) (log_message(c, fmi2Error, LOG_ERROR, __VA_ARGS__), fmi2Error)
+
+static int allowed(ModelInstance *c, const char *fn, unsigned mask) {
+    if (c->state & mask) return 1;
+    log_message(c, fmi2Error, LOG_ERROR, "%s: illegal call sequence: not allowed in state %s", fn,
+                state_name(c->state));
+    return 0;
+}
+
+#define BEGIN(fn, mask)                                \
+    ModelInstance *c = (ModelInstance *)comp;          \
+    if (!c) return fmi2Error;                          \
+    if (!allowed(c, #fn, (mask))) return fmi2Error
+
+#define NEED(cond, ...) do { if (!(cond)) return ERR(__VA_ARGS__); } while (0)
+
+#define ONLY(fn, t)                                                                                 \
+    NEED(c->type == (t), "%s: only available in %s; this instance was instantiated for %s", #fn,    \
+         (t) == fmi2ModelExchange ? "ModelExchange" : "CoSimulation",                                \
+         c->type == fmi2ModelExchange ? "ModelExchange" : "CoSimulation")
+
+/* --- values -------------------------------------------------------------------------- */
+static void reset_values(ModelInstance *c) {
+    memset(&c->d, 0, sizeof c->d);
+    for (int i = 0; i < N_REALS; i++) c->d.r[i] = MODEL_VARS[i].start;
+    c->d.time = c->start_time = 0.0;
+    c->stop_time_defined = c->tolerance_defined = 0;
+    c->dirty = 1;
+    c->states_changed = 0;
+}
+
+void ensure_computed(ModelInstance *c) {
+    if (!c->dirty) return;
+    double *r = c->d.r;
+    model_derivatives(c->d.time, r + VR_STATE0, r, r + VR_DER0);
+    model_computed(c->d.time, r + VR_STATE0, r);
+    c->dirty = 0;
+}
+
+/* The first computed variable that is not finite, or -1. */
+static int first_non_finite(ModelInstance *c) {
+    ensure_computed(c);
+    for (int i = 0; i < N_REALS; i++) {
+        VarKind k = MODEL_VARS[i].kind;
+        if ((k == VK_DERIVATIVE || k == VK_OUTPUT || k == VK_LOCAL) && !isfinite(c->d.r[i])) return i;
+    }
+    return -1;
+}
+
+static int indicators(ModelInstance *c, double *z) {
+    model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
+    for (int i = 0; i < N_EVENTS; i++)
+        if (!isfinite(z[i])) {
+            log_message(c, fmi2Error, LOG_ERROR, "event indicator %s is not finite (%g) at t=%.17g",
+                        EVENT_NAMES[i], z[i], c->d.time);
+            return -1;
+        }
+    return 0;
+}
+
+int any_relation_changed(ModelInstance *c) {
+    double z[ALLOC_SIZE(N_EVENTS)];
+    model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
+    for (int i = 0; i < N_EVENTS; i++)
+        if ((z[i] > 0) != c->d.cond[i]) return 1;
+    return 0;
+}
+
+/* Modelica-style event iteration: relations that changed fire their updates (if in the
+ * event's direction), with pre() values, until no relation changes any more. */
+int event_iteration(ModelInstance *c, int *fired_any) {
+    double z[ALLOC_SIZE(N_EVENTS)];
+    int fired[ALLOC_SIZE(N_EVENTS)];
+    for (int iter = 0; iter < MAX_EVENT_ITERATIONS; iter++) {
+        int any = 0;
+        if (indicators(c, z)) return -1;
+        for (int i = 0; i < N_EVENTS; i++) {
+            int now = z[i] > 0;
+            fired[i] = 0;
+            if (now != c->d.cond[i]) {
+                int dir = now ? 1 : -1;
+                if (EVENT_DIRECTION[i] == 0 || EVENT_DIRECTION[i] == dir) {
+                    fired[i] = any = 1;
+                    log_message(c, fmi2OK, LOG_EVENTS, "event %s at t=%.17g", EVENT_NAMES[i], c->d.time);
+                }
+                c->d.cond[i] = now;
+            }
+        }
+        if (!any) return 0;
+        c->d.n_events++;
+        if (fired_any) *fired_any = 1;
+        if (model_event_update(c->d.time, c->d.r + VR_STATE0, c->d.r, fired)) c->states_changed = 1;
+        c->dirty = 1;
+    }
+    log_message(c, fmi2Error, LOG_ERROR,
+                "event iteration did not converge after %d iterations at t=%.17g (chattering events)",
+                MAX_EVENT_ITERATIONS, c->d.time);
+    return -1;
+}
+
+static void init_relations(ModelInstance *c) {
+    double z[ALLOC_SIZE(N_EVENTS)];
+    model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
+    for (int i = 0; i < N_EVENTS; i++) c->d.cond[i] = z[i] > 0;
+}
+
+/* --- common functions -------------------------------------------------------------- */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    BEGIN(fmi2SetDebugLogging, ANY_BUT_START);
+    unsigned mask = LOG_ERROR;
+    NEED(nCategories == 0 || categories, "fmi2SetDebugLogging: categories is NULL but nCategories = %zu",
+         nCategories);
+    for (size_t i = 0; i < nCategories; i++) {
+        const char *s = categories[i] ? categories[i] : "";
+        if (!strcmp(s, "logEvents")) mask |= LOG_EVENTS;
+        else if (!strcmp(s, "logStatusWarning")) mask |= LOG_WARNING;
+        else if (!strcmp(s, "logStatusError")) mask |= LOG_ERROR;
+        else if (!strcmp(s, "logAll")) mask |= LOG_ALL;
+        else return ERR("fmi2SetDebugLogging: unknown log category '%s' (expected logEvents, "
+                        "logStatusWarning, logStatusError or logAll)", s);
+    }
+    c->logging_on = loggingOn ? 1 : 0;
+    c->log_mask = !loggingOn ? LOG_ERROR : nCategories == 0 ? LOG_ALL : mask;
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    ModelInstance probe, *c = &probe;
+    (void)fmuResourceLocation;
+    (void)visible;
+    if (!functions) return NULL;
+    memset(&probe, 0, sizeof probe);
+    probe.cb = *functions;
+    probe.log_mask = LOG_ERROR;
+    snprintf(probe.name, sizeof probe.name, "%s", instanceName ? instanceName : "?");
+    if (!instanceName || !*instanceName) {
+        ERR("fmi2Instantiate: the instance name is missing");
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, INSTANTIATION_TOKEN) != 0) {
+        ERR("fmi2Instantiate: GUID '%s' does not match this FMU's %s", fmuGUID ? fmuGUID : "(null)",
+            INSTANTIATION_TOKEN);
+        return NULL;
+    }
+    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
+        ERR("fmi2Instantiate: unknown fmuType %d", (int)fmuType);
+        return NULL;
+    }
+    c = functions->allocateMemory ? (ModelInstance *)functions->allocateMemory(1, sizeof *c)
+                                  : (ModelInstance *)calloc(1, sizeof *c);
+    if (!c) {
+        c = &probe;
+        ERR("fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    memcpy(c, &probe, sizeof probe);
+    c->type = fmuType;
+    c->logging_on = loggingOn ? 1 : 0;
+    c->log_mask = loggingOn ? LOG_ALL : LOG_ERROR;
+    reset_values(c);
+    c->state = S_INSTANTIATED;
+    return c;
+}
+
+void fmi2FreeInstance(fmi2Component comp) {
+    ModelInstance *c = (ModelInstance *)comp;
+    if (!c || !allowed(c, "fmi2FreeInstance", ANY_BUT_START)) return;
+    c->state = S_START_END;
+    if (c->cb.freeMemory) c->cb.freeMemory(c);
+    else free(c);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    BEGIN(fmi2SetupExperiment, S_INSTANTIATED);
+    NEED(isfinite(startTime), "fmi2SetupExperiment: startTime %g is not finite", startTime);
+    NEED(!toleranceDefined || (isfinite(tolerance) && tolerance > 0 && tolerance < 1),
+         "fmi2SetupExperiment: tolerance %g must lie in (0, 1)", tolerance);
+    NEED(!stopTimeDefined || (isfinite(stopTime) && stopTime >= startTime),
+         "fmi2SetupExperiment: stopTime %g must be finite and not before startTime %g", stopTime, startTime);
+    c->tolerance_defined = toleranceDefined ? 1 : 0;
+    c->tolerance = tolerance;
+    c->start_time = c->d.time = startTime;
+    c->stop_time_defined = stopTimeDefined ? 1 : 0;
+    c->stop_time = stopTime;
+    c->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
+    BEGIN(fmi2EnterInitializationMode, S_INSTANTIATED);
+    c->state = S_INIT_MODE;
+    c->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
+    BEGIN(fmi2ExitInitializationMode, S_INIT_MODE);
+    int bad = first_non_finite(c);
+    NEED(bad < 0, "fmi2ExitInitializationMode: %s is not finite (%g) at the start values",
+         MODEL_VARS[bad].name, c->d.r[bad]);
+    init_relations(c);
+    c->state = c->type == fmi2CoSimulation ? S_STEP_COMPLETE : S_EVENT_MODE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component comp) {
+    BEGIN(fmi2Terminate, S_EVENT_MODE | S_CONT_TIME_MODE | S_STEP_COMPLETE | S_STEP_FAILED);
+    log_message(c, fmi2OK, LOG_EVENTS, "terminated at t=%.17g after %lu steps (%lu rejected), %lu events",
+                c->d.time, c->d.n_steps, c->d.n_rejected, c->d.n_events);
+    c->state = S_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component comp) {
+    BEGIN(fmi2Reset, ANY_BUT_START);
+    reset_values(c);
+    c->state = S_INSTANTIATED;
+    return fmi2OK;
+}
+
+/* --- getting and setting ------------------------------------------------------------ */
+fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    BEGIN(fmi2GetReal, MASK_GET_REAL);
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "fmi2GetReal: vr or value is NULL with nvr = %zu", nvr);
+    for (size_t i = 0; i < nvr; i++)
+        NEED(vr[i] < N_REALS, "fmi2GetReal: unknown value reference %u (this FMU has %d Real variables)",
+             vr[i], N_REALS);
+    ensure_computed(c);
+    for (size_t i = 0; i < nvr; i++) value[i] = vr[i] == 0 ? c->d.time : c->d.r[vr[i]];
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    BEGIN(fmi2SetReal, MASK_SET_REAL);
+    const unsigned before_init = S_INSTANTIATED | S_INIT_MODE;
+    if (nvr == 0) return fmi2OK;
+    NEED(vr && value, "fmi2SetReal: vr or value is NULL with nvr = %zu", nvr);
+    /* Check everything first: a rejected call changes nothing. */
+    for (size_t i = 0; i < nvr; i++) {
+        NEED(vr[i] < N_REALS, "fmi2SetReal: unknown value reference %u (this FMU has %d Real variables)",
+             vr[i], N_REALS);
+        const VarInfo *v = &MODEL_VARS[vr[i]];
+        switch (v->kind) {
+        case VK_INPUT:
+            break;
+        case VK_PARAMETER:
+        case VK_STATE:
+        case VK_MEMORY:
+            NEED(c->state & before_init,
+                 "fmi2SetReal: %s is %s; it can only be set before fmi2ExitInitializationMode (state is %s)",
+                 v->name, kind_name(v->kind), state_name(c->state));
+            break;
+        default:
+            return ERR("fmi2SetReal: %s is %s and cannot be set", v->name, kind_name(v->kind));
+        }
+        NEED(isfinite(value[i]), "fmi2SetReal: value %g for %s is not finite", value[i], v->name);
+        NEED(value[i] >= v->min && value[i] <= v->max, "fmi2SetReal: value %g for %s is outside [%g, %g] %s",
+             value[i], v->name, v->min, v->max, v->unit);
+    }
+    for (size_t i = 0; i < nvr; i++) c->d.r[vr[i]] = value[i];
+    c->dirty = 1;
+    return fmi2OK;
+}
+
+#define NO_VARIABLES(fn, type, mask, ctype)                                                                \
+    fmi2Status fn(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, ctype value[]) {         \
+        BEGIN(fn, mask);                                                                                   \
+        (void)value;                                                                                       \
+        NEED(nvr == 0, #fn ": unknown value reference %u (this FMU has no " type " variables)", vr ? vr[0] : 0); \
+        return fmi2OK;                                                                                     \
+    }
+NO_VARIABLES(fmi2GetInteger, "Integer", MASK_GET_REAL, fmi2Integer)
+NO_VARIABLES(fmi2GetBoolean, "Boolean", MASK_GET_REAL, fmi2Boolean)
+NO_VARIABLES(fmi2GetString, "String", MASK_GET_REAL, fmi2String)
+NO_VARIABLES(fmi2SetInteger, "Integer", MASK_SET_REAL, const fmi2Integer)
+NO_VARIABLES(fmi2SetBoolean, "Boolean", MASK_SET_REAL, const fmi2Boolean)
+NO_VARIABLES(fmi2SetString, "String", MASK_SET_REAL, const fmi2String)
+
+/* --- FMU state ------------------------------------------------------------------------ */
+static uint64_t token_hash(void) {          /* FNV-1a of the instantiation token */
+    uint64_t h = 1469598103934665603ULL;
+    for (const char *s = INSTANTIATION_TOKEN; *s; s++) h = (h ^ (unsigned char)*s) * 1099511628211ULL;
+    return h;
+}
+
+static void *allocate(ModelInstance *c, size_t size) {
+    return c->cb.allocateMemory ? c->cb.allocateMemory(1, size) : calloc(1, size);
+}
+
+static void release(ModelInstance *c, void *p) {
+    if (c->cb.freeMemory) c->cb.freeMemory(p);
+    else free(p);
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
+    BEGIN(fmi2GetFMUstate, MASK_FMU_STATE);
+    NEED(FMUstate, "fmi2GetFMUstate: FMUstate is NULL");
+    if (!*FMUstate) *FMUstate = allocate(c, sizeof(ModelData));
+    NEED(*FMUstate, "fmi2GetFMUstate: out of memory");
+    memcpy(*FMUstate, &c->d, sizeof(ModelData));
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
+    BEGIN(fmi2SetFMUstate, MASK_FMU_STATE);
+    NEED(FMUstate, "fmi2SetFMUstate: FMUstate is NULL");
+    memcpy(&c->d, FMUstate, sizeof(ModelData));
+    if (c->state == S_ERROR && !c->d.failed) c->state = c->type == fmi2CoSimulation ? S_STEP_COMPLETE : S_EVENT_MODE;
+    c->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
+    BEGIN(fmi2FreeFMUstate, MASK_FMU_STATE);
+    NEED(FMUstate, "fmi2FreeFMUstate: FMUstate is NULL");
+    if (*FMUstate) release(c, *FMUstate);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
+    BEGIN(fmi2SerializedFMUstateSize, MASK_FMU_STATE);
+    NEED(FMUstate && size, "fmi2SerializedFMUstateSize: FMUstate or size is NULL");
+    *size = sizeof(SerialHeader) + sizeof(ModelData);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
+                                 size_t size) {
+    BEGIN(fmi2SerializeFMUstate, MASK_FMU_STATE);
+    SerialHeader h;
+    NEED(FMUstate && serializedState, "fmi2SerializeFMUstate: FMUstate or serializedState is NULL");
+    NEED(size >= sizeof h + sizeof(ModelData), "fmi2SerializeFMUstate: buffer of %zu bytes is too small (%zu needed)",
+         size, sizeof h + sizeof(ModelData));
+    memcpy(h.magic, SERIAL_MAGIC, sizeof h.magic);
+    h.token = token_hash();
+    h.size = sizeof(ModelData);
+    memcpy(serializedState, &h, sizeof h);
+    memcpy(serializedState + sizeof h, FMUstate, sizeof(ModelData));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    BEGIN(fmi2DeSerializeFMUstate, MASK_FMU_STATE);
+    SerialHeader h;
+    NEED(serializedState && FMUstate, "fmi2DeSerializeFMUstate: serializedState or FMUstate is NULL");
+    NEED(size == sizeof h + sizeof(ModelData),
+         "fmi2DeSerializeFMUstate: %zu bytes given, a state of this FMU has %zu", size, sizeof h + sizeof(ModelData));
+    memcpy(&h, serializedState, sizeof h);
+    NEED(!memcmp(h.magic, SERIAL_MAGIC, sizeof h.magic), "fmi2DeSerializeFMUstate: not a serialized smarobot FMU state");
+    NEED(h.token == token_hash() && h.size == sizeof(ModelData),
+         "fmi2DeSerializeFMUstate: the state was serialized by a different FMU (model token mismatch)");
+    if (!*FMUstate) *FMUstate = allocate(c, sizeof(ModelData));
+    NEED(*FMUstate, "fmi2DeSerializeFMUstate: out of memory");
+    memcpy(*FMUstate, serializedState + sizeof h, sizeof(ModelData));
+    return fmi2OK;
+}
+
+/* --- directional derivatives ----------------------------------------------------------- */
+static const char *vr_name(fmi2ValueReference vr) {
+    return vr < N_REALS ? MODEL_VARS[vr].name : "no such variable";
+}
+
+static int index_of(const int *table, int n, fmi2ValueReference vr) {
+    for (int i = 0; i < n; i++)
+        if ((fmi2ValueReference)table[i] == vr) return i;
+    return -1;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    BEGIN(fmi2GetDirectionalDerivative, AFTER_INIT);
+    double J[ALLOC_SIZE(N_JAC_ROWS * N_JAC_COLS)];
+    int rows[ALLOC_SIZE(N_JAC_ROWS)], cols[ALLOC_SIZE(N_JAC_COLS)];
+    if (nUnknown == 0) return fmi2OK;
+    NEED(vUnknown_ref && dvUnknown && (nKnown == 0 || (vKnown_ref && dvKnown)),
+         "fmi2GetDirectionalDerivative: a NULL array with nUnknown = %zu, nKnown = %zu", nUnknown, nKnown);
+    NEED(nUnknown <= N_JAC_ROWS && nKnown <= N_JAC_COLS,
+         "fmi2GetDirectionalDerivative: %zu unknowns and %zu knowns exceed the %d derivatives/outputs and %d states/inputs",
+         nUnknown, nKnown, N_JAC_ROWS, N_JAC_COLS);
+    for (size_t i = 0; i < nUnknown; i++) {
+        rows[i] = index_of(JAC_ROW_VR, N_JAC_ROWS, vUnknown_ref[i]);
+        NEED(rows[i] >= 0, "fmi2GetDirectionalDerivative: unknown %u (%s) is not a state derivative or an output",
+             vUnknown_ref[i], vr_name(vUnknown_ref[i]));
+    }
+    for (size_t j = 0; j < nKnown; j++) {
+        cols[j] = index_of(JAC_COL_VR, N_JAC_COLS, vKnown_ref[j]);
+        NEED(cols[j] >= 0, "fmi2GetDirectionalDerivative: known %u (%s) is not a continuous state or an input",
+             vKnown_ref[j], vr_name(vKnown_ref[j]));
+        NEED(isfinite(dvKnown[j]), "fmi2GetDirectionalDerivative: seed %g for %s is not finite", dvKnown[j],
+             MODEL_VARS[vKnown_ref[j]].name);
+    }
+    model_jacobian(c->d.time, c->d.r + VR_STATE0, c->d.r, J);
+    for (size_t i = 0; i < nUnknown; i++) {
+        double s = 0.0;
+        for (size_t j = 0; j < nKnown; j++) s += J[rows[i] * N_JAC_COLS + cols[j]] * dvKnown[j];
+        dvUnknown[i] = s;
+    }
+    return fmi2OK;
+}
+
+/* --- Model Exchange -------------------------------------------------------------------- */
+fmi2Status fmi2EnterEventMode(fmi2Component comp) {
+    BEGIN(fmi2EnterEventMode, S_EVENT_MODE | S_CONT_TIME_MODE);
+    ONLY(fmi2EnterEventMode, fmi2ModelExchange);
+    c->state = S_EVENT_MODE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
+    BEGIN(fmi2NewDiscreteStates, S_EVENT_MODE);
+    ONLY(fmi2NewDiscreteStates, fmi2ModelExchange);
+    NEED(info, "fmi2NewDiscreteStates: fmi2EventInfo is NULL");
+    c->states_changed = 0;
+    if (event_iteration(c, NULL)) return fmi2Error;
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = c->states_changed ? fmi2True : fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp) {
+    BEGIN(fmi2EnterContinuousTimeMode, S_EVENT_MODE);
+    ONLY(fmi2EnterContinuousTimeMode, fmi2ModelExchange);
+    c->state = S_CONT_TIME_MODE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    BEGIN(fmi2CompletedIntegratorStep, S_CONT_TIME_MODE);
+    ONLY(fmi2CompletedIntegratorStep, fmi2ModelExchange);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    NEED(enterEventMode && terminateSimulation, "fmi2CompletedIntegratorStep: NULL output argument");
+    /* A crossing the importer's root finder missed is still caught here. */
+    *enterEventMode = any_relation_changed(c) ? fmi2True : fmi2False;
+    *terminateSimulation = fmi2False;
+    c->d.n_steps++;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
+    BEGIN(fmi2SetTime, S_EVENT_MODE | S_CONT_TIME_MODE);
+    ONLY(fmi2SetTime, fmi2ModelExchange);
+    NEED(isfinite(time), "fmi2SetTime: time %g is not finite", time);
+    c->d.time = time;
+    c->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_t nx) {
+    BEGIN(fmi2SetContinuousStates, S_CONT_TIME_MODE);
+    ONLY(fmi2SetContinuousStates, fmi2ModelExchange);
+    NEED(nx == N_STATES, "fmi2SetContinuousStates: nx = %zu, this FMU has %d states", nx, N_STATES);
+    NEED(nx == 0 || x, "fmi2SetContinuousStates: x is NULL");
+    for (size_t i = 0; i < nx; i++)
+        NEED(isfinite(x[i]), "fmi2SetContinuousStates: value %g for %s is not finite", x[i],
+             MODEL_VARS[VR_STATE0 + i].name);
+    memcpy(c->d.r + VR_STATE0, x, nx * sizeof(double));
+    c->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real dx[], size_t nx) {
+    BEGIN(fmi2GetDerivatives, MASK_ME_QUERY);
+    ONLY(fmi2GetDerivatives, fmi2ModelExchange);
+    NEED(nx == N_STATES, "fmi2GetDerivatives: nx = %zu, this FMU has %d states", nx, N_STATES);
+    NEED(nx == 0 || dx, "fmi2GetDerivatives: dx is NULL");
+    ensure_computed(c);
+    memcpy(dx, c->d.r + VR_DER0, nx * sizeof(double));
+    for (size_t i = 0; i < nx; i++)
+        NEED(isfinite(dx[i]), "fmi2GetDerivatives: %s is not finite (%g) at t=%.17g", MODEL_VARS[VR_DER0 + i].name,
+             dx[i], c->d.time);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real z[], size_t ni) {
+    BEGIN(fmi2GetEventIndicators, MASK_ME_QUERY);
+    ONLY(fmi2GetEventIndicators, fmi2ModelExchange);
+    NEED(ni == N_EVENTS, "fmi2GetEventIndicators: ni = %zu, this FMU has %d event indicators", ni, N_EVENTS);
+    NEED(ni == 0 || z, "fmi2GetEventIndicators: z is NULL");
+    if (ni == 0) return fmi2OK;
+    if (indicators(c, z)) return fmi2Error;
+    /* Shift each indicator away from zero on the side of its relation, as the standard
+     * recommends: the importer's root then lies just past the true crossing (so the
+     * relation has surely changed in fmi2NewDiscreteStates) and z != 0 at a restart. */
+    for (size_t i = 0; i < ni; i++) z[i] += c->d.cond[i] ? EVENT_EPSILON : -EVENT_EPSILON;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx) {
+    BEGIN(fmi2GetContinuousStates, MASK_ME_QUERY);
+    ONLY(fmi2GetContinuousStates, fmi2ModelExchange);
+    NEED(nx == N_STATES, "fmi2GetContinuousStates: nx = %zu, this FMU has %d states", nx, N_STATES);
+    NEED(nx == 0 || x, "fmi2GetContinuousStates: x is NULL");
+    memcpy(x, c->d.r + VR_STATE0, nx * sizeof(double));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nominal[], size_t nx) {
+    BEGIN(fmi2GetNominalsOfContinuousStates, S_INSTANTIATED | MASK_ME_QUERY);
+    ONLY(fmi2GetNominalsOfContinuousStates, fmi2ModelExchange);
+    NEED(nx == N_STATES, "fmi2GetNominalsOfContinuousStates: nx = %zu, this FMU has %d states", nx, N_STATES);
+    NEED(nx == 0 || x_nominal, "fmi2GetNominalsOfContinuousStates: x_nominal is NULL");
+    for (size_t i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
+}
+
+/* --- Co-Simulation ------------------------------------------------------------------------ */
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    BEGIN(fmi2SetRealInputDerivatives, S_INSTANTIATED | S_INIT_MODE | S_STEP_COMPLETE);
+    ONLY(fmi2SetRealInputDerivatives, fmi2CoSimulation);
+    (void)vr; (void)order; (void)value;
+    NEED(nvr == 0, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs=\"false\"): inputs are held constant over a step");
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    BEGIN(fmi2GetRealOutputDerivatives, S_STEP_COMPLETE | S_STEP_FAILED | S_STEP_CANCELED | S_TERMINATED | S_ERROR);
+    ONLY(fmi2GetRealOutputDerivatives, fmi2CoSimulation);
+    (void)vr; (void)order; (void)value;
+    NEED(nvr == 0, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder=\"0\")");
+    return fmi2OK;
+}
+
+fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint) {
+    BEGIN(fmi2DoStep, S_STEP_COMPLETE);
+    ONLY(fmi2DoStep, fmi2CoSimulation);
+    (void)noSetFMUStatePriorToCurrentCommunicationPoint;
+    double t = c->d.time, tol = 1e-9 * fmax(1.0, fabs(t));
+    NEED(isfinite(communicationStepSize) && communicationStepSize > 0,
+         "fmi2DoStep: communicationStepSize %g must be positive and finite", communicationStepSize);
+    NEED(isfinite(currentCommunicationPoint) && fabs(currentCommunicationPoint - t) <= tol,
+         "fmi2DoStep: currentCommunicationPoint %.17g does not match the FMU time %.17g (steps must be contiguous)",
+         currentCommunicationPoint, t);
+    double t_end = currentCommunicationPoint + communicationStepSize;
+    NEED(!c->stop_time_defined || t_end <= c->stop_time + tol,
+         "fmi2DoStep: the step to %.17g would pass stopTime %.17g", t_end, c->stop_time);
+    c->d.time = currentCommunicationPoint;
+    /* Inputs set since the last step may have switched a relation: handle that first. */
+    if (event_iteration(c, NULL) || cs_integrate(c, t_end)) {
+        c->d.failed = 1;
+        c->state = S_ERROR;
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component comp) {
+    BEGIN(fmi2CancelStep, S_STEP_IN_PROGRESS);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
+    BEGIN(fmi2GetStatus, MASK_CS_STATUS);
+    ONLY(fmi2GetStatus, fmi2CoSimulation);
+    (void)value;
+    return ERR("fmi2GetStatus: status kind %d is not available (fmi2DoStep never returns fmi2Pending)", (int)s);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
+    BEGIN(fmi2GetRealStatus, MASK_CS_STATUS);
+    ONLY(fmi2GetRealStatus, fmi2CoSimulation);
+    NEED(value, "fmi2GetRealStatus: value is NULL");
+    NEED(s == fmi2LastSuccessfulTime, "fmi2GetRealStatus: only fmi2LastSuccessfulTime is available, not %d", (int)s);
+    *value = c->d.time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer *value) {
+    BEGIN(fmi2GetIntegerStatus, MASK_CS_STATUS);
+    ONLY(fmi2GetIntegerStatus, fmi2CoSimulation);
+    (void)value;
+    return ERR("fmi2GetIntegerStatus: status kind %d is not available", (int)s);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean *value) {
+    BEGIN(fmi2GetBooleanStatus, MASK_CS_STATUS);
+    ONLY(fmi2GetBooleanStatus, fmi2CoSimulation);
+    NEED(value, "fmi2GetBooleanStatus: value is NULL");
+    NEED(s == fmi2Terminated, "fmi2GetBooleanStatus: only fmi2Terminated is available, not %d", (int)s);
+    *value = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String *value) {
+    BEGIN(fmi2GetStringStatus, MASK_CS_STATUS);
+    ONLY(fmi2GetStringStatus, fmi2CoSimulation);
+    (void)value;
+    return ERR("fmi2GetStringStatus: status kind %d is not available (fmi2DoStep never returns fmi2Pending)", (int)s);
+}

@@ -1,0 +1,84 @@
+"""The flat model spec: what a Diagram compiles to and what the FMU exporter and the
+Python reference simulator both consume.
+
+Every expression is written in the symbols of parameters, inputs, continuous states,
+memories and `time` only; the connections have been substituted away.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import sympy as sp
+
+from .block import TIME, symbol
+
+
+@dataclass
+class Variable:
+    """One named model variable; `expr` is set for derivatives, outputs and locals."""
+
+    name: str
+    kind: str            # parameter | input | state | memory | output | local
+    unit: str = "1"
+    description: str = ""
+    start: float | None = None
+    min: float | None = None
+    max: float | None = None
+    expr: sp.Expr | None = None      # outputs and locals: the value; states: the derivative
+
+    @property
+    def symbol(self) -> sp.Symbol:
+        return symbol(self.name)
+
+
+@dataclass
+class Event:
+    """A zero-crossing indicator and the updates it fires (values use pre() semantics)."""
+
+    name: str
+    indicator: sp.Expr
+    direction: int
+    updates: dict = field(default_factory=dict)   # variable name -> expression
+
+
+@dataclass
+class FlatModel:
+    name: str
+    description: str = ""
+    params: list = field(default_factory=list)
+    inputs: list = field(default_factory=list)
+    states: list = field(default_factory=list)
+    memories: list = field(default_factory=list)
+    outputs: list = field(default_factory=list)
+    locals: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    experiment: dict = field(default_factory=dict)   # start_time, stop_time, step_size
+
+    time = TIME
+
+    @cached_property
+    def by_name(self) -> dict:
+        return {v.name: v for v in self.variables()}
+
+    def variables(self):
+        for group in (self.params, self.inputs, self.states, self.memories, self.outputs, self.locals):
+            yield from group
+
+    def variable(self, name: str) -> Variable:
+        try:
+            return self.by_name[name]
+        except KeyError:
+            raise KeyError(f"model {self.name!r} has no variable {name!r}") from None
+
+    def derivatives(self) -> list:
+        return [v.expr for v in self.states]
+
+    def jacobian(self):
+        """Symbolic d(derivatives, outputs)/d(states, inputs): rows, columns, matrix."""
+        rows = [v.expr for v in self.states] + [v.expr for v in self.outputs]
+        cols = [v.symbol for v in self.states] + [v.symbol for v in self.inputs]
+        if not rows or not cols:
+            return rows, cols, sp.zeros(len(rows), len(cols))
+        return rows, cols, sp.Matrix(rows).jacobian(cols)
