@@ -35,10 +35,9 @@ SOLVER_PARAMS = [
              "(0: no limit)", 0.0, 0.0, None),
 ]
 
-_KIND = {"time": "VK_TIME", "parameter": "VK_PARAMETER", "input": "VK_INPUT", "state": "VK_STATE",
+_KIND = {"parameter": "VK_PARAMETER", "input": "VK_INPUT", "state": "VK_STATE",
          "derivative": "VK_DERIVATIVE", "memory": "VK_MEMORY", "output": "VK_OUTPUT", "local": "VK_LOCAL"}
 _ATTRS = {  # causality, variability, initial
-    "time": ("independent", "continuous", None),
     "parameter": ("parameter", "fixed", "exact"),
     "input": ("input", "continuous", None),
     "state": ("local", "continuous", "exact"),
@@ -104,15 +103,14 @@ def model_identifier(name: str) -> str:
 
 @dataclass
 class FmuLayout:
-    """Every FMU variable in value-reference order (vr 0 is time)."""
+    """Every FMU variable in value-reference order."""
 
     model: FlatModel
     variables: list = field(default_factory=list)
 
     def __post_init__(self):
         m = self.model
-        add = self._add
-        add("time", "time", "s", "simulation time")
+        add = self._add   # no "time" variable: FMI Library rejects an independent variable without start
         for v in m.params:
             add(v.name, "parameter", v.unit, v.description, v.start, v.min, v.max, symbol=v.symbol)
         for v in SOLVER_PARAMS:
@@ -270,8 +268,7 @@ def generate(model: FlatModel) -> Generated:
     state_syms = {v.symbol: v.index for v in layout.states}
     input_syms = {v.symbol: v.index for v in layout.inputs}
     param_syms = {v.symbol: v.index for v in layout.params if v.symbol is not None}
-    time_idx = {model.time: 1}
-    knowns = {**time_idx, **state_syms, **input_syms}
+    knowns = {**state_syms, **input_syms}
     initial_knowns = {**knowns, **param_syms}
     structure = {
         "outputs": [(v.index, _dependencies(v.expr, knowns)) for v in layout.outputs],
@@ -284,7 +281,7 @@ def generate(model: FlatModel) -> Generated:
         "layout": layout, "model": model, "version": smarobot_version(), "identifier": layout.identifier,
         "n_states": len(layout.states), "n_inputs": len(layout.inputs), "n_events": len(model.events),
         "n_rows": len(rows), "n_cols": ncols,
-        "vr_state0": 1 + len(layout.params) + len(layout.inputs),
+        "vr_state0": len(layout.params) + len(layout.inputs),
         "derivatives_code": c_statements(p, [f"dx[{i}]" for i in range(len(layout.states))],
                                          [v.expr for v in layout.derivatives]),
         "indicators_code": c_statements(p, [f"z[{i}]" for i in range(len(model.events))],

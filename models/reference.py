@@ -26,6 +26,7 @@ from scipy.integrate import DOP853
 from .flat import FlatModel
 
 MAX_EVENT_ITERATIONS = 100
+MAX_STEPS_PER_CALL = 100_000
 
 
 class SimulationError(RuntimeError):
@@ -164,20 +165,19 @@ class ReferenceSimulator:
         if nx:
             solver = DOP853(lambda t, x: self._f(t, x, u, p, m), self.t, self.x, t_end,
                             rtol=self.rtol, atol=self.atol, max_step=self.max_step)
-        while True:
+        for _ in range(MAX_STEPS_PER_CALL):
             if nx:
                 t0 = solver.t
                 msg = solver.step()
                 if solver.status == "failed":
                     raise SimulationError(f"{self.model.name}: integration failed at t={solver.t}: {msg}")
                 t1, x1 = solver.t, solver.y
-                dense = solver.dense_output()
             else:
                 t0, t1, x1 = self.t, t_end, self.x
-                dense = lambda t: self.x  # noqa: E731
             z1 = self._z(t1, x1, u, p, m)
             changed = [i for i, z in enumerate(z1) if (z > 0) != self.cond[i]]
             if changed:
+                dense = solver.dense_output() if nx else (lambda t: self.x)
                 te = min(self._crossing(i, t0, t1, dense) for i in changed)
                 self.t, self.x = te, np.array(dense(te), dtype=float)
                 self._event_iteration()
@@ -185,6 +185,8 @@ class ReferenceSimulator:
             self.t, self.x = t1, np.array(x1, dtype=float)
             if t1 >= t_end:
                 return False
+        raise SimulationError(f"{self.model.name}: more than {MAX_STEPS_PER_CALL} steps in one step at "
+                              f"t={self.t} (a discontinuous right-hand side without an event?)")
 
     def _crossing(self, i, t0, t1, dense):
         u, p, m = self.u, self.p, self.m

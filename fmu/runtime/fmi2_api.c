@@ -53,7 +53,7 @@ static const char *state_name(ModelState s) {
 }
 
 static const char *kind_name(VarKind k) {
-    static const char *const names[] = {"the independent variable", "a parameter", "an input",
+    static const char *const names[] = {"a parameter", "an input",
                                         "a continuous state", "a state derivative", "a discrete state",
                                         "an output", "a calculated local variable"};
     return names[k];
@@ -221,23 +221,22 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     probe.log_mask = LOG_ERROR;
     snprintf(probe.name, sizeof probe.name, "%s", instanceName ? instanceName : "?");
     if (!instanceName || !*instanceName) {
-        ERR("fmi2Instantiate: the instance name is missing");
+        log_message(c, fmi2Error, LOG_ERROR, "fmi2Instantiate: the instance name is missing");
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, INSTANTIATION_TOKEN) != 0) {
-        ERR("fmi2Instantiate: GUID '%s' does not match this FMU's %s", fmuGUID ? fmuGUID : "(null)",
-            INSTANTIATION_TOKEN);
+        log_message(c, fmi2Error, LOG_ERROR, "fmi2Instantiate: GUID '%s' does not match this FMU's %s",
+                    fmuGUID ? fmuGUID : "(null)", INSTANTIATION_TOKEN);
         return NULL;
     }
     if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
-        ERR("fmi2Instantiate: unknown fmuType %d", (int)fmuType);
+        log_message(c, fmi2Error, LOG_ERROR, "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
         return NULL;
     }
     c = functions->allocateMemory ? (ModelInstance *)functions->allocateMemory(1, sizeof *c)
                                   : (ModelInstance *)calloc(1, sizeof *c);
     if (!c) {
-        c = &probe;
-        ERR("fmi2Instantiate: out of memory");
+        log_message(&probe, fmi2Error, LOG_ERROR, "fmi2Instantiate: out of memory");
         return NULL;
     }
     memcpy(c, &probe, sizeof probe);
@@ -315,7 +314,7 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         NEED(vr[i] < N_REALS, "fmi2GetReal: unknown value reference %u (this FMU has %d Real variables)",
              vr[i], N_REALS);
     ensure_computed(c);
-    for (size_t i = 0; i < nvr; i++) value[i] = vr[i] == 0 ? c->d.time : c->d.r[vr[i]];
+    for (size_t i = 0; i < nvr; i++) value[i] = c->d.r[vr[i]];
     return fmi2OK;
 }
 
@@ -343,8 +342,8 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
             return ERR("fmi2SetReal: %s is %s and cannot be set", v->name, kind_name(v->kind));
         }
         NEED(isfinite(value[i]), "fmi2SetReal: value %g for %s is not finite", value[i], v->name);
-        NEED(value[i] >= v->min && value[i] <= v->max, "fmi2SetReal: value %g for %s is outside [%g, %g] %s",
-             value[i], v->name, v->min, v->max, v->unit);
+        NEED(value[i] >= v->min && value[i] <= v->max, "fmi2SetReal: value %g for %s is outside its range [%g, %g]",
+             value[i], v->name, v->min, v->max);
     }
     for (size_t i = 0; i < nvr; i++) c->d.r[vr[i]] = value[i];
     c->dirty = 1;

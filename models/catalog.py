@@ -1,0 +1,55 @@
+"""Diagrams by name, so tools can say `smarobot export VanDerPol`.
+
+A diagram is named by its catalog name, by "package.module:Class", or by
+"path/to/file.py:Class" for a diagram that is not installed.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from pathlib import Path
+
+from .block import ModelError
+from .diagram import Diagram
+
+CATALOG = {
+    "FirstOrderLag": "smarobot.models.examples.first_order_lag:FirstOrderLag",
+    "VanDerPol": "smarobot.models.examples.van_der_pol:VanDerPol",
+    "BouncingBall": "smarobot.models.examples.bouncing_ball:BouncingBall",
+    "Thermostat": "smarobot.models.examples.thermostat:Thermostat",
+}
+DEFAULT = "VanDerPol"   # the demonstration FMU until the soft-robot plant exists
+
+
+def resolve(spec: str | None = None) -> Diagram:
+    """The Diagram instance named by spec (default: DEFAULT)."""
+    spec = spec or DEFAULT
+    target = CATALOG.get(spec, spec)
+    if ":" not in target:
+        raise ModelError(f"unknown diagram {spec!r}: expected one of {', '.join(CATALOG)}, "
+                         f"'package.module:Class' or 'file.py:Class'")
+    where, _, attr = target.rpartition(":")
+    if where.endswith(".py"):
+        path = Path(where)
+        if not path.is_file():
+            raise ModelError(f"diagram file {where!r} does not exist")
+        mod_spec = importlib.util.spec_from_file_location(path.stem, path)
+        module = importlib.util.module_from_spec(mod_spec)
+        try:
+            mod_spec.loader.exec_module(module)
+        except Exception as e:
+            raise ModelError(f"{where}: cannot load: {type(e).__name__}: {e}") from None
+    else:
+        try:
+            module = importlib.import_module(where)
+        except ImportError as e:
+            raise ModelError(f"cannot import module {where!r} for diagram {spec!r}: {e}") from None
+    obj = getattr(module, attr, None)
+    if obj is None:
+        raise ModelError(f"{where} has no diagram {attr!r}")
+    if isinstance(obj, type) and issubclass(obj, Diagram):
+        obj = obj()
+    if not isinstance(obj, Diagram):
+        raise ModelError(f"{where}:{attr} is not a Diagram (it is {type(obj).__name__})")
+    return obj

@@ -1,0 +1,120 @@
+"""The `smarobot` command line.
+
+    smarobot export [DIAGRAM] [-o FILE.fmu]     build an FMU; its path is the last line printed
+    smarobot simulate FMU [-o DIR] [...]         simulate an FMU with fmpy, write CSV/JSON/PNG
+    smarobot list                                the diagrams the catalog knows
+
+Every error is one line on stderr and a non-zero exit status; never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib.metadata import version
+from pathlib import Path
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):          # one line, not usage + error
+        raise _CliError(f"{self.prog}: {message} (see --help)", 2)
+
+
+class _CliError(Exception):
+    def __init__(self, message, status=1):
+        super().__init__(message)
+        self.status = status
+
+
+def _parse_start(items) -> dict:
+    values = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            values[name.strip()] = float(value)
+        except ValueError:
+            raise _CliError(f"--start {item!r}: expected NAME=NUMBER", 2) from None
+    return values
+
+
+def cmd_export(args) -> int:
+    from smarobot.fmu.build import build_fmu
+    from smarobot.models.catalog import resolve
+
+    diagram = resolve(args.diagram)
+    model = diagram.compile()
+    print(f"compiled {model.name}: {len(model.states)} states, {len(model.inputs)} inputs, "
+          f"{len(model.outputs)} outputs, {len(model.events)} event indicators, {len(model.params)} parameters")
+    path = build_fmu(model, args.output or Path("build") / f"{model.name}.fmu")
+    print(path)
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    from smarobot.tools.simulate import run, write_results
+
+    result, md = run(args.fmu, args.interface, args.stop_time, args.step, _parse_start(args.start), args.rtol)
+    files = write_results(result, md, args.output, Path(args.fmu).stem, args.interface)
+    print(f"simulated {md.modelName} ({args.interface}) to t={result['time'][-1]:g} s, {len(result)} points")
+    for kind in ("csv", "json", "png"):
+        print(files[kind])
+    return 0
+
+
+def cmd_list(args) -> int:
+    from smarobot.models.catalog import CATALOG, DEFAULT, resolve
+
+    for name in CATALOG:
+        mark = " (default)" if name == DEFAULT else ""
+        print(f"{name:16s} {resolve(name).description}{mark}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="smarobot", description="SMA soft-robot co-simulation toolkit")
+    p.add_argument("--version", action="version", version=f"smarobot {version('smarobot')}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    e = sub.add_parser("export", help="build the FMU of a diagram")
+    e.add_argument("diagram", nargs="?", help="catalog name, package.module:Class or file.py:Class "
+                                              "(default: the demonstration model)")
+    e.add_argument("-o", "--output", help="FMU file to write (default: build/<Model>.fmu)")
+    e.set_defaults(func=cmd_export)
+    s = sub.add_parser("simulate", help="simulate an FMU with fmpy and write CSV, JSON and a plot")
+    s.add_argument("fmu")
+    s.add_argument("-o", "--output", default="out", help="output folder (default: out)")
+    s.add_argument("--interface", choices=("cs", "me"), default="cs", help="CoSimulation or ModelExchange")
+    s.add_argument("--stop-time", type=float, help="default: the FMU's DefaultExperiment")
+    s.add_argument("--step", type=float, help="output (communication) interval")
+    s.add_argument("--rtol", type=float, help="relative tolerance")
+    s.add_argument("--start", action="append", metavar="NAME=VALUE", help="start or parameter value (repeatable)")
+    s.set_defaults(func=cmd_simulate)
+    ls = sub.add_parser("list", help="list the diagrams of the catalog")
+    ls.set_defaults(func=cmd_list)
+    return p
+
+
+def main(argv=None) -> int:
+    from smarobot.fmu.build import BuildError
+    from smarobot.models.block import ModelError
+    from smarobot.models.units import UnitError
+    from smarobot.tools.simulate import SimulationFailed
+
+    try:
+        args = parser().parse_args(argv)
+        return args.func(args)
+    except _CliError as e:
+        print(str(e), file=sys.stderr)
+        return e.status
+    except (ModelError, BuildError, UnitError, SimulationFailed, FileNotFoundError, KeyError, ValueError) as e:
+        msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
+        print(f"smarobot: error: {msg}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("smarobot: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
