@@ -82,8 +82,11 @@ class _Compiler:
         if not bname.isidentifier():
             self.fail(f"block name {bname!r} is not a valid identifier")
         kind = type(blk).__name__
-        blk.check_declaration()
         own = f"block {bname!r} ({kind})"
+        try:
+            blk.check_declaration()
+        except ModelError as e:
+            self.fail(f"{own}: {e}")
         p = {k: symbol(f"{bname}.{k}") for k in blk.params}
         x = {k: symbol(f"{bname}.{k}") for k in list(blk.states) + list(blk.memories)}
         u = {k: symbol(f"{bname}.{k}") for k in blk.inputs}

@@ -4,8 +4,9 @@ It integrates with SciPy's DOP853 (an 8th-order method, independent of the FMU's
 Dormand-Prince 5(4)) and applies the same event semantics as the generated FMU:
 
 * every event indicator z has a stored relation z > 0 that changes only at events;
-* after each accepted step the relations are compared with the indicators; the
-  earliest crossing is located on the dense output, the state is taken just past it,
+* after each accepted step the relations are compared with the indicators at the
+  quarter points and the end of the step; the earliest crossing is located on the
+  dense output, the state is taken just past it,
   and the updates of the indicators that crossed in their direction fire with pre()
   values; indicators are evaluated again until no relation changes (event iteration);
 * inputs are held constant over a step (zero-order hold), and an input change is
@@ -27,6 +28,7 @@ from .flat import FlatModel
 
 MAX_EVENT_ITERATIONS = 100
 MAX_STEPS_PER_CALL = 100_000
+SAMPLES = 4          # relations are checked at the quarter points of every step, as in the FMU
 
 
 class SimulationError(RuntimeError):
@@ -174,11 +176,10 @@ class ReferenceSimulator:
                 t1, x1 = solver.t, solver.y
             else:
                 t0, t1, x1 = self.t, t_end, self.x
-            z1 = self._z(t1, x1, u, p, m)
-            changed = [i for i, z in enumerate(z1) if (z > 0) != self.cond[i]]
-            if changed:
-                dense = solver.dense_output() if nx else (lambda t: self.x)
-                te = min(self._crossing(i, t0, t1, dense) for i in changed)
+            window = self._changed_window(t0, t1, x1, solver) if self.model.events else None
+            if window:
+                ta, tb, changed, dense = window
+                te = min(self._crossing(i, ta, tb, dense) for i in changed)
                 self.t, self.x = te, np.array(dense(te), dtype=float)
                 self._event_iteration()
                 return te < t_end
@@ -187,6 +188,20 @@ class ReferenceSimulator:
                 return False
         raise SimulationError(f"{self.model.name}: more than {MAX_STEPS_PER_CALL} steps in one step at "
                               f"t={self.t} (a discontinuous right-hand side without an event?)")
+
+    def _changed_window(self, t0, t1, x1, solver):
+        """The first quarter of the step in which a relation changed, as the FMU checks it."""
+        u, p, m = self.u, self.p, self.m
+        dense = solver.dense_output() if len(self.x) else (lambda t: self.x)
+        ta = t0
+        for j in range(1, SAMPLES + 1):
+            tb = t1 if j == SAMPLES else t0 + (t1 - t0) * j / SAMPLES
+            z = self._z(tb, x1 if j == SAMPLES else dense(tb), u, p, m)
+            changed = [i for i, zi in enumerate(z) if (zi > 0) != self.cond[i]]
+            if changed:
+                return ta, tb, changed, dense
+            ta = tb
+        return None
 
     def _crossing(self, i, t0, t1, dense):
         u, p, m = self.u, self.p, self.m

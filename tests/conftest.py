@@ -39,3 +39,10 @@ def example_fmus(fmu_dir):
 @pytest.fixture(scope="session")
 def fmu_path(example_fmus):
     return lambda name: example_fmus[name][2]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _cleanup_unzipped():
+    yield
+    from support.fmi import cleanup
+    cleanup()

@@ -6,8 +6,9 @@
  * indicators at the step end. If any changed, the earliest crossing is located on the
  * dense output with the Illinois method, the state is set just past it (the right end
  * of the final bracket, so the indicator has changed side), the event iteration runs,
- * and integration restarts there. A sign change that reverts within one step is not
- * seen: solver.max_step bounds the step where that matters.
+ * and integration restarts there. The relations are also checked at the quarter points
+ * of each step, so a crossing that reverts within the step (a bounce) is still seen;
+ * one that reverts within a quarter step is not: solver.max_step bounds the step there.
  *
  * Tolerances: solver.rtol (or the tolerance of fmi2SetupExperiment) and solver.atol,
  * in a weighted RMS norm. The step size carries over between communication steps.
@@ -21,6 +22,7 @@
 #define NX ALLOC_SIZE(N_STATES)
 #define NZ ALLOC_SIZE(N_EVENTS)
 #define MAX_STEPS_PER_CALL 10000000UL
+#define SAMPLES 4   /* relations are checked at the quarter points of every step */
 
 /* Dormand-Prince 5(4) */
 static const double C2 = 1.0 / 5, C3 = 3.0 / 10, C4 = 4.0 / 5, C5 = 8.0 / 9;
@@ -117,7 +119,7 @@ int cs_integrate(ModelInstance *c, double t_end) {
     double atol = r[VR_ATOL];
     double hmax = r[VR_MAX_STEP] > 0 ? r[VR_MAX_STEP] : HUGE_VAL;
     double k1[NX], k2[NX], k3[NX], k4[NX], k5[NX], k6[NX], k7[NX], y1[NX], yt[NX], err_v[NX];
-    double z0[NZ], z1[NZ];
+    double z0[NZ], z1[NZ], zend[NZ];
     double t = d->time;
     unsigned long steps = 0;
     Dense dn;
@@ -171,14 +173,11 @@ int cs_integrate(ModelInstance *c, double t_end) {
         d->n_steps++;
         if (N_STATES == 0 || !truncated) h_try = h * fmin(5.0, fmax(0.2, 0.9 * pow(fmax(err, 1e-10), -0.2)));
 
-        model_indicators(t + h, y1, r, z1);
-        int crossed = 0;
-        for (int i = 0; i < N_EVENTS; i++) crossed |= (z1[i] > 0) != d->cond[i];
-        if (!crossed) {
+        model_indicators(t + h, y1, r, zend);
+        if (N_EVENTS == 0) {
             t = (t + h >= t_end) ? t_end : t + h;
             memcpy(x, y1, sizeof(double) * N_STATES);
             memcpy(k1, k7, sizeof(double) * N_STATES);
-            memcpy(z0, z1, sizeof z0);
             continue;
         }
         /* dense output over [t, t + h] */
@@ -191,10 +190,35 @@ int cs_integrate(ModelInstance *c, double t_end) {
             dn.c4[i] = ydiff - h * k7[i] - bspl;
             dn.c5[i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]);
         }
-        double te = t + h;
+        /* Look for a changed relation at the quarter points too, so that a crossing and its
+         * return within one step (a bounce) are not missed. */
+        double ta = t, tb = t + h;
+        int crossed = 0;
+        for (int j = 1; j <= SAMPLES && !crossed; j++) {
+            tb = j == SAMPLES ? t + h : t + h * j / SAMPLES;
+            if (j == SAMPLES) {
+                memcpy(z1, zend, sizeof z1);
+            } else {
+                dense_eval(&dn, tb, yt);
+                model_indicators(tb, yt, r, z1);
+            }
+            for (int i = 0; i < N_EVENTS; i++) crossed |= (z1[i] > 0) != d->cond[i];
+            if (!crossed) {
+                ta = tb;
+                memcpy(z0, z1, sizeof z0);
+            }
+        }
+        if (!crossed) {
+            t = (t + h >= t_end) ? t_end : t + h;
+            memcpy(x, y1, sizeof(double) * N_STATES);
+            memcpy(k1, k7, sizeof(double) * N_STATES);
+            memcpy(z0, zend, sizeof z0);
+            continue;
+        }
+        double te = tb;
         for (int i = 0; i < N_EVENTS; i++)
             if ((z1[i] > 0) != d->cond[i]) {
-                double ti = locate_crossing(c, &dn, i, t, t + h, z0[i], z1[i]);
+                double ti = locate_crossing(c, &dn, i, ta, tb, z0[i], z1[i]);
                 if (ti < te) te = ti;
             }
         if (te > t_end) te = t_end;

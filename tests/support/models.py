@@ -2,7 +2,7 @@
 
 import sympy as sp
 
-from smarobot.models import Block, Diagram, Param, Port, State
+from smarobot.models import Block, Diagram, Memory, Param, Port, State, When
 
 
 class Functions(Block):
@@ -34,3 +34,23 @@ class FunctionsDiagram(Diagram):
 
 
 Functions = FunctionsDiagram  # noqa: F811  the conftest builds diagrams by this name
+
+
+class Chatter(Block):
+    """An event whose own update flips its indicator back: event iteration cannot converge."""
+
+    states = {"x": State(0.0, "1")}
+    memories = {"m": Memory(0.0, "1")}
+
+    def deriv(self, t, x, u, p):
+        return {"x": 1}
+
+    def events(self, t, x, u, p):
+        return [When((x.x - 1) * (1 - 2 * x.m), 0, {"m": 1 - x.m}, name="flip")]
+
+
+class ChatterDiagram(Diagram):
+    """Chattering events at t = 1."""
+
+    c = Chatter()
+    experiment = {"stop_time": 2.0, "step_size": 0.1}
