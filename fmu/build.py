@@ -72,7 +72,7 @@ def compile_binary(sources: Path, output: Path, extra_flags=()) -> None:
     cmd = [*_compiler(), *CFLAGS, *extra_flags, "-I", str(sources), "-o", str(output),
            *(str(sources / f) for f in ("model.c", "fmi2_api.c", "solver.c")), "-lm"]
     if sys.platform.startswith("linux"):
-        cmd.insert(-1, "-static-libgcc")
+        cmd[1:1] = ["-static-libgcc", "-DSMAROBOT_PIN_GLIBC"]
     try:
         res = subprocess.run(cmd, capture_output=True, text=True)
     except OSError as e:

@@ -1,0 +1,73 @@
+"""The command line: exit codes, one-line errors, the path as the last line of export."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from smarobot.tools.cli import main
+
+
+def run(*args, cwd=None):
+    p = subprocess.run([sys.executable, "-m", "smarobot.tools.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_export_prints_the_fmu_path_last(tmp_path):
+    code, out, err = run("export", "FirstOrderLag", "-o", str(tmp_path / "lag.fmu"))
+    assert code == 0, err
+    last = out.strip().splitlines()[-1]
+    assert Path(last) == tmp_path / "lag.fmu" and Path(last).is_file()
+
+
+def test_export_default_is_the_demonstration_model(tmp_path):
+    code, out, err = run("export", cwd=tmp_path)
+    assert code == 0, err
+    assert out.strip().splitlines()[-1] == str(Path("build") / "VanDerPol.fmu")
+    assert (tmp_path / "build" / "VanDerPol.fmu").is_file()
+
+
+def test_export_from_a_file_path(tmp_path):
+    src = tmp_path / "mine.py"
+    src.write_text("from smarobot.models.examples import FirstOrderLag as Mine\n")
+    code, out, _ = run("export", f"{src}:Mine", "-o", str(tmp_path / "m.fmu"))
+    assert code == 0 and out.strip().endswith("m.fmu")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["export", "NoSuchModel"], "smarobot: error: unknown diagram 'NoSuchModel'"),
+    (["export", "nope.py:X"], "smarobot: error: diagram file 'nope.py' does not exist"),
+    (["export", "FirstOrderLag", "-o", "x.zip"], "smarobot: error: output file 'x.zip' must end in .fmu"),
+    (["simulate", "missing.fmu"], "smarobot: error: FMU 'missing.fmu' does not exist"),
+    (["frobnicate"], "smarobot: argument command: invalid choice: 'frobnicate'"),
+])
+def test_errors_are_one_line(tmp_path, args, message):
+    code, out, err = run(*args, cwd=tmp_path)
+    assert code != 0
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert err.startswith(message), err
+
+
+def test_simulate_writes_csv_json_and_png(fmu_path, tmp_path):
+    assert main(["simulate", str(fmu_path("Thermostat")), "-o", str(tmp_path), "--stop-time", "100",
+                 "--step", "1", "--start", "room.P=500"]) == 0
+    rows = list(csv.reader(open(tmp_path / "Thermostat.csv")))
+    assert rows[0] == ["time", "T", "P_heat"] and len(rows) == 102
+    assert float(rows[1][2]) == 500.0       # the --start value reached the FMU
+    meta = json.loads((tmp_path / "Thermostat.json").read_text())
+    assert meta["units"]["T"] == "degC" and meta["guid"].startswith("{")
+    assert (tmp_path / "Thermostat.png").stat().st_size > 10_000
+
+
+def test_simulate_reports_the_fmu_message(fmu_path, tmp_path, capsys):
+    assert main(["simulate", str(fmu_path("VanDerPol")), "-o", str(tmp_path), "--start", "osc.mu=-1"]) == 1
+    err = capsys.readouterr().err
+    assert err.strip() == "smarobot: error: VanDerPol.fmu: fmi2SetReal: value -1 for osc.mu is outside its range [0, inf]"
+
+
+def test_bad_start_value(fmu_path, capsys):
+    assert main(["simulate", str(fmu_path("VanDerPol")), "--start", "osc.mu"]) == 2
+    assert "--start 'osc.mu': expected NAME=NUMBER" in capsys.readouterr().err
