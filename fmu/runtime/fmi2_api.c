@@ -433,12 +433,13 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     BEGIN(fmi2DeSerializeFMUstate, MASK_FMU_STATE);
     SerialHeader h;
     NEED(serializedState && FMUstate, "fmi2DeSerializeFMUstate: serializedState or FMUstate is NULL");
-    NEED(size == sizeof h + sizeof(ModelData),
-         "fmi2DeSerializeFMUstate: %zu bytes given, a state of this FMU has %zu", size, sizeof h + sizeof(ModelData));
+    NEED(size >= sizeof h, "fmi2DeSerializeFMUstate: %zu bytes are not a serialized smarobot FMU state", size);
     memcpy(&h, serializedState, sizeof h);
     NEED(!memcmp(h.magic, SERIAL_MAGIC, sizeof h.magic), "fmi2DeSerializeFMUstate: not a serialized smarobot FMU state");
     NEED(h.token == token_hash() && h.size == sizeof(ModelData),
          "fmi2DeSerializeFMUstate: the state was serialized by a different FMU (model token mismatch)");
+    NEED(size == sizeof h + sizeof(ModelData),
+         "fmi2DeSerializeFMUstate: %zu bytes given, a state of this FMU has %zu", size, sizeof h + sizeof(ModelData));
     if (!*FMUstate) *FMUstate = allocate(c, sizeof(ModelData));
     NEED(*FMUstate, "fmi2DeSerializeFMUstate: out of memory");
     memcpy(*FMUstate, serializedState + sizeof h, sizeof(ModelData));
@@ -632,10 +633,15 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
     double t_end = currentCommunicationPoint + communicationStepSize;
     NEED(!c->stop_time_defined || t_end <= c->stop_time + tol,
          "fmi2DoStep: the step to %.17g would pass stopTime %.17g", t_end, c->stop_time);
+    ModelData before = c->d;
     c->d.time = currentCommunicationPoint;
     /* Inputs set since the last step may have switched a relation: handle that first. */
     if (event_iteration(c, NULL) || cs_integrate(c, t_end)) {
+        /* Roll back: every value then describes the last communication point, which is
+         * also fmi2LastSuccessfulTime; a restored FMU state or fmi2Reset continues. */
+        c->d = before;
         c->d.failed = 1;
+        c->dirty = 1;
         c->state = S_ERROR;
         return fmi2Error;
     }

@@ -79,7 +79,8 @@ static double initial_step(double t, const double *x, const double *f0, const do
     for (int i = 0; i < N_STATES; i++) diff[i] = f1[i] - f0[i];
     double d2 = wrms(diff, x, NULL, rtol, atol) / h0, dm = fmax(d1, d2);
     double h1 = dm <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 0.2);
-    return fmin(fmin(100 * h0, h1), hmax);
+    double h = fmin(fmin(100 * h0, h1), hmax);
+    return isfinite(h) && h > 0 ? h : 0.0;   /* 0: the estimate overflowed; the caller fails */
 }
 
 /* Earliest time in (a, b] at which indicator i has left the side recorded in cond[i]. */
@@ -106,9 +107,9 @@ static double locate_crossing(ModelInstance *c, const Dense *dn, int i, double a
     return b;
 }
 
+/* fmi2DoStep rolls the instance back to the communication point. */
 static int failure(ModelInstance *c, double t, const char *why) {
     log_message(c, fmi2Error, LOG_ERROR, "fmi2DoStep: integration failed at t=%.17g: %s", t, why);
-    c->d.time = t;
     return -1;
 }
 
@@ -133,6 +134,8 @@ int cs_integrate(ModelInstance *c, double t_end) {
         }
     double h_try = d->h > 0 ? d->h : (N_STATES ? initial_step(t, x, k1, r, rtol, atol, fmin(hmax, t_end - t))
                                              : t_end - t);
+    if (!(h_try > 1e-14 * fmax(1.0, fabs(t))))
+        return failure(c, t, "no usable starting step size (derivatives too large)");
     model_indicators(t, x, r, z0);
 
     while (t < t_end) {
@@ -172,6 +175,8 @@ int cs_integrate(ModelInstance *c, double t_end) {
         }
         d->n_steps++;
         if (N_STATES == 0 || !truncated) h_try = h * fmin(5.0, fmax(0.2, 0.9 * pow(fmax(err, 1e-10), -0.2)));
+        if (N_STATES > 0 && !(h_try > 1e-14 * fmax(1.0, fabs(t))))
+            return failure(c, t, "the step size fell below 1e-14 (stiff, discontinuous or non-finite derivatives)");
 
         model_indicators(t + h, y1, r, zend);
         if (N_EVENTS == 0) {
