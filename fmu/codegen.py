@@ -171,6 +171,12 @@ class _CPrinter(C99CodePrinter):
     def _print_Symbol(self, expr):
         return self._names.get(expr) or super()._print_Symbol(expr)
 
+    def _print_Function(self, expr):
+        c_name = getattr(expr.func, "c_name", None)   # models/functions.py
+        if c_name:
+            return f"{c_name}({', '.join(self._print(a) for a in expr.args)})"
+        return super()._print_Function(expr)
+
     def _print_Piecewise(self, expr):
         if expr.args[-1].cond != sp.true:
             raise ValueError(f"Piecewise without a default branch cannot be compiled: {expr}")
@@ -183,6 +189,12 @@ class _CPrinter(C99CodePrinter):
 def _prepare(expr: sp.Expr) -> sp.Expr:
     """Rewrite what C cannot print: Heaviside (from differentiating Min/Max), DiracDelta."""
     expr = sp.sympify(expr)
+    if expr.has(sp.Derivative):   # of floor/ceiling (quantisers): zero almost everywhere
+        expr = expr.replace(lambda e: isinstance(e, sp.Derivative) and e.expr.func in (sp.floor, sp.ceiling),
+                            lambda e: sp.S.Zero)
+        expr = expr.replace(lambda e: isinstance(e, sp.Subs), lambda e: e.doit())
+        if expr.has(sp.Derivative):
+            raise ValueError(f"cannot differentiate for the Jacobian: {expr.atoms(sp.Derivative)}")
     if expr.has(sp.DiracDelta):
         expr = expr.replace(sp.DiracDelta, lambda *a: sp.S.Zero)
     if expr.has(sp.Heaviside):

@@ -14,12 +14,13 @@ from .block import ModelError
 from .diagram import Diagram
 
 CATALOG = {
+    "SoftRobot": "smarobot.models.soft_robot:SoftRobot",
     "FirstOrderLag": "smarobot.models.examples.first_order_lag:FirstOrderLag",
     "VanDerPol": "smarobot.models.examples.van_der_pol:VanDerPol",
     "BouncingBall": "smarobot.models.examples.bouncing_ball:BouncingBall",
     "Thermostat": "smarobot.models.examples.thermostat:Thermostat",
 }
-DEFAULT = "VanDerPol"   # the demonstration FMU until the soft-robot plant exists
+DEFAULT = "SoftRobot"
 
 
 def resolve(spec: str | None = None) -> Diagram:

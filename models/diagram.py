@@ -299,7 +299,11 @@ class _Compiler:
                                            blk.start_value(k)))
             for k, port in blk.output_ports().items():
                 ref = f"{bname}.{k}"
-                if ref not in exported:
+                if k in raw["x"]:       # an output named after a state is that state: one name, one signal
+                    if self._output_expr(ref) != raw["x"][k]:
+                        self.fail(f"block {bname!r} ({type(blk).__name__}): output {k!r} has the name of a "
+                                  f"state but another value; rename one of them")
+                elif ref not in exported:
                     m.locals.append(Variable(ref, "local", port.unit, port.description, expr=self._output_expr(ref)))
             for name, ind, direction, upd in raw["events"]:
                 m.events.append(Event(f"{bname}.{name}", self._substitute(bname, ind), direction,

@@ -25,6 +25,7 @@ import sympy as sp
 from scipy.integrate import DOP853
 
 from .flat import FlatModel
+from .functions import python_namespace
 
 MAX_EVENT_ITERATIONS = 100
 MAX_STEPS_PER_CALL = 100_000
@@ -36,7 +37,7 @@ class SimulationError(RuntimeError):
 
 
 def _lambdify(args, exprs):
-    return sp.lambdify(args, list(exprs), modules="math", cse=True)
+    return sp.lambdify(args, list(exprs), modules=[python_namespace(), "math"], cse=True)
 
 
 def locate_crossing(g, a, b, ga, gb, crossed, tol):

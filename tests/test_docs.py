@@ -15,7 +15,7 @@ def documented() -> dict:
     rows = {}
     for line in DOC.read_text().splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) >= 4 and re.fullmatch(r"-?[\d.]+(e-?\d+)?", cells[-3] if len(cells) == 5 else cells[1]):
+        if len(cells) >= 4 and re.fullmatch(r"-?[\d.]+(e[+-]?\d+)?", cells[-3] if len(cells) == 5 else cells[1]):
             if len(cells) == 5:              # diagram | parameter | value | unit | source
                 rows[(cells[0], cells[1])] = (float(cells[2]), cells[3], cells[4])
             else:                            # parameter | value | unit | source

@@ -1,0 +1,80 @@
+"""Shape-memory-alloy relations shared by the SMA-3 stiffness wires and the SMA-2 tendon.
+
+The cosine phase kinetics of Liang and Rogers (paper Eqs 4-6) on a temperature-like
+argument theta (the wire temperature for SMA-3, the stress-shifted temperature
+theta = T - sigma/C for SMA-2), with the branch passing through the last reversal
+point so that the martensite fraction is continuous across reversals (the rule of
+Elahinia and Gilardi; READING.md 1.4):
+
+    heating:  xi = 1/2 xi_M (k_A(theta) + 1),               k_A = cos(a_A clip(theta - A_s, 0, A_f - A_s))
+    cooling:  xi = 1/2 (1 - xi_A) k_M(theta) + 1/2 (1 + xi_A), k_M = cos(a_M clip(theta - M_f, 0, M_s - M_f))
+    a_A = pi/(A_f - A_s),  a_M = pi/(M_s - M_f)                                           (Eq 6)
+
+At a reversal (theta_r, xi_r) the new branch's anchor is chosen so that it passes
+through that point:  xi_M = 2 xi_r/(k_A(theta_r) + 1),
+xi_A = (2 xi_r - 1 - k_M(theta_r))/(1 - k_M(theta_r)).
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+TINY = 1e-12      # guards the anchor formulas where the curve is flat (xi is 0 or 1 there)
+
+
+def clip(v, lo, hi):
+    return sp.Min(sp.Max(v, lo), hi)
+
+
+def k_austenite(theta, A_s, A_f):
+    """k_A(theta) of the heating (martensite -> austenite) branch, 1 below A_s, -1 above A_f."""
+    return sp.cos(sp.pi / (A_f - A_s) * clip(theta - A_s, 0, A_f - A_s))
+
+
+def k_martensite(theta, M_s, M_f):
+    """k_M(theta) of the cooling (austenite -> martensite) branch, 1 below M_f, -1 above M_s."""
+    return sp.cos(sp.pi / (M_s - M_f) * clip(theta - M_f, 0, M_s - M_f))
+
+
+def xi_heating(theta, xi_M, A_s, A_f):
+    """Eq 4 (with b_A sigma carried in theta): martensite fraction on a heating branch."""
+    return xi_M * (k_austenite(theta, A_s, A_f) + 1) / 2
+
+
+def xi_cooling(theta, xi_A, M_s, M_f):
+    """Eq 5: martensite fraction on a cooling branch."""
+    return (1 - xi_A) * k_martensite(theta, M_s, M_f) / 2 + (1 + xi_A) / 2
+
+
+def dxi_heating(theta, xi_M, A_s, A_f):
+    """d xi / d theta on a heating branch (zero outside [A_s, A_f], continuous at its ends)."""
+    a = sp.pi / (A_f - A_s)
+    return -xi_M * a * sp.sin(a * clip(theta - A_s, 0, A_f - A_s)) / 2
+
+
+def dxi_cooling(theta, xi_A, M_s, M_f):
+    """d xi / d theta on a cooling branch (zero outside [M_f, M_s])."""
+    a = sp.pi / (M_s - M_f)
+    return -(1 - xi_A) * a * sp.sin(a * clip(theta - M_f, 0, M_s - M_f)) / 2
+
+
+def anchor_heating(theta_r, xi_r, A_s, A_f):
+    """xi_M of the heating branch through (theta_r, xi_r)."""
+    return 2 * xi_r / sp.Max(k_austenite(theta_r, A_s, A_f) + 1, TINY)
+
+
+def anchor_cooling(theta_r, xi_r, M_s, M_f):
+    """xi_A of the cooling branch through (theta_r, xi_r)."""
+    k = k_martensite(theta_r, M_s, M_f)
+    return (2 * xi_r - 1 - k) / sp.Max(1 - k, TINY)
+
+
+def branch_switch(heating, rate, band):
+    """Indicator of a heating/cooling reversal for a branch flag `heating` (1 or 0).
+
+    Rising through zero when the rate (dT/dt, or d theta/dt) has turned against the branch
+    by more than `band`: heating and rate < -band, or cooling and rate > band. Fire
+    `heating := 1 - heating`; with RISING direction an update that leaves the new branch
+    also "against" its rate cannot chatter (the relation stays true).
+    """
+    return (1 - 2 * heating) * rate - band

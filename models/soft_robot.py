@@ -1,0 +1,58 @@
+"""SoftRobot: the whole plant of the paper, as one diagram (READING.md section 1.1).
+
+ i_SMA-3 / V_SMA-3 ─► stiffness_heat ─► stiffness_phase ─► stiffness_wires ─► stiffness ─► S_b ─┐
+                           ▲  R3 ◄───────────────────────────────┘                                 │
+ V_SMA-2 / PWM ─► driver ─► tendon_heat ─► tendon_phase ─► sigma ─► tendon ─► moment ─► bend ◄──┘
+                                 ▲ R2 ◄────────┘   ▲ strain ◄────────┘ ◄── beta ──────┘  │
+                                                                                         x ─► flex ─► V_sensor
+"""
+
+from .actuator import Tendon, TendonHeat, TendonPhase
+from .bending import ConstantCurvatureBend
+from .diagram import Diagram
+from .environment import Ambient
+from .sensors import FlexSensor, PwmDriver
+from .stiffness import BendingStiffness, StiffnessHeat, StiffnessPhase, StiffnessWires
+
+
+class SoftRobot(Diagram):
+    """SMA soft robot with tunable stiffness (Li 2019): SMA-3 stiffness wires, SMA-2 tendon, backbone, sensors."""
+
+    ambient = Ambient()
+    stiffness_heat = StiffnessHeat()
+    stiffness_phase = StiffnessPhase()
+    stiffness_wires = StiffnessWires()
+    stiffness = BendingStiffness()
+    driver = PwmDriver()
+    tendon_heat = TendonHeat()
+    tendon_phase = TendonPhase()
+    tendon = Tendon()
+    bend = ConstantCurvatureBend()
+    flex = FlexSensor()
+
+    connections = [
+        ("ambient.T", "stiffness_heat.T_amb"), ("ambient.T", "stiffness_wires.T_amb"),
+        ("ambient.T", "tendon_heat.T_amb"), ("ambient.T", "tendon_phase.T_amb"),
+        # SMA-3: temperature -> phase -> modulus and resistance -> stiffness
+        ("stiffness_heat.T", "stiffness_phase.T"), ("stiffness_heat.heating", "stiffness_phase.heating"),
+        ("stiffness_phase.xi", "stiffness_wires.xi"), ("stiffness_heat.T", "stiffness_wires.T"),
+        ("stiffness_wires.R", "stiffness_heat.R"), ("stiffness_wires.E", "stiffness.E3"),
+        ("stiffness.S_b", "bend.S_b"),
+        # SMA-2: voltage -> temperature -> phase and stress -> tendon force -> bending
+        ("driver.V", "tendon_heat.V"), ("tendon_phase.R", "tendon_heat.R"),
+        ("tendon_heat.T", "tendon_phase.T"), ("tendon_heat.T_dot", "tendon_phase.T_dot"),
+        ("tendon.eps", "tendon_phase.eps"), ("tendon.eps_dot", "tendon_phase.eps_dot"),
+        ("tendon_phase.sigma", "tendon.sigma"), ("tendon.M", "bend.M"),
+        ("tendon_heat.A_c", "tendon.A_c"), ("tendon_heat.length", "tendon.length"),
+        ("bend.beta", "tendon.beta"), ("bend.omega", "tendon.omega"),
+        ("bend.x", "flex.x"),
+    ]
+    inputs = {"V_sma2": "driver.V_cmd", "PWM_sma2": "driver.pwm",
+              "i_sma3": "stiffness_heat.i", "V_sma3": "stiffness_heat.V"}
+    outputs = {
+        "x": "bend.x", "V_sensor": "flex.V", "F_d": "tendon.F", "beta": "bend.beta",
+        "S_b": "stiffness.S_b", "E3": "stiffness_wires.E", "R3": "stiffness_wires.R",
+        "T3": "stiffness_heat.T", "xi3": "stiffness_phase.xi",
+        "T2": "tendon_heat.T", "xi2": "tendon_phase.xi", "sigma2": "tendon_phase.sigma",
+    }
+    experiment = {"stop_time": 500.0, "step_size": 0.05}
