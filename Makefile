@@ -17,8 +17,9 @@ $(STAMP): pyproject.toml
 	@touch $@
 
 run: $(STAMP)
-	$(BIN)/smarobot export -o build/VanDerPol.fmu VanDerPol
-	$(BIN)/smarobot simulate build/VanDerPol.fmu -o $(OUT)
+	$(BIN)/smarobot export -o build/SoftRobot.fmu
+	$(BIN)/smarobot figure stiffness --fmu build/SoftRobot.fmu -o $(OUT)
+	$(BIN)/smarobot figure actuator --fmu build/SoftRobot.fmu -o $(OUT)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -2,6 +2,8 @@
 
     smarobot export [DIAGRAM] [-o FILE.fmu]     build an FMU; its path is the last line printed
     smarobot simulate FMU [-o DIR] [...]         simulate an FMU with fmpy, write CSV/JSON/PNG
+    smarobot figure NAME [-o DIR] [--fmu FILE]   a figure of the plant alone (stiffness: Fig. 3,
+                                                 actuator: Fig. 5), with the paper's statements beside
     smarobot list                                the diagrams the catalog knows
 
 Every error is one line on stderr and a non-zero exit status; never a traceback.
@@ -63,6 +65,19 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_figure(args) -> int:
+    from smarobot.fmu.build import build_fmu
+    from smarobot.fmu.plant import FmuPlant
+    from smarobot.models.catalog import resolve
+    from smarobot.tools.figures import FIGURES
+
+    fmu = args.fmu or build_fmu(resolve("SoftRobot"), Path("build") / "SoftRobot.fmu")
+    with FmuPlant(fmu) as plant:
+        for line in FIGURES[args.name](plant, Path(args.output)):
+            print(line)
+    return 0
+
+
 def cmd_list(args) -> int:
     from smarobot.models.catalog import CATALOG, DEFAULT, resolve
 
@@ -90,6 +105,11 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--rtol", type=float, help="relative tolerance")
     s.add_argument("--start", action="append", metavar="NAME=VALUE", help="start or parameter value (repeatable)")
     s.set_defaults(func=cmd_simulate)
+    f = sub.add_parser("figure", help="a figure of the plant alone, beside the paper's statements")
+    f.add_argument("name", choices=("stiffness", "actuator"), help="stiffness: Fig. 3; actuator: Fig. 5")
+    f.add_argument("-o", "--output", default="out", help="output folder (default: out)")
+    f.add_argument("--fmu", help="the plant FMU (default: build build/SoftRobot.fmu first)")
+    f.set_defaults(func=cmd_figure)
     ls = sub.add_parser("list", help="list the diagrams of the catalog")
     ls.set_defaults(func=cmd_list)
     return p
@@ -97,6 +117,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from smarobot.fmu.build import BuildError
+    from smarobot.fmu.plant import FmuError
     from smarobot.models.block import ModelError
     from smarobot.models.units import UnitError
     from smarobot.tools.simulate import SimulationFailed
@@ -107,7 +128,8 @@ def main(argv=None) -> int:
     except _CliError as e:
         print(str(e), file=sys.stderr)
         return e.status
-    except (ModelError, BuildError, UnitError, SimulationFailed, FileNotFoundError, KeyError, ValueError) as e:
+    except (ModelError, BuildError, UnitError, SimulationFailed, FmuError, FileNotFoundError, KeyError,
+            ValueError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
         print(f"smarobot: error: {msg}", file=sys.stderr)
         return 1

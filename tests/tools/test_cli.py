@@ -23,11 +23,12 @@ def test_export_prints_the_fmu_path_last(tmp_path):
     assert Path(last) == tmp_path / "lag.fmu" and Path(last).is_file()
 
 
-def test_export_default_is_the_demonstration_model(tmp_path):
+def test_export_default_is_the_soft_robot_plant(tmp_path):
     code, out, err = run("export", cwd=tmp_path)
     assert code == 0, err
-    assert out.strip().splitlines()[-1] == str(Path("build") / "VanDerPol.fmu")
-    assert (tmp_path / "build" / "VanDerPol.fmu").is_file()
+    assert out.strip().splitlines()[-1] == str(Path("build") / "SoftRobot.fmu")
+    assert (tmp_path / "build" / "SoftRobot.fmu").is_file()
+    assert out.startswith("compiled SoftRobot: 6 states, 4 inputs, 12 outputs")
 
 
 def test_export_from_a_file_path(tmp_path):

@@ -1,0 +1,123 @@
+"""Figures of the plant alone, beside the paper's statements (never instead of our numbers).
+
+stiffness: Fig. 3, on-off heating of SMA-3 (on 10-30 s, off to 115 s) at 0.4-1.2 A:
+           temperature, martensite fraction, S_b and F_d = beta S_b/(L d) at 30, 60, 90 deg.
+actuator:  Fig. 5, the quasi-static V-F_d loop of SMA-2 with the fitted Eq 14.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from smarobot.fmu.plant import FmuPlant
+
+from .calibrate import calibrate_actuator, eq14
+
+CURRENTS = (0.4, 0.5, 0.6, 0.7, 0.8, 1.0, 1.2)
+ANGLES_DEG = (30, 60, 90)
+# The paper's statements about Fig. 3 (section 2), printed beside ours.
+PAPER_CLASS = {0.4: "minor", 0.5: "minor", 0.6: "minor", 0.7: "minor", 0.8: "minor", 1.0: "major", 1.2: "major"}
+PAPER_S_B = (662e-6, 895e-6)
+
+
+def on_off_heating(plant: FmuPlant, current: float, on=(10.0, 30.0), stop=115.0, dt=0.05) -> dict:
+    plant.reset()
+    names = ["T3", "xi3", "S_b", "R3", "E3"]
+    n = int(round(stop / dt))
+    rec = np.empty((n + 1, len(names)))
+    rec[0] = plant.get(names)
+    for k in range(n):
+        t = k * dt
+        plant.set({"i_sma3": current if on[0] <= t < on[1] else 0.0})
+        plant.step(dt)
+        rec[k + 1] = plant.get(names)
+    return {"time": dt * np.arange(n + 1), **{name: rec[:, j] for j, name in enumerate(names)}}
+
+
+def bending_force(S_b, beta_deg, L=0.1, d=8e-3):
+    """F_d = beta S_b / (L d), Eq 10."""
+    return math.radians(beta_deg) * np.asarray(S_b) / (L * d)
+
+
+def stiffness(plant: FmuPlant, out_dir: Path) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = {i: on_off_heating(plant, i) for i in CURRENTS}
+    L, d = (float(v) for v in plant.get(["bend.L", "tendon.d"]))
+    fig, ax = plt.subplots(2, 3, figsize=(13, 7))
+    for i, r in runs.items():
+        ax[0, 0].plot(r["time"], r["T3"], label=f"{i} A")
+        ax[0, 1].plot(r["time"], r["xi3"])
+        ax[0, 2].plot(r["time"], r["S_b"] * 1e6)
+        for k, beta in enumerate(ANGLES_DEG):
+            ax[1, k].plot(r["time"], bending_force(r["S_b"], beta, L, d))
+    titles = ["(a) SMA-3 temperature [degC]", "(b) martensite fraction xi3", "S_b [1e-6 N m2]",
+              "(c) F_d at beta = 30 deg [N]", "(d) F_d at beta = 60 deg [N]", "(e) F_d at beta = 90 deg [N]"]
+    for a, title in zip(ax.flat, titles):
+        a.set_title(title, fontsize=10)
+        a.set_xlabel("time [s]")
+        a.grid(alpha=0.3)
+    ax[0, 0].legend(fontsize=8)
+    fig.suptitle("On-off heating of SMA-3 (10-30 s on), cf. paper Fig. 3")
+    fig.tight_layout()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "fig03_stiffness.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+    lines = [f"{'i [A]':>6} {'T_max [degC]':>12} {'xi_min':>7} {'S_b max':>8} {'class':>6} {'paper':>6}  "
+             + "  ".join(f"F_d({b} deg) [N]" for b in ANGLES_DEG)]
+    for i, r in runs.items():
+        cls = "major" if r["xi3"].min() < 1e-6 else "minor"
+        forces = "  ".join(f"{bending_force(r['S_b'].min(), b, L, d):.3f}-{bending_force(r['S_b'].max(), b, L, d):.3f}"
+                           for b in ANGLES_DEG)
+        lines.append(f"{i:6.1f} {r['T3'].max():12.2f} {r['xi3'].min():7.3f} {r['S_b'].max() * 1e6:8.1f} "
+                     f"{cls:>6} {PAPER_CLASS[i]:>6}  {forces}")
+    lines.append(f"S_b range (paper: {PAPER_S_B[0] * 1e6:.0f}-{PAPER_S_B[1] * 1e6:.0f} e-6 N m2): "
+                 f"{min(r['S_b'].min() for r in runs.values()) * 1e6:.1f}-"
+                 f"{max(r['S_b'].max() for r in runs.values()) * 1e6:.1f} e-6 N m2")
+    return lines + [str(path)]
+
+
+def actuator(plant: FmuPlant, out_dir: Path) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    c = calibrate_actuator(plant)
+    loop = c["loop"]
+    up = loop["rising"]
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+    ax[0].plot(loop["F_d"][up], loop["V"][up], "r", label="heating")
+    ax[0].plot(loop["F_d"][~up], loop["V"][~up], "k", label="cooling")
+    F = np.linspace(0, c["F_max"], 200)
+    ax[0].plot(F, eq14(F, c["n1"], c["n2"], c["n3"]), "r--", lw=0.8, label="Eq 14 fit")
+    ax[0].plot(F, eq14(F, c["m1"], c["m2"], c["m3"]), "k--", lw=0.8)
+    ax[0].set_xlabel("F_d [N]")
+    ax[0].set_ylabel("V_SMA-2 [V]")
+    ax[0].legend()
+    ax[1].plot(loop["V"][up], loop["x"][up], "r", loop["V"][~up], loop["x"][~up], "k")
+    ax[1].set_xlabel("V_SMA-2 [V]")
+    ax[1].set_ylabel("x [mm]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle("Quasi-static loop of SMA-2 (0-6-0 V in 1200 s), cf. paper Fig. 5")
+    fig.tight_layout()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "fig05_actuator.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [f"{'':8s} {'ours':>8s} {'paper':>8s}",
+            f"{'n1 [V]':8s} {c['n1']:8.3f} {4.4:8.3f}", f"{'n2':8s} {c['n2']:8.3f} {5:8.3f}",
+            f"{'n3 [N]':8s} {c['n3']:8.3f} {'(none)':>8s}",
+            f"{'m1 [V]':8s} {c['m1']:8.3f} {3.7:8.3f}", f"{'m2':8s} {c['m2']:8.3f} {5:8.3f}",
+            f"{'m3 [N]':8s} {c['m3']:8.3f} {'(none)':>8s}",
+            f"{'x_max':8s} {c['x_max']:8.1f} {'~70 mm':>8s}", str(path)]
+
+
+FIGURES = {"stiffness": stiffness, "actuator": actuator}
