@@ -6,6 +6,7 @@ steps); every FMU error is raised as FmuError with the FMU's own log message.
 
 from __future__ import annotations
 
+import ctypes
 import shutil
 import tempfile
 from pathlib import Path
@@ -89,6 +90,45 @@ class FmuPlant:
     def step(self, h: float):
         self._call(self.fmu.doStep, self.time, h)
         self.time += h
+
+    # Fast paths for the co-simulation loop: ctypes arrays allocated once, raw status codes.
+    def setter(self, names):
+        """f(values) setting the named variables; raises FmuError on failure."""
+        self.check_names(names)
+        n, vrs = len(names), (ctypes.c_uint * len(names))(*[self.vr[k] for k in names])
+        vals, raw, comp = (ctypes.c_double * len(names))(), self.fmu.fmi2SetReal, self.fmu.component
+
+        def set_values(values):
+            vals[:] = values
+            if raw(comp, vrs, n, vals) > 1:
+                self._fail("fmi2SetReal")
+        return set_values
+
+    def getter(self, names):
+        """f() -> list of the named variables' values."""
+        self.check_names(names)
+        n, vrs = len(names), (ctypes.c_uint * len(names))(*[self.vr[k] for k in names])
+        vals, raw, comp = (ctypes.c_double * len(names))(), self.fmu.fmi2GetReal, self.fmu.component
+
+        def get_values():
+            if raw(comp, vrs, n, vals) > 1:
+                self._fail("fmi2GetReal")
+            return vals[:]
+        return get_values
+
+    def stepper(self):
+        """f(h): one fmi2DoStep from the current time."""
+        raw, comp = self.fmu.fmi2DoStep, self.fmu.component
+
+        def do_step(h):
+            if raw(comp, self.time, h, 1) > 1:
+                self._fail("fmi2DoStep")
+            self.time += h
+        return do_step
+
+    def _fail(self, function):
+        detail = self.messages[-1] if self.messages else f"{function} failed"
+        raise FmuError(f"{self.path.name} at t={self.time:g} s: {detail}")
 
     def close(self):
         try:

@@ -15,6 +15,7 @@ from .diagram import Diagram
 
 CATALOG = {
     "SoftRobot": "smarobot.models.soft_robot:SoftRobot",
+    "StiffnessModel": "smarobot.models.soft_robot:StiffnessModel",
     "FirstOrderLag": "smarobot.models.examples.first_order_lag:FirstOrderLag",
     "VanDerPol": "smarobot.models.examples.van_der_pol:VanDerPol",
     "BouncingBall": "smarobot.models.examples.bouncing_ball:BouncingBall",

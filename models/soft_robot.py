@@ -15,6 +15,32 @@ from .sensors import FlexSensor, PwmDriver
 from .stiffness import BendingStiffness, StiffnessHeat, StiffnessPhase, StiffnessWires
 
 
+# The SMA-3 stiffness subsystem, wired the same in the plant and in the controller-side model.
+STIFFNESS_CONNECTIONS = [
+    ("ambient.T", "stiffness_heat.T_amb"), ("ambient.T", "stiffness_wires.T_amb"),
+    ("stiffness_heat.T", "stiffness_phase.T"), ("stiffness_heat.heating", "stiffness_phase.heating"),
+    ("stiffness_phase.xi", "stiffness_wires.xi"), ("stiffness_heat.T", "stiffness_wires.T"),
+    ("stiffness_wires.R", "stiffness_heat.R"), ("stiffness_wires.E", "stiffness.E3"),
+]
+STIFFNESS_INPUTS = {"i_sma3": "stiffness_heat.i", "V_sma3": "stiffness_heat.V"}
+STIFFNESS_OUTPUTS = {"S_b": "stiffness.S_b", "E3": "stiffness_wires.E", "R3": "stiffness_wires.R",
+                     "T3": "stiffness_heat.T", "xi3": "stiffness_phase.xi"}
+
+
+class StiffnessModel(Diagram):
+    """The SMA-3 stiffness subsystem alone (Eqs 1-11): the controller-side model of open-loop stiffness control."""
+
+    ambient = Ambient()
+    stiffness_heat = StiffnessHeat()
+    stiffness_phase = StiffnessPhase()
+    stiffness_wires = StiffnessWires()
+    stiffness = BendingStiffness()
+    connections = STIFFNESS_CONNECTIONS
+    inputs = STIFFNESS_INPUTS
+    outputs = STIFFNESS_OUTPUTS
+    experiment = {"stop_time": 115.0, "step_size": 0.05}
+
+
 class SoftRobot(Diagram):
     """SMA soft robot with tunable stiffness (Li 2019): SMA-3 stiffness wires, SMA-2 tendon, backbone, sensors."""
 
@@ -30,13 +56,8 @@ class SoftRobot(Diagram):
     bend = ConstantCurvatureBend()
     flex = FlexSensor()
 
-    connections = [
-        ("ambient.T", "stiffness_heat.T_amb"), ("ambient.T", "stiffness_wires.T_amb"),
+    connections = STIFFNESS_CONNECTIONS + [
         ("ambient.T", "tendon_heat.T_amb"), ("ambient.T", "tendon_phase.T_amb"),
-        # SMA-3: temperature -> phase -> modulus and resistance -> stiffness
-        ("stiffness_heat.T", "stiffness_phase.T"), ("stiffness_heat.heating", "stiffness_phase.heating"),
-        ("stiffness_phase.xi", "stiffness_wires.xi"), ("stiffness_heat.T", "stiffness_wires.T"),
-        ("stiffness_wires.R", "stiffness_heat.R"), ("stiffness_wires.E", "stiffness.E3"),
         ("stiffness.S_b", "bend.S_b"),
         # SMA-2: voltage -> temperature -> phase and stress -> tendon force -> bending
         ("driver.V", "tendon_heat.V"), ("tendon_phase.R", "tendon_heat.R"),
@@ -47,12 +68,7 @@ class SoftRobot(Diagram):
         ("bend.beta", "tendon.beta"), ("bend.omega", "tendon.omega"),
         ("bend.x", "flex.x"),
     ]
-    inputs = {"V_sma2": "driver.V_cmd", "PWM_sma2": "driver.pwm",
-              "i_sma3": "stiffness_heat.i", "V_sma3": "stiffness_heat.V"}
-    outputs = {
-        "x": "bend.x", "V_sensor": "flex.V", "F_d": "tendon.F", "beta": "bend.beta",
-        "S_b": "stiffness.S_b", "E3": "stiffness_wires.E", "R3": "stiffness_wires.R",
-        "T3": "stiffness_heat.T", "xi3": "stiffness_phase.xi",
-        "T2": "tendon_heat.T", "xi2": "tendon_phase.xi", "sigma2": "tendon_phase.sigma",
-    }
+    inputs = {"V_sma2": "driver.V_cmd", "PWM_sma2": "driver.pwm", **STIFFNESS_INPUTS}
+    outputs = {"x": "bend.x", "V_sensor": "flex.V", "F_d": "tendon.F", "beta": "bend.beta", **STIFFNESS_OUTPUTS,
+               "T2": "tendon_heat.T", "xi2": "tendon_phase.xi", "sigma2": "tendon_phase.sigma"}
     experiment = {"stop_time": 500.0, "step_size": 0.05}

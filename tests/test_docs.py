@@ -28,8 +28,10 @@ def test_every_parameter_is_documented(name):
     rows = documented()
     model = resolve(name).compile()
     for p in model.params:
-        assert (name, p.name) in rows, f"docs/model.md has no row for {name} {p.name}"
-        value, unit, source = rows[(name, p.name)]
+        # a sub-diagram of the plant (StiffnessModel) shares the plant's rows
+        row = rows.get((name, p.name)) or rows.get(("SoftRobot", p.name))
+        assert row, f"docs/model.md has no row for {name} {p.name}"
+        value, unit, source = row
         assert value == pytest.approx(p.start, rel=1e-9), p.name
         assert unit == p.unit, p.name
         assert source, p.name

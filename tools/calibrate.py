@@ -53,3 +53,41 @@ def calibrate_actuator(plant: FmuPlant, **loop_args) -> dict:
     m1, m2, m3 = fit_eq14(loop["V"][down], loop["F_d"][down])
     return {"n1": n1, "n2": n2, "n3": n3, "m1": m1, "m2": m2, "m3": m3, "x_max": float(loop["x"].max()),
             "F_max": float(loop["F_d"].max()), "loop": loop}
+
+
+def self_sensing_data(plant: FmuPlant, voltages=(2.0, 2.6, 3.0, 3.4, 4.5), on=20.0, off=60.0, dt=0.05,
+                      start: dict | None = None) -> dict:
+    """R3, E3 and the heating flag through on-off voltage heating of SMA-3 (the Fig. 11 experiment)."""
+    plant.reset({**(start or {}), "stiffness_heat.drive": 1.0})
+    rows, t = [], 0.0
+    names = ["R3", "E3", "stiffness_heat.heating"]
+    for v in voltages:
+        for duration, level in ((on, v), (off, 0.0)):
+            for _ in range(int(round(duration / dt))):
+                plant.set({"V_sma3": level})
+                plant.step(dt)
+                rows.append(plant.get(names))
+                t += dt
+    r = np.array(rows)
+    return {"R3": r[:, 0], "E3": r[:, 1], "heating": r[:, 2] > 0.5}
+
+
+def fit_self_sensing(plant: FmuPlant, **kw) -> dict:
+    """Eq 35 refitted to the plant: cubic E3(R3) for the heating and the cooling branch.
+
+    Only samples inside the transformation (E3 strictly between E_M and E_A) are fitted;
+    returns {"z_heating": (z3, z2, z1, z0), "z_cooling": (...), "rms": {branch: Pa}}.
+    """
+    data = self_sensing_data(plant, **kw)
+    e_m, e_a = (float(v) for v in plant.get(["stiffness_wires.E_M", "stiffness_wires.E_A"]))
+    inside = (data["E3"] > e_m + 1e-3 * (e_a - e_m)) & (data["E3"] < e_a - 1e-3 * (e_a - e_m))
+    out, rms = {}, {}
+    for branch, mask in (("heating", data["heating"]), ("cooling", ~data["heating"])):
+        m = inside & mask
+        if m.sum() < 8:
+            raise ValueError(f"too few {branch} samples inside the transformation to fit Eq 35")
+        z = np.polyfit(data["R3"][m], data["E3"][m], 3)
+        out[f"z_{branch}"] = tuple(float(c) for c in z)
+        rms[branch] = float(np.sqrt(np.mean((np.polyval(z, data["R3"][m]) - data["E3"][m]) ** 2)))
+    out["rms"] = rms
+    return out

@@ -1,0 +1,71 @@
+"""Controller: a sampled Python block with named inputs and outputs.
+
+    class Gain(Controller):
+        inputs = ("e",)
+        outputs = ("u",)
+        k: float = 2.0
+        def step(self, t, u):            # u: {input name: value}
+            return {"u": self.k * u["e"]}
+
+Parameters are dataclass fields with the paper's values as defaults; a scenario overrides
+them by name (`with_params`), and an unknown name is an error that lists the known ones.
+`reset()` restores the initial internal state; `step(t, inputs)` is called once per sample
+time dt and returns the outputs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+
+class ControllerError(ValueError):
+    """A bad controller parameter or input; the message names it."""
+
+
+@dataclasses.dataclass
+class Controller:
+    inputs = ()
+    outputs = ()
+    dt: float = 0.05          # sample time = communication step [s]
+
+    def __post_init__(self):
+        self.reset()
+
+    def reset(self):
+        pass
+
+    def step(self, t: float, u: dict) -> dict:
+        raise NotImplementedError
+
+    @classmethod
+    def parameter_names(cls) -> list[str]:
+        return [f.name for f in dataclasses.fields(cls)]
+
+    def with_params(self, **values) -> "Controller":
+        """A copy with parameters overridden; rejects unknown names and non-numbers."""
+        known = self.parameter_names()
+        for name, value in values.items():
+            if name not in known:
+                raise ControllerError(f"{type(self).__name__} has no parameter {name!r} (parameters: {', '.join(known)})")
+            default = getattr(self, name)
+            if isinstance(default, (int, float)) and not isinstance(default, bool):
+                if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                    raise ControllerError(f"{type(self).__name__}.{name}: expected a finite number, got {value!r}")
+            elif isinstance(default, tuple) and not isinstance(value, (list, tuple)):
+                raise ControllerError(f"{type(self).__name__}.{name}: expected a list, got {value!r}")
+        fields = {k: (tuple(map(_tuple, v)) if isinstance(v, list) else v) for k, v in values.items()}
+        return dataclasses.replace(self, **fields)
+
+
+def _tuple(v):
+    return tuple(v) if isinstance(v, list) else v
+
+
+def saturate(value: float, lo: float, hi: float) -> float:
+    return lo if value < lo else hi if value > hi else value
+
+
+def sat(value: float) -> float:
+    """The boundary-layer sign function: sat(s/delta) (READING.md item 17)."""
+    return saturate(value, -1.0, 1.0)

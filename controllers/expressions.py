@@ -1,0 +1,59 @@
+"""Safe arithmetic expressions in t from scenario files, turned into SymPy (no eval).
+
+Allowed: numbers, t, pi, e, + - * / ** and unary minus, and the functions sin, cos, tan,
+exp, log, sqrt, abs, min, max, atan, tanh.
+"""
+
+from __future__ import annotations
+
+import ast
+
+import sympy as sp
+
+T = sp.Symbol("t", real=True)
+_FUNCS = {"sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt,
+          "abs": sp.Abs, "min": sp.Min, "max": sp.Max, "atan": sp.atan, "tanh": sp.tanh}
+_NAMES = {"t": T, "pi": sp.pi, "e": sp.E}
+_BINOPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
+           ast.Div: lambda a, b: a / b, ast.Pow: lambda a, b: a**b}
+
+
+class ExpressionError(ValueError):
+    pass
+
+
+def parse(text: str) -> sp.Expr:
+    """The SymPy expression of `text`; ExpressionError names what is not allowed."""
+    if not isinstance(text, str):
+        raise ExpressionError(f"expected an expression string, got {text!r}")
+    try:
+        tree = ast.parse(text, mode="eval")
+    except SyntaxError as e:
+        raise ExpressionError(f"cannot parse {text!r}: {e.msg}") from None
+    return _convert(tree.body, text)
+
+
+def _convert(node, text):
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+        return sp.Float(node.value) if isinstance(node.value, float) else sp.Integer(node.value)
+    if isinstance(node, ast.Name) and node.id in _NAMES:
+        return _NAMES[node.id]
+    if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
+        return _BINOPS[type(node.op)](_convert(node.left, text), _convert(node.right, text))
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+        v = _convert(node.operand, text)
+        return -v if isinstance(node.op, ast.USub) else v
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in _FUNCS and not node.keywords:
+        return _FUNCS[node.func.id](*(_convert(a, text) for a in node.args))
+    what = ast.unparse(node) if hasattr(ast, "unparse") else type(node).__name__
+    raise ExpressionError(f"{what!r} is not allowed in {text!r} (use t, numbers, + - * / **, "
+                          f"{', '.join(_FUNCS)})")
+
+
+def compile_expr(text: str, derivatives: int = 0):
+    """A list of float functions of t: the expression and its first `derivatives` derivatives."""
+    expr = parse(text)
+    exprs = [expr]
+    for _ in range(derivatives):
+        exprs.append(sp.diff(exprs[-1], T))
+    return [sp.lambdify(T, e, modules="math") for e in exprs]

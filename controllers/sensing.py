@@ -1,0 +1,111 @@
+"""What the controllers know of the plant: the sensor reading (Eq 34), the self-sensed
+stiffness (Eqs 35 and 10) and a controller-side model of the SMA-3 for open loop."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from smarobot.models.sensors import FlexSensor
+from smarobot.models.stiffness import N_WIRES, BendingStiffness
+
+from .base import Controller
+
+_FLEX = {k: FlexSensor.params[k].value for k in ("V_min", "V_max", "N1", "N2", "x_s")}
+_BEND = {k: BendingStiffness.params[k].value for k in ("E1", "I1", "I3")}
+
+
+@dataclasses.dataclass
+class FlexSensorReader(Controller):
+    """x = x_s atan(N1 V_nor)/N2,  V_nor = (V_sensor - V_min)/(V_max - V_min)   (Eq 34)
+
+    The calibration constants default to the sensor's (Table 3); x_s restores the mm scale."""
+
+    inputs = ("V_sensor",)
+    outputs = ("x_meas",)
+    V_min: float = _FLEX["V_min"]
+    V_max: float = _FLEX["V_max"]
+    N1: float = _FLEX["N1"]
+    N2: float = _FLEX["N2"]
+    x_s: float = _FLEX["x_s"]
+
+    def __call__(self, v: float) -> float:
+        v_nor = (v - self.V_min) / (self.V_max - self.V_min)
+        return self.x_s * math.atan(self.N1 * v_nor) / self.N2
+
+    def step(self, t, u):
+        return {"x_meas": self(u["V_sensor"])}
+
+
+@dataclasses.dataclass
+class SelfSensingStiffness(Controller):
+    """S_a = E1 I1 + 4 E3(R3) I3 with E3 = z3 R3^3 + z2 R3^2 + z1 R3 + z0 per branch   (Eqs 35, 10)
+
+    The cubics are fitted to the plant's own R3-E3 data (smarobot.tools.calibrate; the printed
+    coefficients are not consistent with Table 1: READING.md item 14). The branch is heating
+    while R3 falls and cooling while it rises (by more than `band` per sample), held otherwise.
+    E3 is clipped to [E_M, E_A].
+    """
+
+    inputs = ("R3",)
+    outputs = ("S_a", "E3_est")
+    z_heating: tuple = (0.0, 0.0, 0.0, 25e9)     # (z3, z2, z1, z0): replace with the plant's fit
+    z_cooling: tuple = (0.0, 0.0, 0.0, 25e9)
+    E_M: float = 25e9
+    E_A: float = 44e9
+    E1: float = _BEND["E1"]
+    I1: float = _BEND["I1"]
+    I3: float = _BEND["I3"]
+    band: float = 1e-6
+
+    def reset(self):
+        self.r_prev = None
+        self.heating = True
+
+    @staticmethod
+    def cubic(z, r):
+        return ((z[0] * r + z[1]) * r + z[2]) * r + z[3]
+
+    def step(self, t, u):
+        r = u["R3"]
+        if self.r_prev is not None:
+            if r < self.r_prev - self.band:
+                self.heating = True
+            elif r > self.r_prev + self.band:
+                self.heating = False
+        self.r_prev = r
+        e3 = self.cubic(self.z_heating if self.heating else self.z_cooling, r)
+        e3 = min(max(e3, self.E_M), self.E_A)
+        return {"S_a": self.E1 * self.I1 + N_WIRES * e3 * self.I3, "E3_est": e3}
+
+
+class StiffnessModel(Controller):
+    """The controller-side model of the SMA-3 (Eqs 1-11) for open-loop stiffness control: the
+    same blocks as the plant's stiffness subsystem, compiled to their own FMU, driven by the
+    commanded current. It never reads the plant's states; its parameters may differ from the
+    plant's (`parameters`) to study a model mismatch."""
+
+    inputs = ("i_sma3",)
+    outputs = ("S_b_est",)
+
+    def __init__(self, dt: float, fmu_path, parameters: dict | None = None):
+        from smarobot.fmu.plant import FmuPlant
+
+        self.dt = dt
+        self.parameters = dict(parameters or {})
+        self.plant = FmuPlant(fmu_path, instance_name="stiffness_model")
+        self.reset()
+
+    def reset(self):
+        self.plant.reset(self.parameters)
+        self._set, self._get, self._step = self.plant.setter(["i_sma3"]), self.plant.getter(["S_b"]), \
+            self.plant.stepper()
+
+    def step(self, t, u):
+        s_b = self._get()[0]              # the estimate at t, as the plant's S_b at t
+        self._set([u["i_sma3"]])
+        self._step(self.dt)
+        return {"S_b_est": s_b}
+
+    def close(self):
+        self.plant.close()
