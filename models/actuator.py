@@ -68,7 +68,8 @@ class TendonPhase(Block):
         d sigma/dt = A_xi dxi/dt + E deps/dt + Theta dT/dt,   A_xi = (E_M - E_A)(eps - eps_L xi) - E eps_L
         d xi/dt    = F (dT/dt - s (Theta dT/dt + E deps/dt)/C) / (1 + s A_xi F / C)
 
-    The denominator is >= 1 (A_xi <= 0, F <= 0). As in the paper (Eqs 4-5) the branch is
+    The denominator is >= 1 (A_xi <= 0, F <= 0). s is a memory switched by an event when
+    the elastic stress crosses zero. As in the paper (Eqs 4-5) the branch is
     chosen by the sign of dT/dt (heating while dT/dt >= 0), with a band `rate_band`. So at
     a constant temperature a change of load moves xi along the current branch: the wire
     acts partly as a force source (READING.md 1.11), and a stiffer backbone lowers x.
@@ -98,7 +99,8 @@ class TendonPhase(Block):
     states = {"xi": State(1.0, "1", "martensite fraction of SMA-2", min=0.0, max=1.0)}
     memories = {"branch": Memory(1.0, "1", "1 on a heating branch, 0 on a cooling branch"),
                 "xi_M": Memory(1.0, "1", "heating-branch anchor"),
-                "xi_A": Memory(0.0, "1", "cooling-branch anchor")}
+                "xi_A": Memory(0.0, "1", "cooling-branch anchor"),
+                "taut": Memory(0.0, "1", "1 while the tendon is taut (switched by an event)")}
 
     def modulus(self, x, p):
         return x.xi * p.E_M + (1 - x.xi) * p.E_A
@@ -107,7 +109,7 @@ class TendonPhase(Block):
         return self.modulus(x, p) * (u.eps - p.eps_L * x.xi) + p.Theta * (u.T - u.T_amb)
 
     def stress(self, x, u, p):
-        return sp.Max(self.elastic(x, u, p), 0)
+        return x.taut * sp.Max(self.elastic(x, u, p), 0)
 
     def theta(self, x, u, p):
         return u.T - self.stress(x, u, p) / p.C
@@ -116,10 +118,12 @@ class TendonPhase(Block):
         th = self.theta(x, u, p)
         F = (x.branch * dxi_heating(th, x.xi_M, p.A_s, p.A_f)
              + (1 - x.branch) * dxi_cooling(th, x.xi_A, p.M_s, p.M_f))
-        s = sp.Piecewise((1, self.elastic(x, u, p) > 0), (0, True))
+        s = x.taut
         a_xi = (p.E_M - p.E_A) * (u.eps - p.eps_L * x.xi) - self.modulus(x, p) * p.eps_L
         theta_rate = u.T_dot - s * (p.Theta * u.T_dot + self.modulus(x, p) * u.eps_dot) / p.C
-        return {"xi": F * theta_rate / (1 + s * a_xi * F / p.C)}
+        rate = F * theta_rate / (1 + s * a_xi * F / p.C)
+        # xi stays in [0, 1] also between integrator error and the branch's end
+        return {"xi": sp.Piecewise((0, sp.And(x.xi >= 1, rate > 0)), (0, sp.And(x.xi <= 0, rate < 0)), (rate, True))}
 
     def output(self, t, x, u, p):
         return {"xi": x.xi, "sigma": self.stress(x, u, p), "R": x.xi * p.R_M + (1 - x.xi) * p.R_A,
@@ -132,7 +136,9 @@ class TendonPhase(Block):
             "branch": to_heat,
             "xi_M": to_heat * clip(anchor_heating(th, x.xi, p.A_s, p.A_f), 0, 1) + (1 - to_heat) * x.xi_M,
             "xi_A": (1 - to_heat) * clip(anchor_cooling(th, x.xi, p.M_s, p.M_f), 0, 1) + to_heat * x.xi_A,
-        }, name="reversal")]
+        }, name="reversal"),
+            # taut <-> slack: the rate law changes form, so the switch is an event (not a kink)
+            When(self.elastic(x, u, p), 0, {"taut": 1 - x.taut}, name="taut")]
 
 
 class Tendon(Block):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import sympy as sp
 
 from .block import RISING, Block, Memory, Param, Port, State, When
-from .sma import anchor_cooling, anchor_heating, branch_switch, xi_cooling, xi_heating
+from .sma import anchor_cooling, anchor_heating, clip, xi_cooling, xi_heating
 
 N_WIRES = 4   # the robot has four SMA-3 wires (paper section 1); structure, not a parameter
 
@@ -24,9 +24,15 @@ class StiffnessHeat(Block):
     N m c(T) dT/dt = P - h(T) N A (T - T_amb),  m = rho pi d^2 L/4,  A = pi d L,  N = 4
     P = i^2 R3 (current drive) or V^2/R3 (voltage drive, the closed-loop stiffness control)
 
-    h and c take their heating or cooling branch (Eqs 2-3) from the memory `heating`,
-    switched when dT/dt turns against the branch by more than `rate_band`; at the
-    heating -> cooling reversal T_max, the maximum temperature before cooling, is memorised.
+    h and c take their heating or cooling branch (Eqs 2-3) by the sign of dT/dt. With the
+    paper's coefficients that rule can contradict itself: after a drop of the current the
+    heating branch may give dT/dt < 0 while the cooling branch (lower h and c) gives
+    dT/dt > 0. Such a state sits on the switching surface, and the consistent (Filippov)
+    solution slides along it: dT/dt = 0 until one branch agrees with its own sign. So with
+    r_h, r_c the rates of the two branches, on the heating branch dT/dt = r_h if r_h >= 0,
+    0 if r_c >= 0 > r_h; the branch switches to cooling once both are below -rate_band
+    (and back once both are above it). T_max, the maximum temperature before cooling, is
+    memorised at the heating -> cooling reversal.
     """
 
     params = {
@@ -64,16 +70,22 @@ class StiffnessHeat(Block):
         v = sp.Max(u.V, 0)
         return p.drive * v**2 / u.R + (1 - p.drive) * u.i**2 * u.R
 
-    def rate(self, x, u, p):
+    def branch_rates(self, x, u, p):
+        """dT/dt with the heating and with the cooling coefficients (Eqs 1-3)."""
         mass = sp.pi * p.d**2 * p.L / 4 * p.rho
         area = sp.pi * p.d * p.L
         h_heat = p.a1 - p.a2 * x.T                                   # Eq 2
         h_cool = p.a3 + p.a4 * sp.erf((x.T - p.a5) / p.a6)
         c_heat = p.b1 + p.b2 * sp.erf((x.T - p.b3) / p.b4)           # Eq 3
         c_cool = p.b5 * x.T_max - p.b6
-        h = x.heating * h_heat + (1 - x.heating) * h_cool
-        c = x.heating * c_heat + (1 - x.heating) * c_cool
-        return (self.power(u, p) - h * N_WIRES * area * (x.T - u.T_amb)) / (N_WIRES * mass * c)   # Eq 1
+        net = lambda h: self.power(u, p) - h * N_WIRES * area * (x.T - u.T_amb)  # noqa: E731
+        return net(h_heat) / (N_WIRES * mass * c_heat), net(h_cool) / (N_WIRES * mass * c_cool)   # Eq 1
+
+    def rate(self, x, u, p):
+        r_h, r_c = self.branch_rates(x, u, p)
+        on_heating = sp.Piecewise((r_h, r_h >= 0), (0, r_c >= 0), (r_h, True))
+        on_cooling = sp.Piecewise((r_c, r_c < 0), (0, r_h < 0), (r_c, True))
+        return x.heating * on_heating + (1 - x.heating) * on_cooling
 
     def deriv(self, t, x, u, p):
         return {"T": self.rate(x, u, p)}
@@ -82,7 +94,10 @@ class StiffnessHeat(Block):
         return {"T": x.T, "heating": x.heating, "P": self.power(u, p)}
 
     def events(self, t, x, u, p):
-        return [When(branch_switch(x.heating, self.rate(x, u, p), p.rate_band), RISING,
+        r_h, r_c = self.branch_rates(x, u, p)
+        # heating -> cooling when both rates are below -band, cooling -> heating when both above +band
+        against = x.heating * -sp.Max(r_h, r_c) + (1 - x.heating) * sp.Min(r_h, r_c)
+        return [When(against - p.rate_band, RISING,
                      {"heating": 1 - x.heating, "T_max": x.heating * x.T + (1 - x.heating) * x.T_max},
                      name="reversal")]
 
@@ -132,8 +147,9 @@ class StiffnessPhase(Block):
     def events(self, t, x, u, p):
         xi = self.fraction(x, u, p)
         to_heat = u.heating                       # 1: the new branch is heating, 0: cooling
-        xi_A = anchor_cooling(u.T, xi, self.m_s_minor(xi, p), p.M_f)
-        xi_M = anchor_heating(u.T, xi, p.A_s, p.A_f)
+        # the anchors are kept in [0, 1]; inside the major loop they are anyway
+        xi_A = clip(anchor_cooling(u.T, xi, self.m_s_minor(xi, p), p.M_f), 0, 1)
+        xi_M = clip(anchor_heating(u.T, xi, p.A_s, p.A_f), 0, 1)
         return [When(sp.Abs(u.heating - x.branch) - sp.Rational(1, 2), RISING, {
             "branch": u.heating,
             "xi_M": to_heat * xi_M + (1 - to_heat) * x.xi_M,

@@ -4,6 +4,7 @@
     smarobot simulate FMU [-o DIR] [...]         simulate an FMU with fmpy, write CSV/JSON/PNG
     smarobot figure NAME [-o DIR] [--fmu FILE]   a figure of the plant alone (stiffness: Fig. 3,
                                                  actuator: Fig. 5), with the paper's statements beside
+    smarobot run SCENARIO... | --all [-o DIR]    run paper experiments; metrics beside the paper's
     smarobot list                                the diagrams the catalog knows
 
 Every error is one line on stderr and a non-zero exit status; never a traceback.
@@ -78,6 +79,24 @@ def cmd_figure(args) -> int:
     return 0
 
 
+def cmd_run(args) -> int:
+    from smarobot.tools.experiment import format_table, run_scenario
+    from smarobot.tools.scenario import load
+
+    if args.all == bool(args.scenarios):
+        raise _CliError("smarobot run: give scenario files or --all, not both and not neither (see --help)", 2)
+    paths = sorted(Path(args.scenarios_dir).glob("*.toml")) if args.all else [Path(p) for p in args.scenarios]
+    if not paths:
+        raise _CliError(f"smarobot run: no scenario files in {args.scenarios_dir}", 2)
+    scenarios = [load(p) for p in paths]          # check every file before anything runs
+    for sc in scenarios:
+        runs = run_scenario(sc, Path(args.output), progress=not args.quiet)
+        print("\n".join(format_table(sc, runs)))
+        print()
+    print(f"results in {args.output}")
+    return 0
+
+
 def cmd_list(args) -> int:
     from smarobot.models.catalog import CATALOG, DEFAULT, resolve
 
@@ -110,6 +129,13 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     f.add_argument("--fmu", help="the plant FMU (default: build build/SoftRobot.fmu first)")
     f.set_defaults(func=cmd_figure)
+    r = sub.add_parser("run", help="run scenario files (paper experiments) and print their metrics")
+    r.add_argument("scenarios", nargs="*", help="scenario TOML files")
+    r.add_argument("--all", action="store_true", help="run every scenario in --scenarios-dir")
+    r.add_argument("--scenarios-dir", default="scenarios", help="where --all looks (default: scenarios)")
+    r.add_argument("-o", "--output", default="out", help="output folder (default: out)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_run)
     ls = sub.add_parser("list", help="list the diagrams of the catalog")
     ls.set_defaults(func=cmd_list)
     return p
@@ -120,6 +146,9 @@ def main(argv=None) -> int:
     from smarobot.fmu.plant import FmuError
     from smarobot.models.block import ModelError
     from smarobot.models.units import UnitError
+    from smarobot.controllers import ControllerError
+    from smarobot.tools.cosim import WiringError
+    from smarobot.tools.scenario import ScenarioError
     from smarobot.tools.simulate import SimulationFailed
 
     try:
@@ -128,8 +157,8 @@ def main(argv=None) -> int:
     except _CliError as e:
         print(str(e), file=sys.stderr)
         return e.status
-    except (ModelError, BuildError, UnitError, SimulationFailed, FmuError, FileNotFoundError, KeyError,
-            ValueError) as e:
+    except (ModelError, BuildError, UnitError, SimulationFailed, FmuError, ScenarioError, ControllerError,
+            WiringError, FileNotFoundError, KeyError, ValueError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
         print(f"smarobot: error: {msg}", file=sys.stderr)
         return 1
