@@ -16,6 +16,7 @@ from __future__ import annotations
 import sympy as sp
 
 from .block import RISING, Block, Memory, Param, Port, State, When
+from .functions import maximum
 from .sma import anchor_cooling, anchor_heating, branch_switch, clip, dxi_cooling, dxi_heating
 
 
@@ -109,7 +110,7 @@ class TendonPhase(Block):
         return self.modulus(x, p) * (u.eps - p.eps_L * x.xi) + p.Theta * (u.T - u.T_amb)
 
     def stress(self, x, u, p):
-        return x.taut * sp.Max(self.elastic(x, u, p), 0)
+        return x.taut * maximum(self.elastic(x, u, p), 0)
 
     def theta(self, x, u, p):
         return u.T - self.stress(x, u, p) / p.C

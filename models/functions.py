@@ -42,7 +42,61 @@ class gauss_noise(sp.Function):  # noqa: N801  (a SymPy function name, printed a
         return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-CUSTOM_FUNCTIONS = {"gauss_noise": gauss_noise}
+class unit_step(sp.Function):  # noqa: N801
+    """1 for x >= 0, else 0; the derivative of maximum/minimum. Its own derivative is zero."""
+
+    nargs = 1
+    c_name = "smarobot_step"
+
+    @classmethod
+    def eval(cls, x):
+        if x.is_number:
+            return sp.S.One if x >= 0 else sp.S.Zero
+
+    def fdiff(self, argindex=1):
+        return sp.S.Zero
+
+    @staticmethod
+    def python(x) -> float:
+        return 1.0 if x >= 0 else 0.0
+
+
+class maximum(sp.Function):  # noqa: N801
+    """max(a, b), without SymPy's ordering analysis (which costs seconds on the plant's
+    nested expressions: Max(a, b) tries to decide a >= b symbolically at every rebuild)."""
+
+    nargs = 2
+    c_name = "fmax"
+    python = staticmethod(max)
+
+    @classmethod
+    def eval(cls, a, b):
+        if a.is_number and b.is_number:
+            return sp.Max(a, b)
+
+    def fdiff(self, argindex=1):
+        a, b = self.args
+        return unit_step(a - b) if argindex == 1 else 1 - unit_step(a - b)
+
+
+class minimum(sp.Function):  # noqa: N801
+    """min(a, b), as maximum."""
+
+    nargs = 2
+    c_name = "fmin"
+    python = staticmethod(min)
+
+    @classmethod
+    def eval(cls, a, b):
+        if a.is_number and b.is_number:
+            return sp.Min(a, b)
+
+    def fdiff(self, argindex=1):
+        a, b = self.args
+        return unit_step(b - a) if argindex == 1 else 1 - unit_step(b - a)
+
+
+CUSTOM_FUNCTIONS = {"gauss_noise": gauss_noise, "unit_step": unit_step, "maximum": maximum, "minimum": minimum}
 
 
 def python_namespace() -> dict:

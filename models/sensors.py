@@ -5,7 +5,7 @@ from __future__ import annotations
 import sympy as sp
 
 from .block import Block, Param, Port, State
-from .functions import gauss_noise
+from .functions import gauss_noise, minimum
 from .sma import clip
 
 
@@ -44,7 +44,7 @@ class FlexSensor(Block):
         return {"x_f": (u.x - x.x_f) / p.tau}
 
     def output(self, t, x, u, p):
-        v_nor = sp.tan(sp.Min(p.N2 * x.x_f / p.x_s, 1.5)) / p.N1
+        v_nor = sp.tan(minimum(p.N2 * x.x_f / p.x_s, 1.5)) / p.N1
         v = p.V_min + (p.V_max - p.V_min) * v_nor + p.noise_std * gauss_noise(p.seed, sp.floor(t * p.noise_rate))
         lsb = p.adc_ref / 2**p.adc_bits
         return {"V": sp.Piecewise((v, p.adc_bits < 0.5), (lsb * sp.floor(v / lsb + sp.Rational(1, 2)), True))}

@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import sympy as sp
 
+from .functions import maximum, minimum
+
 TINY = 1e-12      # guards the anchor formulas where the curve is flat (xi is 0 or 1 there)
 
 
 def clip(v, lo, hi):
-    return sp.Min(sp.Max(v, lo), hi)
+    return minimum(maximum(v, lo), hi)
 
 
 def k_austenite(theta, A_s, A_f):
@@ -60,13 +62,13 @@ def dxi_cooling(theta, xi_A, M_s, M_f):
 
 def anchor_heating(theta_r, xi_r, A_s, A_f):
     """xi_M of the heating branch through (theta_r, xi_r)."""
-    return 2 * xi_r / sp.Max(k_austenite(theta_r, A_s, A_f) + 1, TINY)
+    return 2 * xi_r / maximum(k_austenite(theta_r, A_s, A_f) + 1, TINY)
 
 
 def anchor_cooling(theta_r, xi_r, M_s, M_f):
     """xi_A of the cooling branch through (theta_r, xi_r)."""
     k = k_martensite(theta_r, M_s, M_f)
-    return (2 * xi_r - 1 - k) / sp.Max(1 - k, TINY)
+    return (2 * xi_r - 1 - k) / maximum(1 - k, TINY)
 
 
 def branch_switch(heating, rate, band):

@@ -13,6 +13,7 @@ from __future__ import annotations
 import sympy as sp
 
 from .block import RISING, Block, Memory, Param, Port, State, When
+from .functions import maximum, minimum
 from .sma import anchor_cooling, anchor_heating, clip, xi_cooling, xi_heating
 
 N_WIRES = 4   # the robot has four SMA-3 wires (paper section 1); structure, not a parameter
@@ -67,7 +68,7 @@ class StiffnessHeat(Block):
 
     @staticmethod
     def power(u, p):
-        v = sp.Max(u.V, 0)
+        v = maximum(u.V, 0)
         return p.drive * v**2 / u.R + (1 - p.drive) * u.i**2 * u.R
 
     def branch_rates(self, x, u, p):
@@ -96,7 +97,7 @@ class StiffnessHeat(Block):
     def events(self, t, x, u, p):
         r_h, r_c = self.branch_rates(x, u, p)
         # heating -> cooling when both rates are below -band, cooling -> heating when both above +band
-        against = x.heating * -sp.Max(r_h, r_c) + (1 - x.heating) * sp.Min(r_h, r_c)
+        against = x.heating * -maximum(r_h, r_c) + (1 - x.heating) * minimum(r_h, r_c)
         return [When(against - p.rate_band, RISING,
                      {"heating": 1 - x.heating, "T_max": x.heating * x.T + (1 - x.heating) * x.T_max},
                      name="reversal")]

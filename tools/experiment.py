@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from importlib.metadata import version
 from pathlib import Path
 
-import fmpy
 import numpy as np
 
 from smarobot.controllers import (POSITION_CONTROLLERS, ControllerError, FlexSensorReader, OnOffStiffness,
@@ -28,15 +27,21 @@ from .scenario import Scenario, ScenarioError
 BUILD = Path("build")
 
 
+def _sources_mtime() -> float:
+    """The newest modification time of the files an FMU is generated from."""
+    import smarobot.fmu as fmu_pkg
+    import smarobot.models as models_pkg
+    roots = [Path(models_pkg.__file__).parent, Path(fmu_pkg.__file__).parent]
+    return max(f.stat().st_mtime for r in roots for f in r.rglob("*") if f.suffix in (".py", ".c", ".h", ".j2"))
+
+
 def fmu_for(spec: str, where: str) -> Path:
-    """A catalog diagram's FMU (built into build/ unless up to date) or an .fmu path."""
+    """A catalog diagram's FMU (built into build/ unless newer than every model and exporter
+    source) or an .fmu path."""
     if spec in CATALOG:
         path = BUILD / f"{spec}.fmu"
-        from smarobot.fmu.codegen import generate
-        model = resolve(spec).compile()
-        guid = generate(model).guid
-        if not path.exists() or fmpy.read_model_description(str(path)).guid != guid:
-            build_fmu(model, path)
+        if not path.exists() or path.stat().st_mtime < _sources_mtime():
+            build_fmu(resolve(spec), path)
         return path
     path = Path(spec)
     if path.suffix != ".fmu" or not path.is_file():

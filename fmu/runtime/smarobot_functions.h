@@ -18,4 +18,7 @@ static inline double smarobot_gauss_noise(double seed, double k) {
     double u2 = (double)(smarobot_splitmix64(base ^ 0xD1B54A32D192ED03ULL) >> 11) * 0x1p-53;
     return sqrt(-2.0 * log(u1)) * cos(2.0 * M_PI * u2);
 }
+
+/* 1 for x >= 0, else 0: the derivative of maximum/minimum. */
+static inline double smarobot_step(double x) { return x >= 0 ? 1.0 : 0.0; }
 #endif
