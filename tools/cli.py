@@ -80,7 +80,7 @@ def cmd_figure(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from smarobot.tools.experiment import format_table, run_scenario
+    from smarobot.tools.experiment import check, format_table, run_scenario
     from smarobot.tools.scenario import load
 
     if args.all == bool(args.scenarios):
@@ -89,6 +89,8 @@ def cmd_run(args) -> int:
     if not paths:
         raise _CliError(f"smarobot run: no scenario files in {args.scenarios_dir}", 2)
     scenarios = [load(p) for p in paths]          # check every file before anything runs
+    for sc in scenarios:
+        check(sc)
     for sc in scenarios:
         runs = run_scenario(sc, Path(args.output), progress=not args.quiet)
         print("\n".join(format_table(sc, runs)))

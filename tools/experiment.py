@@ -129,6 +129,36 @@ def plant_start_values(sc: Scenario, controller: str, plant: FmuPlant) -> dict:
     return start
 
 
+def check(sc: Scenario) -> None:
+    """Everything that can be checked before a run: FMU variables, controller parameters."""
+    from fmpy import read_model_description
+
+    names = {v.name for v in read_model_description(str(fmu_for(sc.plant_fmu, f"{sc.path}: plant.fmu"))).modelVariables}
+    for key, values in (("plant.parameters", sc.plant_parameters), ("record", {r: 0 for r in sc.record})):
+        for name in values:
+            if name not in names:
+                raise ScenarioError(f"{sc.path}: {key}: no variable {name!r} in the plant FMU {sc.plant_fmu}")
+    for i, f in enumerate(sc.fmus):
+        fmu_names = {v.name for v in read_model_description(str(fmu_for(f.fmu, f"{sc.path}: fmus[{i}].fmu"))).modelVariables}
+        for part, table in (("inputs", f.inputs), ("outputs", f.outputs), ("parameters", f.parameters)):
+            for var in table:
+                if var not in fmu_names:
+                    raise ScenarioError(f"{sc.path}: fmus[{i}].{part}.{var}: no variable {var!r} in {f.fmu}")
+    for c in sc.controllers:
+        _params(sc, c, POSITION_CONTROLLERS[c]())
+    for name, cls in (("stiffness", StiffnessSmcRbf), ("reader", FlexSensorReader)):
+        if name in sc.controller_parameters:
+            _params(sc, name, cls())
+    for block, ports in sc.wiring.items():
+        if block == "controller":
+            for c in sc.controllers:
+                ctrl = POSITION_CONTROLLERS[c]
+                bad = set(ports) - set(ctrl.inputs) - set(ctrl.outputs)
+                if bad:
+                    raise ScenarioError(f"{sc.path}: wiring.controller.{sorted(bad)[0]}: {c} has no such port "
+                                        f"(ports: {', '.join(ctrl.inputs + ctrl.outputs)})")
+
+
 def run_scenario(sc: Scenario, out_dir: Path | None, progress: bool = True, log=print) -> list:
     plant_path = fmu_for(sc.plant_fmu, f"{sc.path}: plant.fmu")
     needs_model = "estimated_force" in sc.controllers and sc.stiffness["kind"] != "closed_loop"
