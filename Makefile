@@ -19,13 +19,14 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(BIN)/smarobot export -o build/SoftRobot.fmu
 	$(BIN)/smarobot figure stiffness --fmu build/SoftRobot.fmu -o $(OUT)
-	$(BIN)/smarobot figure actuator --fmu build/SoftRobot.fmu -o $(OUT)
+	$(BIN)/smarobot run scenarios/fig09_step_stiffness.toml -o $(OUT)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_step.py
+	$(BIN)/python bench/bench_cosim.py
 
 clean:
 	rm -rf build $(OUT) .pytest_cache
