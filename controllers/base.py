@@ -43,19 +43,29 @@ class Controller:
         return [f.name for f in dataclasses.fields(cls)]
 
     def with_params(self, **values) -> "Controller":
-        """A copy with parameters overridden; rejects unknown names and non-numbers."""
+        """A copy with parameters overridden; rejects unknown names and values of the wrong kind."""
         known = self.parameter_names()
+        kind = type(self).__name__
         for name, value in values.items():
             if name not in known:
-                raise ControllerError(f"{type(self).__name__} has no parameter {name!r} (parameters: {', '.join(known)})")
+                raise ControllerError(f"{kind} has no parameter {name!r} (parameters: {', '.join(known)})")
             default = getattr(self, name)
-            if isinstance(default, (int, float)) and not isinstance(default, bool):
-                if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                    raise ControllerError(f"{type(self).__name__}.{name}: expected a finite number, got {value!r}")
+            if isinstance(default, bool):
+                if not isinstance(value, bool):
+                    raise ControllerError(f"{kind}.{name}: expected true or false, got {value!r}")
+            elif isinstance(default, (int, float)):
+                if not isinstance(value, (int, float)) or isinstance(value, bool) or math.isnan(value) or \
+                        (math.isinf(value) and math.isfinite(default)):
+                    raise ControllerError(f"{kind}.{name}: expected a finite number, got {value!r}")
             elif isinstance(default, tuple) and not isinstance(value, (list, tuple)):
-                raise ControllerError(f"{type(self).__name__}.{name}: expected a list, got {value!r}")
+                raise ControllerError(f"{kind}.{name}: expected a list, got {value!r}")
+            elif isinstance(default, str) and not isinstance(value, str):
+                raise ControllerError(f"{kind}.{name}: expected a string, got {value!r}")
         fields = {k: (tuple(map(_tuple, v)) if isinstance(v, list) else v) for k, v in values.items()}
-        return dataclasses.replace(self, **fields)
+        try:
+            return dataclasses.replace(self, **fields)
+        except ValueError as e:              # a value the block itself rejects (a formula, a mode)
+            raise ControllerError(f"{kind}: {e}") from None
 
 
 def _tuple(v):

@@ -35,16 +35,31 @@ def parse(text: str) -> sp.Expr:
 
 def _convert(node, text):
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+        if abs(node.value) > 1e15:
+            raise ExpressionError(f"the number {node.value!r} in {text!r} is too large")
         return sp.Float(node.value) if isinstance(node.value, float) else sp.Integer(node.value)
     if isinstance(node, ast.Name) and node.id in _NAMES:
         return _NAMES[node.id]
     if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-        return _BINOPS[type(node.op)](_convert(node.left, text), _convert(node.right, text))
+        left, right = _convert(node.left, text), _convert(node.right, text)
+        if isinstance(node.op, ast.Pow) and right.is_number and abs(float(right)) > 64:
+            raise ExpressionError(f"the exponent {right} in {text!r} is too large (at most 64)")
+        value = _BINOPS[type(node.op)](left, right)
+        if value.is_number and not value.is_finite:
+            raise ExpressionError(f"{ast.unparse(node)!r} in {text!r} is not finite")
+        return value
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
         v = _convert(node.operand, text)
         return -v if isinstance(node.op, ast.USub) else v
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in _FUNCS and not node.keywords:
-        return _FUNCS[node.func.id](*(_convert(a, text) for a in node.args))
+        args = [_convert(a, text) for a in node.args]
+        try:
+            value = _FUNCS[node.func.id](*args)
+        except (TypeError, ValueError) as e:
+            raise ExpressionError(f"{ast.unparse(node)!r} in {text!r}: {e}") from None
+        if value.is_number and not value.is_finite:
+            raise ExpressionError(f"{ast.unparse(node)!r} in {text!r} is not finite")
+        return value
     what = ast.unparse(node) if hasattr(ast, "unparse") else type(node).__name__
     raise ExpressionError(f"{what!r} is not allowed in {text!r} (use t, numbers, + - * / **, "
                           f"{', '.join(_FUNCS)})")
@@ -55,5 +70,7 @@ def compile_expr(text: str, derivatives: int = 0):
     expr = parse(text)
     exprs = [expr]
     for _ in range(derivatives):
-        exprs.append(sp.diff(exprs[-1], T))
-    return [sp.lambdify(T, e, modules="math") for e in exprs]
+        # derivatives of abs/min/max: Heaviside and DiracDelta, which math cannot evaluate
+        d = sp.diff(exprs[-1], T).replace(sp.DiracDelta, lambda *a: sp.S.Zero)
+        exprs.append(d.replace(sp.Heaviside, lambda x, *rest: sp.Piecewise((1, x > 0), (0, True))))
+    return [sp.lambdify(T, e, modules=["math", {"sign": lambda x: (x > 0) - (x < 0)}]) for e in exprs]

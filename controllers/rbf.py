@@ -20,7 +20,7 @@ class RbfNetwork:
 
     def __init__(self, centres=CENTRES, width=35.0, rate=0.01, update="per_sample", limit=math.inf):
         if update not in ("per_sample", "continuous"):
-            raise ValueError(f"RBF update must be 'per_sample' or 'continuous', got {update!r}")
+            raise ValueError(f"rbf_update must be 'per_sample' or 'continuous', got {update!r}")
         self.centres, self.rate, self.update, self.limit = tuple(centres), rate, update, limit
         self.inv_2s2 = 1.0 / (2.0 * width * width)
         self.reset()

@@ -6,7 +6,7 @@ import dataclasses
 import math
 
 from .base import Controller, ControllerError
-from .expressions import compile_expr
+from .expressions import ExpressionError, compile_expr
 
 
 @dataclasses.dataclass
@@ -16,7 +16,8 @@ class PositionReference(Controller):
     kind "step":   x_d = initial before `at`, `value` after.
     kind "square": `segments` = [[start, stop, level], ...]; 0 outside them.
     kind "sine":   `segments` = [[start, stop, offset, amplitude, frequency_hz], ...] with a
-                   continuous phase across segments; `initial` before the first.
+                   continuous phase across segments (the end of the last one included);
+                   `initial` outside them.
     kind "expr":   `expr`, a formula in t (e.g. "45 + 15*sin(0.01*pi*(t - 10))"), applied from
                    `start` on; `initial` before.
     """
@@ -36,7 +37,10 @@ class PositionReference(Controller):
         if self.kind not in kinds:
             raise ControllerError(f"reference kind {self.kind!r} is not one of {', '.join(kinds)}")
         if self.kind == "expr":
-            self._f = compile_expr(self.expr, derivatives=2)
+            try:
+                self._f = compile_expr(self.expr, derivatives=2)
+            except ExpressionError as e:
+                raise ControllerError(f"reference expr: {e}") from None
         if self.kind == "sine":
             phase, self._sines = 0.0, []
             for seg in self.segments:
@@ -56,8 +60,8 @@ class PositionReference(Controller):
                 return self.segments[-1][2], 0.0, 0.0
             return 0.0, 0.0, 0.0
         if self.kind == "sine":
-            for t0, t1, offset, amp, w, phi in self._sines:
-                if t0 <= t < t1:
+            for k, (t0, t1, offset, amp, w, phi) in enumerate(self._sines):
+                if t0 <= t < t1 or (k == len(self._sines) - 1 and t == t1):
                     a = w * t + phi
                     return offset + amp * math.sin(a), amp * w * math.cos(a), -amp * w * w * math.sin(a)
             return self.initial, 0.0, 0.0
@@ -73,7 +77,8 @@ class PositionReference(Controller):
 @dataclasses.dataclass
 class StiffnessReference(Controller):
     """S_d(t) in N m^2 from `segments` = [[start, stop, expr], ...] with expr in units of 1e-6 N m^2
-    (the paper's Eqs 37-38, e.g. [80, 172, "750 + 10*sin(0.1*t)"]); `initial` outside them."""
+    (the paper's Eqs 37-38, e.g. [80, 172, "750 + 10*sin(0.1*t)"]; the end of the last segment
+    included, as in Eq 37); `initial` outside them."""
 
     inputs = ()
     outputs = ("S_d",)
@@ -81,12 +86,15 @@ class StiffnessReference(Controller):
     initial: float = 662.7
 
     def __post_init__(self):
-        self._f = [(t0, t1, compile_expr(e)[0]) for t0, t1, e in self.segments]
+        try:
+            self._f = [(t0, t1, compile_expr(e)[0]) for t0, t1, e in self.segments]
+        except ExpressionError as e:
+            raise ControllerError(f"stiffness reference: {e}") from None
         super().__post_init__()
 
     def __call__(self, t: float) -> float:
-        for t0, t1, f in self._f:
-            if t0 <= t < t1:
+        for k, (t0, t1, f) in enumerate(self._f):
+            if t0 <= t < t1 or (k == len(self._f) - 1 and t == t1):
                 return f(t) * 1e-6
         return self.initial * 1e-6
 

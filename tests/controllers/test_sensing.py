@@ -1,0 +1,130 @@
+"""FlexSensorReader (Eq 34) and SelfSensingStiffness (Eqs 35, 10)."""
+
+import math
+from types import SimpleNamespace
+
+import pytest
+import sympy as sp
+
+from smarobot.controllers import FlexSensorReader, SelfSensingStiffness
+from smarobot.models.sensors import FlexSensor
+
+REL = 1e-12
+# Table 3: V_min = 2.66 V (x = 0), V_max = 2.32 V (largest bend), N1 = 9.5, N2 = 1.55; x_s = 74 mm
+VMIN, VMAX, N1, N2, XS = 2.66, 2.32, 9.5, 1.55, 74.0
+# Table 1
+E1, I1, I3 = 56e9, 6.359e-15, 3.066e-15
+
+
+def eq34(v):
+    v_nor = (v - VMIN) / (VMAX - VMIN)
+    return XS * math.atan(N1 * v_nor) / N2
+
+
+def test_defaults_are_table3():
+    r = FlexSensorReader()
+    assert (r.V_min, r.V_max, r.N1, r.N2, r.x_s) == (VMIN, VMAX, N1, N2, XS)
+
+
+def test_reading_at_the_ends():
+    r = FlexSensorReader()
+    assert r(2.66) == 0.0
+    assert r(2.32) == pytest.approx(74.0 * math.atan(9.5) / 1.55, rel=REL)     # about 70 mm
+    assert r.step(0.0, {"V_sensor": 2.32}) == {"x_meas": r(2.32)}
+
+
+@pytest.mark.parametrize("v", [2.65, 2.5, 2.4, 2.33])
+def test_reading_eq34(v):
+    assert FlexSensorReader()(v) == pytest.approx(eq34(v), rel=REL)
+
+
+def test_reading_other_calibration():
+    r = FlexSensorReader(V_min=1.0, V_max=2.0, N1=2.0, N2=1.0, x_s=10.0)
+    assert r(1.5) == pytest.approx(10.0 * math.atan(1.0), rel=REL)
+
+
+def plant_voltage(x):
+    """The plant's forward model: FlexSensor's SymPy output at steady state x_f = x, no noise, no ADC."""
+    block = FlexSensor()
+    p = SimpleNamespace(**{k: block.param_value(k) for k in block.params})
+    v = block.output(sp.Float(0.0), SimpleNamespace(x_f=sp.Float(x)), SimpleNamespace(x=sp.Float(x)), p)["V"]
+    return float(v)
+
+
+@pytest.mark.parametrize("x", [10.0, 30.0, 45.0, 60.0, 70.0])
+def test_round_trip_with_the_plant_sensor(x):
+    v = plant_voltage(x)
+    # the forward formula written out: V = V_min + (V_max - V_min) tan(N2 x/x_s)/N1
+    assert v == pytest.approx(VMIN + (VMAX - VMIN) * math.tan(N2 * x / XS) / N1, rel=REL)
+    assert FlexSensorReader()(v) == pytest.approx(x, rel=REL)
+
+
+# -- self-sensed stiffness -------------------------------------------------------------------------
+
+ZH = (2e8, 0.0, -4.1e10, 1.81e11)
+ZC = (2e8, 0.0, -4.1e10, 1.78e11)
+
+
+def cubic(z, r):
+    return z[0] * r**3 + z[1] * r**2 + z[2] * r + z[3]
+
+
+def s_a(e3):
+    return E1 * I1 + 4 * e3 * I3
+
+
+def test_default_is_all_martensite():
+    c = SelfSensingStiffness()
+    out = c.step(0.0, {"R3": 4.013})
+    assert out["E3_est"] == 25e9
+    # 56e9*6.359e-15 + 4*25e9*3.066e-15 = 356.104e-6 + 306.6e-6 = 662.704e-6 N m^2
+    assert out["S_a"] == pytest.approx(662.704e-6, rel=REL)
+
+
+def test_eq35_and_eq10_values():
+    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC)
+    out = c.step(0.0, {"R3": 3.8})                         # first sample: heating branch
+    e3 = 2e8 * 3.8**3 - 4.1e10 * 3.8 + 1.81e11
+    assert 25e9 < e3 < 44e9
+    assert out["E3_est"] == pytest.approx(e3, rel=REL)
+    assert out["S_a"] == pytest.approx(E1 * I1 + 4 * e3 * I3, rel=REL)
+
+
+def test_branch_selection_by_the_sign_of_the_r3_change():
+    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC)
+    seq = [(3.80, ZH),            # start: heating
+           (3.85, ZC),            # R3 rises: cooling
+           (3.8500005, ZC),       # rises by less than band = 1e-6: held
+           (3.8499996, ZC),       # falls by less than the band: held
+           (3.70, ZH),            # R3 falls: heating
+           (3.7000008, ZH),       # held
+           (3.72, ZC)]            # rises: cooling
+    for k, (r, z) in enumerate(seq):
+        out = c.step(0.05 * k, {"R3": r})
+        assert out["E3_est"] == pytest.approx(cubic(z, r), rel=REL), k
+        assert out["S_a"] == pytest.approx(s_a(cubic(z, r)), rel=REL), k
+
+
+def test_e3_clipped_to_martensite_and_austenite():
+    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC)
+    assert cubic(ZH, 3.3) > 44e9 and cubic(ZC, 4.4) < 25e9
+    out = c.step(0.0, {"R3": 3.3})
+    assert out["E3_est"] == 44e9
+    assert out["S_a"] == pytest.approx(E1 * I1 + 4 * 44e9 * I3, rel=REL)      # 895.7e-6
+    out = c.step(0.05, {"R3": 4.4})                        # rises: cooling branch, below E_M
+    assert out["E3_est"] == 25e9
+    assert out["S_a"] == pytest.approx(E1 * I1 + 4 * 25e9 * I3, rel=REL)
+
+
+def test_clip_bounds_are_parameters():
+    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC, E_A=40e9)
+    assert c.step(0.0, {"R3": 3.3})["E3_est"] == 40e9
+
+
+def test_reset_restores_heating_branch():
+    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC)
+    c.step(0.0, {"R3": 3.8})
+    c.step(0.05, {"R3": 3.9})                               # cooling now
+    assert c.step(0.10, {"R3": 3.9})["E3_est"] == pytest.approx(cubic(ZC, 3.9), rel=REL)
+    c.reset()
+    assert c.step(0.0, {"R3": 3.9})["E3_est"] == pytest.approx(cubic(ZH, 3.9), rel=REL)

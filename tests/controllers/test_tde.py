@@ -1,0 +1,109 @@
+"""TimeDelayController, Eq 32, against hand computation with Table 3 (B = 2.2e-2, lambda = 0.5, zeta = 0.2).
+
+u(k) = B (xdd_d + (lam + zeta) de + lam zeta e) + u(k-1) - B xdd(k-1),
+xdd(k-1) = (x_k - 2 x_{k-1} + x_{k-2})/dt^2, de = dx_d/dt - (x_k - x_{k-1})/dt, e = x_d - x;
+missing past samples equal the current one; u(k-1) is the clipped output, 0 before the first.
+"""
+
+import pytest
+
+from smarobot.controllers import TimeDelayController
+
+REL = 1e-12
+B, LAM, ZETA, DT = 2.2e-2, 0.5, 0.2, 0.05
+
+
+def inp(x_ref, xd, xdd, x):
+    return {"x_ref": x_ref, "x_ref_dot": xd, "x_ref_ddot": xdd, "x_meas": x}
+
+
+def test_defaults_are_table3():
+    c = TimeDelayController()
+    assert (c.B, c.lam, c.zeta, c.V_min, c.V_max, c.dt) == (2.2e-2, 0.5, 0.2, 0.0, 6.0, 0.05)
+
+
+def test_first_sample():
+    c = TimeDelayController()
+    out = c.step(0.0, inp(20.0, 0.5, 0.1, 10.0))
+    # no past: xdd(k-1) = 0, de = 0.5, e = 10, u(k-1) = 0
+    assert out["V_sma2"] == pytest.approx(0.022 * (0.1 + 0.7 * 0.5 + 0.1 * 10.0), rel=REL)   # 0.0319
+
+
+def test_second_sample_start_up():
+    """x(k-2) is missing at the second sample: it equals x(k-1)."""
+    c = TimeDelayController()
+    u0 = c.step(0.0, inp(20.0, 0.5, 0.1, 10.0))["V_sma2"]
+    u1 = c.step(0.05, inp(20.0, 0.5, 0.1, 10.001))["V_sma2"]
+    xdd = (10.001 - 2 * 10.0 + 10.0) / DT**2          # = 0.4
+    de = 0.5 - (10.001 - 10.0) / DT
+    e = 20.0 - 10.001
+    assert u1 == pytest.approx(B * (0.1 + (LAM + ZETA) * de + LAM * ZETA * e) + u0 - B * xdd, rel=REL)
+
+
+def test_sequence_matches_hand_computation():
+    c = TimeDelayController()
+    seq = [(20.0, 0.5, 0.1, 10.0), (20.1, 0.5, 0.1, 10.001), (20.2, 0.4, -0.2, 10.003),
+           (20.3, 0.3, 0.0, 10.004), (20.3, 0.0, 0.0, 10.006)]
+    xs = []
+    u_prev = 0.0
+    for k, (xr, xd, xdd_d, x) in enumerate(seq):
+        x1 = xs[-1] if xs else x
+        x2 = xs[-2] if len(xs) >= 2 else x1
+        xdd = (x - 2 * x1 + x2) / DT**2
+        e = xr - x
+        de = xd - (x - x1) / DT
+        v = B * (xdd_d + (LAM + ZETA) * de + LAM * ZETA * e) + u_prev - B * xdd
+        assert 0.0 < v < 6.0
+        out = c.step(0.05 * k, inp(xr, xd, xdd_d, x))
+        assert out["V_sma2"] == pytest.approx(v, rel=REL)
+        xs.append(x)
+        u_prev = v
+
+
+def test_third_sample_written_out():
+    c = TimeDelayController()
+    c.step(0.0, inp(20.0, 0.0, 0.0, 10.0))            # u0 = 0.022*(0.1*10) = 0.022
+    c.step(0.05, inp(20.0, 0.0, 0.0, 10.0))           # no motion: u1 = u0 + 0.022 = 0.044
+    out = c.step(0.10, inp(20.0, 0.0, 0.0, 10.001))
+    # xdd = (10.001 - 20 + 10)/0.0025 = 0.4 ; de = -0.02 ; e = 9.999
+    expected = 0.022 * (0.7 * -0.02 + 0.1 * 9.999) + 0.044 - 0.022 * 0.4
+    assert expected > 0.0
+    assert out["V_sma2"] == pytest.approx(expected, rel=REL)
+
+
+def test_clipped_high_and_the_clipped_value_is_u_prev():
+    c = TimeDelayController()
+    out = c.step(0.0, inp(0.0, 0.0, 300.0, 0.0))       # B*300 = 6.6 V > 6
+    assert out["V_sma2"] == 6.0
+    out = c.step(0.05, inp(-1.0, 0.0, 0.0, 0.0))       # e = -1: u = 6 + 0.022*0.1*(-1)
+    assert out["V_sma2"] == pytest.approx(6.0 - 0.0022, rel=REL)
+
+
+def test_clipped_low_and_the_clipped_value_is_u_prev():
+    c = TimeDelayController()
+    assert c.step(0.0, inp(0.0, 0.0, -100.0, 0.0))["V_sma2"] == 0.0
+    out = c.step(0.05, inp(1.0, 0.0, 0.0, 0.0))        # u = 0 + 0.022*0.1*1
+    assert out["V_sma2"] == pytest.approx(0.0022, rel=REL)
+
+
+def test_dt_parameter():
+    c = TimeDelayController().with_params(dt=0.1)
+    c.step(0.0, inp(5.0, 0.0, 0.0, 1.0))
+    out = c.step(0.1, inp(5.0, 0.0, 0.0, 1.001))
+    u0 = 0.022 * 0.1 * 4.0
+    xdd = 0.001 / 0.1**2
+    de = -0.001 / 0.1
+    expected = 0.022 * (0.7 * de + 0.1 * (5.0 - 1.001)) + u0 - 0.022 * xdd
+    assert expected > 0.0
+    assert out["V_sma2"] == pytest.approx(expected, rel=REL)
+
+
+def test_reset_restores_initial_state():
+    seq = [inp(20.0, 0.5, 0.1, 10.0), inp(20.0, 0.5, 0.1, 10.001), inp(20.0, 0.5, 0.1, 10.003)]
+    c = TimeDelayController()
+    first = [c.step(0.05 * k, u) for k, u in enumerate(seq)]
+    continued = c.step(0.15, seq[0])
+    c.reset()
+    assert (c.x1, c.x2, c.u1) == (None, None, 0.0)
+    assert [c.step(0.05 * k, u) for k, u in enumerate(seq)] == first
+    assert continued != first[0]
