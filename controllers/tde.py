@@ -25,10 +25,11 @@ class TimeDelayController(Controller):
     zeta: float = 0.2          # Table 3
     V_min: float = 0.0
     V_max: float = 6.0
+    u_start: float = 0.0       # u(k-1) at the first sample (the voltage held before the loop closes)
 
     def reset(self):
         self.x1 = self.x2 = None          # x(k-1), x(k-2)
-        self.u1 = 0.0                     # u(k-1)
+        self.u1 = self.u_start            # u(k-1)
 
     def step(self, t, u):
         x, dt = u["x_meas"], self.dt

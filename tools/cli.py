@@ -5,6 +5,7 @@
     smarobot figure NAME [-o DIR] [--fmu FILE]   a figure of the plant alone (stiffness: Fig. 3,
                                                  actuator: Fig. 5), with the paper's statements beside
     smarobot run SCENARIO... | --all [-o DIR]    run paper experiments; metrics beside the paper's
+    smarobot analyse [SCENARIO] [-o DIR]         loop analysis with python-control: report, plots, JSON
     smarobot list                                the diagrams the catalog knows
 
 Every error is one line on stderr and a non-zero exit status; never a traceback.
@@ -99,6 +100,26 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_analyse(args) -> int:
+    from smarobot.tools.analyse import analyse
+    from smarobot.tools.experiment import check
+    from smarobot.tools.scenario import load
+
+    sc = load(args.scenario)
+    check(sc)
+    out = Path(args.output)
+    r = analyse(sc, out, x_op=args.x, dt=args.dt)
+    h = r["closed_loops"]["heating"]
+    print(f"{sc.name}: dt = {r['dt']:g} s, x = {args.x:g} mm; Eq 31 poles "
+          f"{', '.join(f'{p.real:g}' for p in r['eq31']['poles'])}")
+    for c, x in h.items():
+        print(f"  heating branch, {c:20s} {x['status']:9s} spectral radius {x['spectral_radius']:.4f}")
+    print(f"  largest stable TDE B_bar at the heating point: {r['B_max_heating']:.4g} (Table 3: 0.022)")
+    for name in ("analysis.md", "analysis.json"):
+        print(out / name)
+    return 0
+
+
 def cmd_list(args) -> int:
     from smarobot.models.catalog import CATALOG, DEFAULT, resolve
 
@@ -138,6 +159,13 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
+    a = sub.add_parser("analyse", help="loop analysis with python-control (report, plots, JSON)")
+    a.add_argument("scenario", nargs="?", default="scenarios/fig09_step_stiffness.toml",
+                   help="scenario file for dt and controller parameters (default: fig09)")
+    a.add_argument("-o", "--output", default="out/analysis", help="output folder (default: out/analysis)")
+    a.add_argument("--x", type=float, default=35.0, help="tip position of the operating points [mm] (default 35)")
+    a.add_argument("--dt", type=float, help="sample time [s] (default: the scenario's)")
+    a.set_defaults(func=cmd_analyse)
     ls = sub.add_parser("list", help="list the diagrams of the catalog")
     ls.set_defaults(func=cmd_list)
     return p
@@ -149,7 +177,9 @@ def main(argv=None) -> int:
     from smarobot.models.block import ModelError
     from smarobot.models.units import UnitError
     from smarobot.controllers import ControllerError
+    from smarobot.tools.analysis import AnalysisError
     from smarobot.tools.cosim import WiringError
+    from smarobot.tools.linearize import OperatingPointError
     from smarobot.tools.scenario import ScenarioError
     from smarobot.tools.simulate import SimulationFailed
 
@@ -160,7 +190,7 @@ def main(argv=None) -> int:
         print(str(e), file=sys.stderr)
         return e.status
     except (ModelError, BuildError, UnitError, SimulationFailed, FmuError, ScenarioError, ControllerError,
-            WiringError, FileNotFoundError, KeyError, ValueError) as e:
+            WiringError, AnalysisError, OperatingPointError, FileNotFoundError, KeyError, ValueError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
         print(f"smarobot: error: {msg}", file=sys.stderr)
         return 1

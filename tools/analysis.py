@@ -1,0 +1,218 @@
+"""Loop analysis with python-control: the TDE error dynamics and the linearised loops.
+
+* Eq 31: e'' + (lambda + zeta) e' + lambda zeta e = 0, the error dynamics TDE aims at.
+* The discrete TDE loop: the TDE error recursion eps_k = (1 - gamma) eps_{k-1} + ..., bounded iff
+  0 < gamma = B_bar/B < 2; and the sampled-data characteristic polynomial of the TDE law on a
+  zero-order-hold double integrator x'' = u/B (READING.md section 3):
+      z (z - 1)^3 + (gamma/2)(z + 1)[(z - 1)^2 + K_D L z (z - 1) + K_P L^2 z^2] = 0.
+* The plant linearised from its FMU (tools/linearize.py) on a heating branch, a cooling branch
+  and inside a minor loop; its second-order reduction (Eq 25, B = J/omega).
+* Each position controller as a discrete transfer function from -x to V at the sample time dt,
+  around the zero-order-hold discretisation of the linearised plant: closed-loop poles, gain,
+  phase and delay margins, Bode and Nyquist plots, and a stability map over (B_bar, dt).
+  The controller acts on the sample it reads and its output is held over the next step: the
+  loop is the standard sampled-data loop, with no delay beyond the zero-order hold.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import control as ct
+import numpy as np
+
+from smarobot.controllers import EstimatedForceController, IncrementalPI, TimeDelayController
+from smarobot.controllers.rbf import RbfNetwork
+
+
+MARGINAL = 1e-3       # |spectral radius - 1| below this: poles on the unit circle (uncontrolled integrators;
+                      # a repeated one is computed to only about 1e-4)
+
+
+class AnalysisError(ValueError):
+    """A request the analysis cannot serve; the message says what was expected."""
+
+
+def _check_dt(dt):
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise AnalysisError(f"the sample time dt must be a positive number of seconds, got {dt!r}")
+
+
+# --- Eq 31 ---------------------------------------------------------------------------------------
+def error_dynamics(lam: float, zeta: float) -> dict:
+    """Poles, natural frequency, damping ratio and settling times of Eq 31."""
+    sys = ct.tf([lam * zeta], [1.0, lam + zeta, lam * zeta])      # unit DC gain: step settles to 1
+    wn, damping, poles = ct.damp(sys, doprint=False)
+    info2 = ct.step_info(sys, SettlingTimeThreshold=0.02)
+    info5 = ct.step_info(sys, SettlingTimeThreshold=0.05)
+    return {"lambda": lam, "zeta": zeta, "K_D": lam + zeta, "K_P": lam * zeta,
+            "poles": [complex(p) for p in poles], "natural_frequency": float(wn[0]),
+            "damping_ratio": float(damping[0]), "settling_time_2pct": float(info2["SettlingTime"]),
+            "settling_time_5pct": float(info5["SettlingTime"]), "system": sys}
+
+
+# --- the discrete TDE loop -------------------------------------------------------------------------
+def tde_error_recursion(gamma: float) -> dict:
+    """eps_k = (1 - gamma) eps_{k-1} + (1 - gamma) dv_k + dA_k/B: bounded iff |1 - gamma| < 1."""
+    return {"gamma": gamma, "factor": 1.0 - gamma, "bounded": abs(1.0 - gamma) < 1.0}
+
+
+def tde_characteristic_polynomial(gamma: float, L: float, K_D: float, K_P: float) -> np.ndarray:
+    """Coefficients (highest power first) of the sampled-data characteristic polynomial."""
+    z_minus_1 = np.array([1.0, -1.0])
+    left = np.polymul([1.0, 0.0], np.polymul(z_minus_1, np.polymul(z_minus_1, z_minus_1)))
+    inner = np.polyadd(np.polyadd(np.polymul(z_minus_1, z_minus_1), K_D * L * np.polymul([1.0, 0.0], z_minus_1)),
+                       [K_P * L**2, 0.0, 0.0])
+    right = 0.5 * gamma * np.polymul([1.0, 1.0], inner)
+    return np.polyadd(left, right)
+
+
+def tde_gamma_range(L: float, K_D: float, K_P: float, gamma_max: float = 3.0, n: int = 3001) -> tuple:
+    """The interval of gamma = B_bar/B for which all roots lie inside the unit circle."""
+    _check_dt(L)
+    gammas = np.linspace(1e-4, gamma_max, n)
+    stable = np.array([np.max(np.abs(np.roots(tde_characteristic_polynomial(g, L, K_D, K_P)))) < 1.0
+                       for g in gammas])
+    if not stable.any():
+        return (math.nan, math.nan)
+    idx = np.flatnonzero(stable)
+    return (float(gammas[idx[0]]), float(gammas[idx[-1]]))
+
+
+# --- controllers as discrete transfer functions from -x_meas [mm] to V [V] ---------------------------
+def controller_tf(name: str, dt: float, params: dict | None = None) -> ct.TransferFunction:
+    """The linear part of a position controller at sample time dt (the feed-forward and the
+    reference terms are outside the loop; saturations are ignored)."""
+    _check_dt(dt)
+    params = dict(params or {})
+    z = ct.tf([1.0, 0.0], [1.0], dt)
+    if name == "tde":
+        c = TimeDelayController(dt=dt).with_params(**params)
+        K_D, K_P, L = c.lam + c.zeta, c.lam * c.zeta, dt
+        return c.B * ((z - 1) ** 2 + K_D * L * z * (z - 1) + K_P * L**2 * z**2) / (L**2 * z * (z - 1))
+    if name in ("estimated_force", "estimated_force_smc"):
+        c = EstimatedForceController(dt=dt).with_params(**params)
+        s_of_e = c.c + (z - 1) / (dt * z)                   # s = c e + de/dt, de/dt by a backward difference
+        smc = c.psi * (c.q + c.eps / c.delta)               # sat(s/delta) = s/delta inside the boundary layer
+        if name == "estimated_force_smc":
+            return smc * s_of_e
+        # the RBF near e = 0: u_RBF = sum_n w_n h_n, each w_n integrating alpha s h_n (per sample,
+        # after the output): psi alpha sum(h_n^2) / (z - 1)
+        h0 = RbfNetwork(c.centres, c.sigma).hidden(0.0, 0.0)
+        gain = c.alpha * sum(h * h for h in h0) * (dt if c.rbf_update == "continuous" else 1.0)
+        return (smc + c.psi * gain / (z - 1)) * s_of_e
+    if name == "pi":
+        c = IncrementalPI(dt=dt).with_params(**params)
+        volts_per_count = params.get("V_supply", 6.0) / 255.0
+        return volts_per_count * (c.kp * z / (z - 1) + c.ki * dt * z**2 / (z - 1) ** 2 + c.kd / dt)
+    raise AnalysisError(f"no linear model for controller {name!r} (expected tde, estimated_force, "
+                        f"estimated_force_smc or pi)")
+
+
+def reduced(plant) -> ct.TransferFunction:
+    """The SISO transfer function V -> x_meas after pole-zero cancellation: states the input does
+    not reach (SMA-3) and the martensite fraction's integrator that its zero cancels."""
+    sys = plant if isinstance(plant, ct.TransferFunction) else ct.tf(ct.ss(plant.A, plant.B, plant.C[:1], plant.D[:1]))
+    return ct.minreal(sys, tol=1e-6, verbose=False)
+
+
+def discretize(plant, dt: float) -> ct.TransferFunction:
+    """Zero-order-hold discretisation of the reduced plant."""
+    _check_dt(dt)
+    with warnings.catch_warnings():      # scipy's BadCoefficients for the cancelled tiny terms
+        warnings.simplefilter("ignore", UserWarning)
+        return ct.c2d(reduced(plant), dt, "zoh")
+
+
+def closed_loop(plant_d: ct.TransferFunction, controller: ct.TransferFunction) -> dict:
+    """Closed-loop poles and the margins of the loop L = C P (negative feedback on x)."""
+    loop = controller * plant_d
+    cl = ct.feedback(loop, 1)
+    poles = np.asarray(ct.poles(cl))
+    rho = float(np.max(np.abs(poles))) if len(poles) else 0.0
+    with warnings.catch_warnings():      # python-control's notice that it uses the 'frd' method
+        warnings.simplefilter("ignore", UserWarning)
+        gm, pm, sm, wpc, wgc, wms = ct.stability_margins(loop)
+    delay = (math.radians(pm) / wgc) if (np.isfinite(pm) and np.isfinite(wgc) and wgc > 0) else math.inf
+    status = "marginal" if abs(rho - 1.0) < MARGINAL else "stable" if rho < 1.0 else "unstable"
+    return {"poles": poles, "spectral_radius": rho, "stable": status == "stable", "status": status,
+            "gain_margin_db": float(20 * np.log10(gm)) if np.isfinite(gm) and gm > 0 else math.inf,
+            "phase_margin_deg": float(pm), "stability_margin": float(sm),
+            "phase_crossover_rad_s": float(wpc), "gain_crossover_rad_s": float(wgc),
+            "delay_margin_s": float(delay), "loop": loop}
+
+
+def _tde_stable(pd: ct.TransferFunction, dt: float, B: float, params: dict | None) -> bool:
+    """Closed-loop stability from the characteristic polynomial only (no margins: fast)."""
+    loop = controller_tf("tde", dt, {**(params or {}), "B": float(B)}) * pd
+    return bool(np.max(np.abs(ct.poles(ct.feedback(loop, 1)))) < 1.0)
+
+
+def stability_map(plant: ct.StateSpace, B_values, dt_values, params: dict | None = None) -> np.ndarray:
+    """stable[i, j] for B_bar = B_values[i] and dt = dt_values[j] (TDE around the linear plant)."""
+    out = np.zeros((len(B_values), len(dt_values)), dtype=bool)
+    for j, dt in enumerate(dt_values):
+        pd = discretize(plant, dt)
+        for i, b in enumerate(B_values):
+            out[i, j] = _tde_stable(pd, dt, b, params)
+    return out
+
+
+def stable_B_range(plant: ct.StateSpace, dt: float, params: dict | None = None, lo=1e-5, hi=1.0,
+                   n: int = 121) -> tuple:
+    """(B_min, B_max): the interval of B_bar for which the linearised TDE loop is stable.
+
+    A log-spaced scan finds the first stable interval, whose ends are refined by bisection;
+    (nan, nan) if no B_bar in [lo, hi] is stable."""
+    pd = discretize(plant, dt)
+
+    def stable(b):
+        return _tde_stable(pd, dt, b, params)
+
+    grid = np.geomspace(lo, hi, n)
+    flags = [stable(b) for b in grid]
+    if not any(flags):
+        return (math.nan, math.nan)
+    i0 = flags.index(True)
+    i1 = i0
+    while i1 + 1 < n and flags[i1 + 1]:
+        i1 += 1
+
+    def edge(a, b):                     # a stable, b unstable
+        for _ in range(30):
+            m = math.sqrt(a * b)
+            a, b = (m, b) if stable(m) else (a, m)
+        return math.sqrt(a * b)
+    b_min = grid[0] if i0 == 0 else edge(grid[i0], grid[i0 - 1])
+    b_max = grid[-1] if i1 == n - 1 else edge(grid[i1], grid[i1 + 1])
+    return (float(b_min), float(b_max))
+
+
+def largest_stable_B(plant: ct.StateSpace, dt: float, params: dict | None = None) -> float:
+    """The B_bar at which the linearised TDE loop loses stability (upper end of the stable range)."""
+    return stable_B_range(plant, dt, params)[1]
+
+
+# --- analysis against simulation --------------------------------------------------------------------
+def simulate_tde(plant, point, B: float, dt: float, duration: float = 120.0, step_mm: float = 2.0,
+                 start: dict | None = None) -> dict:
+    """Close the TDE loop around the nonlinear plant FMU at an operating point: the reference
+    steps by step_mm at t = 2 s; an ideal sensor. Returns the trajectory and how it ends."""
+    from smarobot.controllers import FlexSensorReader, PositionReference
+    from smarobot.tools.cosim import CoSimulation, block_node, fmu_node
+
+    _check_dt(dt)
+    x0 = float(point.values["flex.x_f"])
+    ref = PositionReference(dt=dt, kind="step", at=2.0, initial=x0, value=x0 + step_mm)
+    tde = TimeDelayController(dt=dt, B=B, u_start=point.V)
+    fmus = [fmu_node("plant", plant, start={**(start or {}), **point.values, "flex.adc_bits": 0.0,
+                                            "flex.noise_std": 0.0})]
+    cosim = CoSimulation(dt, fmus, [block_node("reference", ref), block_node("reader", FlexSensorReader(dt=dt)),
+                                    block_node("controller", tde)])
+    r = cosim.run(duration, progress=False)
+    e = r["x_ref"] - r["x_meas"]
+    tail = r.time >= duration - 30.0
+    return {"B": B, "dt": dt, "time": r.time, "x_meas": r["x_meas"], "x_ref": r["x_ref"], "V_sma2": r["V_sma2"],
+            "tail_rms_error": float(np.sqrt(np.mean(e[tail] ** 2))), "tail_peak_to_peak": float(np.ptp(r["x_meas"][tail])),
+            "tail_voltage_peak_to_peak": float(np.ptp(r["V_sma2"][tail]))}
