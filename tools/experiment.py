@@ -159,7 +159,7 @@ def check(sc: Scenario) -> None:
                                         f"(ports: {', '.join(ctrl.inputs + ctrl.outputs)})")
 
 
-def run_scenario(sc: Scenario, out_dir: Path | None, progress: bool = True, log=print) -> list:
+def run_scenario(sc: Scenario, out_dir: Path | None, progress: bool = True) -> list:
     plant_path = fmu_for(sc.plant_fmu, f"{sc.path}: plant.fmu")
     needs_model = "estimated_force" in sc.controllers and sc.stiffness["kind"] != "closed_loop"
     stiffness_fmu = fmu_for("StiffnessModel", f"{sc.path}") if needs_model else None

@@ -6,10 +6,9 @@ import ctypes
 import math
 
 import pytest
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import fmi2Error, fmi2LastSuccessfulTime
+from fmpy.fmi2 import fmi2LastSuccessfulTime
 
-from support.fmi import Instance
+from support.fmi import Instance, rejected
 
 # name: (step size, steps before the snapshot, steps after it, observed variables)
 CASES = {
@@ -19,15 +18,6 @@ CASES = {
     "BouncingBall": (0.01, 30, 150, ("h", "v")),        # bounces at 0.45 s, 1.08 s, 1.53 s
     "Thermostat": (1.0, 30, 70, ("T", "P_heat")),         # switches at 35.7, 49.0, 62.4, 75.7, 89.1 s
 }
-
-
-def rejected(inst, call, *args) -> str:
-    before = len(inst.errors())
-    with pytest.raises(FMICallException) as exc:
-        call(*args)
-    assert exc.value.status == fmi2Error
-    assert len(inst.errors()) == before + 1
-    return inst.last_error()
 
 
 def run(inst, t, h, n, names):

@@ -13,23 +13,12 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CoSimulation, fmi2DoStepStatus, fmi2Error, fmi2EventInfo,
                        fmi2LastSuccessfulTime, fmi2Terminated)
 
-from support.fmi import Instance
+from support.fmi import Instance, rejected
 
 STEP = 0.1
 
 
 # --- helpers ---------------------------------------------------------------------------------
-def rejected(inst, call, *args) -> str:
-    """Call `call(*args)`, expect fmi2Error and exactly one new error message; return it."""
-    before = len(inst.errors())
-    with pytest.raises(FMICallException) as exc:
-        call(*args)
-    assert exc.value.status == fmi2Error
-    errors = inst.errors()
-    assert len(errors) == before + 1, errors[before:]
-    return errors[-1]
-
-
 def other_api(inst, kind):
     """fmpy's wrappers of the other interface type (ME functions for a CS instance and vice
     versa), bound to the same shared library: their methods are called with the component of

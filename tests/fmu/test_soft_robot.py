@@ -14,11 +14,9 @@ import math
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import fmi2Error
 from fmpy.validation import validate_fmu
 from support.cosim import run_libcosim
-from support.fmi import Instance
+from support.fmi import Instance, rejected
 
 from smarobot.fmu.build import build_fmu
 from smarobot.models.reference import ReferenceSimulator
@@ -397,15 +395,6 @@ def test_sma3_branch_follows_the_sign_of_dT_dt(plant):
 
 
 # --- 6. out-of-range inputs ----------------------------------------------------------------------------------
-def rejected(inst, call, *args) -> str:
-    before = len(inst.errors())
-    with pytest.raises(FMICallException) as exc:
-        call(*args)
-    assert exc.value.status == fmi2Error
-    assert len(inst.errors()) == before + 1
-    return inst.last_error()
-
-
 def test_out_of_range_inputs_are_an_fmi_error(plant):
     held = {"V_sma2": 4.3, "i_sma3": 0.5}
     observed = STATES + ["x", "xi3", "T2"]

@@ -8,10 +8,11 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import calloc, free
+from fmpy.fmi1 import FMICallException, calloc, free
 from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Error)
 
 _UNZIPPED: dict = {}
 
@@ -71,6 +72,17 @@ class Instance:
 
     def free(self):
         self.fmu.freeInstance()
+
+
+def rejected(inst: Instance, call, *args) -> str:
+    """Call `call(*args)`, expect fmi2Error and exactly one new error message; return it."""
+    before = len(inst.errors())
+    with pytest.raises(FMICallException) as exc:
+        call(*args)
+    assert exc.value.status == fmi2Error
+    errors = inst.errors()
+    assert len(errors) == before + 1, errors[before:]
+    return errors[-1]
 
 
 def cleanup():
