@@ -18,7 +18,7 @@ def test_unknown_parameter_is_named(cls):
 def test_unknown_parameter_lists_known_ones():
     with pytest.raises(ControllerError) as info:
         TimeDelayController().with_params(qq=1.0)
-    assert "(parameters: dt, B, lam, zeta, V_min, V_max)" in str(info.value)
+    assert "(parameters: dt, B, lam, zeta, V_min, V_max, u_start)" in str(info.value)
 
 
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
