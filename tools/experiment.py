@@ -149,6 +149,12 @@ def check(sc: Scenario) -> None:
     for name, cls in (("stiffness", StiffnessSmcRbf), ("reader", FlexSensorReader)):
         if name in sc.controller_parameters:
             _params(sc, name, cls())
+    if sc.controller_parameters.get("estimator"):       # start values of the controller-side SMA-3 model
+        model_names = {v.name for v in read_model_description(str(fmu_for("StiffnessModel", str(sc.path)))).modelVariables}
+        for name, value in sc.controller_parameters["estimator"].items():
+            if name not in model_names or isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ScenarioError(f"{sc.path}: controller.estimator.{name}: expected a number for a variable of "
+                                    f"StiffnessModel (e.g. stiffness_heat.a1), got {value!r}")
     for block, ports in sc.wiring.items():
         if block == "controller":
             for c in sc.controllers:

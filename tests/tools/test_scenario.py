@@ -96,3 +96,9 @@ def test_all_paper_scenarios_load_and_check():
 def test_run_needs_files_or_all():
     code, _, err = cli("run")
     assert code == 2 and "give scenario files or --all" in err
+
+
+def test_estimator_parameters_are_checked(tmp_path):
+    path = write(tmp_path, GOOD.replace('["tde"]', '["estimated_force"]') + '\n[controller.estimator]\n"nope.a1" = 1.0\n')
+    code, _, err = cli("run", str(path), "-o", str(tmp_path / "out"))
+    assert code == 1 and "controller.estimator.nope.a1: expected a number for a variable of StiffnessModel" in err
