@@ -42,3 +42,11 @@ def test_integrator_parameters_are_documented():
     for p in SOLVER_PARAMS:
         value, unit, source = rows[("*", p.name)]
         assert (value, unit) == (p.start, p.unit) and source
+
+
+@pytest.mark.parametrize("name", list(CATALOG))
+def test_every_fmu_variable_has_a_description_and_unit(name):
+    from smarobot.fmu.codegen import FmuLayout
+
+    missing = [v.name for v in FmuLayout(resolve(name).compile()).variables if not (v.description and v.unit)]
+    assert missing == [], f"{name}: variables without a description or unit: {missing}"

@@ -1,6 +1,6 @@
 """A bouncing ball: a state event that re-initialises a continuous state."""
 
-from ..block import FALLING, Block, Param, State, When
+from ..block import FALLING, Block, Param, Port, State, When
 from ..diagram import Diagram
 
 
@@ -9,7 +9,7 @@ class Ball(Block):
 
     params = {"g": Param(9.81, "m/s2", "gravity", min=0.0),
               "e": Param(0.7, "1", "coefficient of restitution", min=0.0, max=1.0)}
-    outputs = {"h": "m", "v": "m/s"}
+    outputs = {"h": Port("m", "height"), "v": Port("m/s", "velocity")}
     states = {"h": State(1.0, "m", "height"), "v": State(0.0, "m/s", "velocity")}
 
     def deriv(self, t, x, u, p):

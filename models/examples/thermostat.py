@@ -13,7 +13,7 @@ class HeatedRoom(Block):
               "T_on": Param(19.0, "degC", "switch-on temperature"),
               "T_off": Param(21.0, "degC", "switch-off temperature")}
     inputs = {"T_amb": Port("degC", "ambient temperature", start=5.0, min=-50.0, max=60.0)}
-    outputs = {"T": "degC", "P_heat": "W"}
+    outputs = {"T": Port("degC", "room temperature"), "P_heat": Port("W", "heating power")}
     states = {"T": State(15.0, "degC", "room temperature")}
     memories = {"heating": Memory(1.0, "1", "1 while the heater is on")}
 

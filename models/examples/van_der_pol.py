@@ -9,7 +9,7 @@ class VanDerPolOscillator(Block):
 
     params = {"mu": Param(1.0, "1", "damping parameter", min=0.0)}
     inputs = {"u": Port("1", "forcing", start=0.0)}
-    outputs = {"x0": "1", "x1": "1"}
+    outputs = {"x0": Port("1", "position"), "x1": Port("1", "velocity")}
     states = {"x0": State(2.0, "1", "position"), "x1": State(0.0, "1", "velocity")}
 
     def deriv(self, t, x, u, p):
