@@ -13,13 +13,26 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException, calloc, free
+from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 
 class FmuError(RuntimeError):
     """An FMU call failed; the message is the FMU's."""
+
+
+def callbacks(log) -> fmi2CallbackFunctions:
+    """FMI 2.0 callbacks with calloc/free and a logger calling log(status, category, message,
+    instance_name) with decoded text ('%%' back to '%'). Keep a reference while the instance lives."""
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(
+        lambda env, name, status, category, message: log(status, category.decode(errors="replace"),
+                                                         message.decode(errors="replace").replace("%%", "%"),
+                                                         name.decode(errors="replace")))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    return cb
 
 
 class FmuPlant:
@@ -32,28 +45,25 @@ class FmuPlant:
             raise FmuError(f"{self.path.name} has no CoSimulation interface")
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.vr = {name: v.valueReference for name, v in self.variables.items()}
-        self._dir = tempfile.mkdtemp(prefix="smarobot-fmu-")
-        extract(str(self.path), unzipdir=self._dir)
+        self.unzipped = tempfile.mkdtemp(prefix="smarobot-fmu-")
+        extract(str(self.path), unzipdir=self.unzipped)
         self.messages: list[str] = []
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
+        self._callbacks = callbacks(self._log)
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipped,
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
         self._call(self.fmu.instantiate, callbacks=self._callbacks, loggingOn=False)
         self._fresh = True
         self.time = 0.0
 
-    def _log(self, env, name, status, category, message):
+    def _log(self, status, category, message, instance_name):
         if status >= 3:
-            self.messages.append(message.decode(errors="replace").replace("%%", "%"))
+            self.messages.append(message)
 
     def _call(self, f, *args, **kw):
         before = len(self.messages)
         try:
             return f(*args, **kw)
-        except (FMICallException, Exception) as e:
+        except Exception as e:          # fmpy raises FMICallException, ctypes errors for bad arguments
             detail = self.messages[before:] or [str(e)]
             raise FmuError(f"{self.path.name}: {detail[-1]}") from None
 
@@ -136,7 +146,7 @@ class FmuPlant:
         except Exception:
             pass
         self.fmu.freeInstance()
-        shutil.rmtree(self._dir, ignore_errors=True)
+        shutil.rmtree(self.unzipped, ignore_errors=True)
 
     def __enter__(self):
         return self

@@ -18,18 +18,13 @@ e_i of C, which directional derivatives of outputs do not give (Reference-FMUs #
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from dataclasses import dataclass
 
 import control as ct
 import numpy as np
-from fmpy import extract
-from fmpy.fmi1 import calloc, free
-from fmpy.fmi2 import (FMU2Model, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import FMU2Model
 
-from smarobot.fmu.plant import FmuError, FmuPlant
+from smarobot.fmu.plant import FmuError, FmuPlant, callbacks
 
 BRANCHES = ("heating", "cooling", "minor")
 
@@ -121,15 +116,10 @@ class _ModelExchange:
 
     def __init__(self, plant: FmuPlant, point: OperatingPoint, start: dict):
         self.md, self.vr = plant.md, plant.vr
-        self._dir = tempfile.mkdtemp(prefix="smarobot-me-")
-        extract(str(plant.path), unzipdir=self._dir)
         self.messages = []
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(lambda e, n, s, c, m: self.messages.append(m.decode()) if s >= 3 else None)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._cb = cb
-        self.fmu = FMU2Model(guid=self.md.guid, unzipDirectory=self._dir,
+        cb = self._cb = callbacks(lambda status, category, message, name: self.messages.append(message) if status >= 3 else None)
+        # the same binary as the CS instance, from the folder the plant already extracted
+        self.fmu = FMU2Model(guid=self.md.guid, unzipDirectory=plant.unzipped,
                              modelIdentifier=self.md.modelExchange.modelIdentifier, instanceName="linearize")
         try:
             self.fmu.instantiate(callbacks=cb)
@@ -148,7 +138,6 @@ class _ModelExchange:
 
     def close(self):
         self.fmu.freeInstance()
-        shutil.rmtree(self._dir, ignore_errors=True)
 
 
 MEASURED = {"x_meas": "flex.x_f"}     # the position the controllers measure: the sensor's lagged state

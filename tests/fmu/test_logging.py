@@ -243,9 +243,9 @@ class NamedInstance(Instance):
         self.logged_names = []
         super().__init__(*args, **kwargs)
 
-    def _log(self, env, name, status, category, message):
-        self.logged_names.append(name.decode())
-        super()._log(env, name, status, category, message)
+    def _log(self, status, category, text, instance_name):
+        self.logged_names.append(instance_name)
+        super()._log(status, category, text, instance_name)
 
 
 def test_logger_receives_instance_name(fmu_path):

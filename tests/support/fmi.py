@@ -10,9 +10,10 @@ from pathlib import Path
 
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException, calloc, free
-from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Error)
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2Error
+
+from smarobot.fmu.plant import callbacks
 
 _UNZIPPED: dict = {}
 
@@ -37,14 +38,11 @@ class Instance:
         ident = (self.md.coSimulation if kind == "cs" else self.md.modelExchange).modelIdentifier
         self.fmu = cls(guid=guid or self.md.guid, unzipDirectory=unzipped(path), modelIdentifier=ident,
                        instanceName=name)
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.callbacks = callbacks(self._log)
         self.fmu.instantiate(callbacks=self.callbacks, loggingOn=logging)
 
-    def _log(self, env, name, status, category, message):
-        self.messages.append((status, category.decode(), message.decode().replace("%%", "%")))
+    def _log(self, status, category, text, instance_name):
+        self.messages.append((status, category, text))
 
     # -- conveniences -------------------------------------------------------------------
     def initialize(self, start: dict | None = None, start_time: float = 0.0, stop_time=None, tolerance=None):
