@@ -68,12 +68,11 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_figure(args) -> int:
-    from smarobot.fmu.build import build_fmu
     from smarobot.fmu.plant import FmuPlant
-    from smarobot.models.catalog import resolve
+    from smarobot.tools.experiment import fmu_for
     from smarobot.tools.figures import FIGURES
 
-    fmu = args.fmu or build_fmu(resolve("SoftRobot"), Path("build") / "SoftRobot.fmu")
+    fmu = args.fmu or fmu_for("SoftRobot", "smarobot figure")     # rebuilt only when a source is newer
     with FmuPlant(fmu) as plant:
         for line in FIGURES[args.name](plant, Path(args.output)):
             print(line)
@@ -150,7 +149,7 @@ def parser() -> argparse.ArgumentParser:
     f = sub.add_parser("figure", help="a figure of the plant alone, beside the paper's statements")
     f.add_argument("name", choices=("stiffness", "actuator"), help="stiffness: Fig. 3; actuator: Fig. 5")
     f.add_argument("-o", "--output", default="out", help="output folder (default: out)")
-    f.add_argument("--fmu", help="the plant FMU (default: build build/SoftRobot.fmu first)")
+    f.add_argument("--fmu", help="the plant FMU (default: build/SoftRobot.fmu, built when out of date)")
     f.set_defaults(func=cmd_figure)
     r = sub.add_parser("run", help="run scenario files (paper experiments) and print their metrics")
     r.add_argument("scenarios", nargs="*", help="scenario TOML files")
