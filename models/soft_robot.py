@@ -41,14 +41,10 @@ class StiffnessModel(Diagram):
     experiment = {"stop_time": 115.0, "step_size": 0.05}
 
 
-class SoftRobot(Diagram):
+class SoftRobot(StiffnessModel):
     """SMA soft robot with tunable stiffness (Li 2019): SMA-3 stiffness wires, SMA-2 tendon, backbone, sensors."""
 
-    ambient = Ambient()
-    stiffness_heat = StiffnessHeat()
-    stiffness_phase = StiffnessPhase()
-    stiffness_wires = StiffnessWires()
-    stiffness = BendingStiffness()
+    # the stiffness blocks are StiffnessModel's (Diagram collects blocks through the class hierarchy)
     driver = PwmDriver()
     tendon_heat = TendonHeat()
     tendon_phase = TendonPhase()
