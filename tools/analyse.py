@@ -16,6 +16,7 @@ from smarobot.fmu.plant import FmuPlant
 from . import analysis as an
 from .experiment import fmu_for
 from .linearize import BRANCHES, linearize, operating_point, second_order
+from .plots import pyplot
 from .scenario import Scenario
 
 CONTROLLERS = ("tde", "estimated_force", "estimated_force_smc", "pi")
@@ -114,9 +115,7 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None) -> dict
 
 
 def _plots(out, loop_tfs, smap, B_grid, sims, dt, B_paper):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     for kind in ("bode", "nyquist"):
         plt.figure(figsize=(9, 6))

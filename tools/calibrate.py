@@ -59,7 +59,7 @@ def self_sensing_data(plant: FmuPlant, voltages=(2.0, 2.6, 3.0, 3.4, 4.5), on=20
                       start: dict | None = None) -> dict:
     """R3, E3 and the heating flag through on-off voltage heating of SMA-3 (the Fig. 11 experiment)."""
     plant.reset({**(start or {}), "stiffness_heat.drive": 1.0})
-    rows, t = [], 0.0
+    rows = []
     names = ["R3", "E3", "stiffness_heat.heating"]
     for v in voltages:
         for duration, level in ((on, v), (off, 0.0)):
@@ -67,7 +67,6 @@ def self_sensing_data(plant: FmuPlant, voltages=(2.0, 2.6, 3.0, 3.4, 4.5), on=20
                 plant.set({"V_sma3": level})
                 plant.step(dt)
                 rows.append(plant.get(names))
-                t += dt
     r = np.array(rows)
     return {"R3": r[:, 0], "E3": r[:, 1], "heating": r[:, 2] > 0.5}
 

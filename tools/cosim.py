@@ -176,8 +176,8 @@ class CoSimulation:
 class _Progress:
     """A one-line progress bar on stderr, shown once a run has taken more than a second."""
 
-    def __init__(self, n: int, enabled: bool = True, label: str = ""):
-        self.n, self.enabled, self.start, self.shown, self.label = n, enabled and n > 0, time.perf_counter(), False, label
+    def __init__(self, n: int, enabled: bool = True):
+        self.n, self.enabled, self.start, self.shown = n, enabled and n > 0, time.perf_counter(), False
         self.next_check = 1
 
     def update(self, k: int):
@@ -190,7 +190,7 @@ class _Progress:
         self.shown = True
         frac = (k + 1) / self.n
         bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r{self.label}[{bar:30s}] {100 * frac:5.1f}%  {elapsed:5.1f} s")
+        sys.stderr.write(f"\r[{bar:30s}] {100 * frac:5.1f}%  {elapsed:5.1f} s")
         sys.stderr.flush()
 
     def close(self):

@@ -23,6 +23,7 @@ from smarobot.models.catalog import CATALOG, resolve
 from .calibrate import calibrate_actuator, fit_self_sensing
 from .cosim import CoSimulation, WiringError, block_node, fmu_node
 from .scenario import Scenario, ScenarioError
+from .plots import pyplot
 
 BUILD = Path("build")
 
@@ -281,9 +282,7 @@ def write_outputs(sc: Scenario, runs: list, out_dir: Path, plant: FmuPlant, plan
 
 
 def plot(sc: Scenario, runs: list, path: Path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     panels = ["tracking", "error", "input"]
     if any("F_d_est" in r.result.signals for r in runs):

@@ -15,6 +15,7 @@ import numpy as np
 from smarobot.fmu.plant import FmuPlant
 
 from .calibrate import calibrate_actuator, eq14
+from .plots import pyplot
 
 CURRENTS = (0.4, 0.5, 0.6, 0.7, 0.8, 1.0, 1.2)
 ANGLES_DEG = (30, 60, 90)
@@ -43,9 +44,7 @@ def bending_force(S_b, beta_deg, L=0.1, d=8e-3):
 
 
 def stiffness(plant: FmuPlant, out_dir: Path) -> list[str]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     runs = {i: on_off_heating(plant, i) for i in CURRENTS}
     L, d = (float(v) for v in plant.get(["bend.L", "tendon.d"]))
@@ -85,9 +84,7 @@ def stiffness(plant: FmuPlant, out_dir: Path) -> list[str]:
 
 
 def actuator(plant: FmuPlant, out_dir: Path) -> list[str]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     c = calibrate_actuator(plant)
     loop = c["loop"]

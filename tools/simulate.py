@@ -11,6 +11,8 @@ import fmpy
 import numpy as np
 from fmpy import read_model_description, simulate_fmu
 
+from smarobot.tools.plots import pyplot
+
 
 class SimulationFailed(RuntimeError):
     """fmpy could not simulate the FMU; the message carries the FMU's own log."""
@@ -66,9 +68,7 @@ def write_results(result, md, out_dir: str | Path, stem: str, interface: str) ->
 
 
 def plot(result, units: dict, title: str, path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     signals = [n for n in result.dtype.names if n != "time"]
     fig, axes = plt.subplots(len(signals), 1, sharex=True, figsize=(7, 1.6 + 1.4 * len(signals)), squeeze=False)
