@@ -15,9 +15,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from smarobot.fmu.plant import FmuPlant
-from smarobot.tools import experiment
-from smarobot.tools.scenario import load
+from smarobot.cosim.plant import FmuPlant
+from smarobot.cosim import cache, runner
+from smarobot.cosim.master import fmu_node
+from smarobot.cosim.scenario import load
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -28,19 +29,17 @@ def main(argv=None):
     args = ap.parse_args(argv)
     sc = load(ROOT / "scenarios" / "fig09_step_stiffness.toml")
     sc.controllers = ["estimated_force"]
-    plant_path = experiment.fmu_for(sc.plant_fmu, "bench")
-    model_path = experiment.fmu_for("StiffnessModel", "bench")
-    with FmuPlant(plant_path) as plant:
-        start = experiment.plant_start_values(sc, "estimated_force", plant)
-        cal = experiment.calibration(plant, start, False)
-        cosim = experiment.assemble(sc, "estimated_force", plant, start, cal, [], model_path)
+    plant_path = cache.fmu_for(sc.plant_fmu, "bench")
+    model_path = cache.fmu_for("StiffnessModel", "bench")
+    with FmuPlant(plant_path) as plant, FmuPlant(model_path, instance_name="estimator") as model:
+        start = runner.plant_start_values(sc, "estimated_force", plant)
+        cal = cache.calibration(plant, start, False)
+        estimator = fmu_node("estimator", model, {"i_sma3": "i_sma3"}, {"S_b": "S_b_est"})
+        cosim = runner.assemble(sc, "estimated_force", plant, start, cal, [estimator])
         cosim.run(10.0, progress=False)                     # warm-up
         t0 = time.perf_counter()
         result = cosim.run(sc.duration, progress=False)
         master = time.perf_counter() - t0
-        for b in cosim.blocks:
-            if hasattr(b.block, "close"):
-                b.block.close()
         steps = len(result.time) - 1
         voltages = result["V_sma2"]
         # the bare loop: fmpy's own wrappers, the same FMU, inputs and steps, no controller

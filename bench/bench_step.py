@@ -24,7 +24,7 @@ from pathlib import Path
 import fmpy
 
 from smarobot.fmu.build import build_fmu
-from smarobot.fmu.plant import FmuPlant
+from smarobot.cosim.plant import FmuPlant
 from smarobot.models.examples import VanDerPol
 from smarobot.models.reference import ReferenceSimulator
 from smarobot.models.soft_robot import SoftRobot

@@ -1,11 +1,12 @@
 """Python controller blocks: the paper's position and stiffness controllers, the references,
-and what the controllers know of the plant (sensor reading, self-sensing, SMA-3 model)."""
+and what the controllers know of the plant (sensor reading, self-sensing). The controller-side
+SMA-3 model is an FMU of its own (models.soft_robot.StiffnessModel) in the loop."""
 
 from .base import Controller, ControllerError
 from .estimated_force import EstimatedForceController
 from .pi import IncrementalPI
 from .references import OnOffStiffness, PositionReference, StiffnessReference
-from .sensing import FlexSensorReader, SelfSensingStiffness, StiffnessModel
+from .sensing import FlexSensorReader, SelfSensingStiffness
 from .stiffness import StiffnessSmcRbf
 from .tde import TimeDelayController
 
@@ -18,4 +19,4 @@ POSITION_CONTROLLERS = {
 
 __all__ = ["Controller", "ControllerError", "EstimatedForceController", "FlexSensorReader", "IncrementalPI",
            "OnOffStiffness", "POSITION_CONTROLLERS", "PositionReference", "SelfSensingStiffness",
-           "StiffnessModel", "StiffnessReference", "StiffnessSmcRbf", "TimeDelayController"]
+           "StiffnessReference", "StiffnessSmcRbf", "TimeDelayController"]

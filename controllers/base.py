@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from smarobot.models.errors import SmarobotError
 
 
-class ControllerError(ValueError):
+class ControllerError(SmarobotError, ValueError):
     """A bad controller parameter or input; the message names it."""
 
 

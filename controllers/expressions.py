@@ -9,6 +9,7 @@ from __future__ import annotations
 import ast
 
 import sympy as sp
+from smarobot.models.errors import SmarobotError
 
 T = sp.Symbol("t", real=True)
 _FUNCS = {"sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt,
@@ -18,7 +19,7 @@ _BINOPS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: l
            ast.Div: lambda a, b: a / b, ast.Pow: lambda a, b: a**b}
 
 
-class ExpressionError(ValueError):
+class ExpressionError(SmarobotError, ValueError):
     pass
 
 

@@ -1,5 +1,5 @@
-"""What the controllers know of the plant: the sensor reading (Eq 34), the self-sensed
-stiffness (Eqs 35 and 10) and a controller-side model of the SMA-3 for open loop."""
+"""What the controllers know of the plant: the sensor reading (Eq 34) and the self-sensed
+stiffness (Eqs 35 and 10)."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ class FlexSensorReader(Controller):
 class SelfSensingStiffness(Controller):
     """S_a = E1 I1 + 4 E3(R3) I3 with E3 = z3 R3^3 + z2 R3^2 + z1 R3 + z0 per branch   (Eqs 35, 10)
 
-    The cubics are fitted to the plant's own R3-E3 data (smarobot.tools.calibrate; the printed
+    The cubics are fitted to the plant's own R3-E3 data (smarobot.cosim.calibration; the printed
     coefficients are not consistent with Table 1: READING.md item 14). The branch is heating
     while R3 falls and cooling while it rises (by more than `band` per sample), held otherwise.
     E3 is clipped to [E_M, E_A].
@@ -77,35 +77,3 @@ class SelfSensingStiffness(Controller):
         e3 = self.cubic(self.z_heating if self.heating else self.z_cooling, r)
         e3 = min(max(e3, self.E_M), self.E_A)
         return {"S_a": self.E1 * self.I1 + N_WIRES * e3 * self.I3, "E3_est": e3}
-
-
-class StiffnessModel(Controller):
-    """The controller-side model of the SMA-3 (Eqs 1-11) for open-loop stiffness control: the
-    same blocks as the plant's stiffness subsystem, compiled to their own FMU, driven by the
-    commanded current. It never reads the plant's states; its parameters may differ from the
-    plant's (`parameters`) to study a model mismatch."""
-
-    inputs = ("i_sma3",)
-    outputs = ("S_b_est",)
-
-    def __init__(self, dt: float, fmu_path, parameters: dict | None = None):
-        from smarobot.fmu.plant import FmuPlant
-
-        self.dt = dt
-        self.parameters = dict(parameters or {})
-        self.plant = FmuPlant(fmu_path, instance_name="stiffness_model")
-        self.reset()
-
-    def reset(self):
-        self.plant.reset(self.parameters)
-        self._set, self._get, self._step = self.plant.setter(["i_sma3"]), self.plant.getter(["S_b"]), \
-            self.plant.stepper()
-
-    def step(self, t, u):
-        s_b = self._get()[0]              # the estimate at t, as the plant's S_b at t
-        self._set([u["i_sma3"]])
-        self._step(self.dt)
-        return {"S_b_est": s_b}
-
-    def close(self):
-        self.plant.close()

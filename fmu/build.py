@@ -23,13 +23,14 @@ from smarobot.models.diagram import Diagram
 from smarobot.models.flat import FlatModel
 
 from .codegen import Generated, generate
+from smarobot.models.errors import SmarobotError
 
 RUNTIME = Path(__file__).parent / "runtime"
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra")
 
 
-class BuildError(RuntimeError):
+class BuildError(SmarobotError, RuntimeError):
     """The FMU could not be built; the message says which step failed and why."""
 
 

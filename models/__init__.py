@@ -1,11 +1,22 @@
 """The plant as causal blocks: the block language and the models written in it.
 
 Knows nothing of FMI or fmpy; `smarobot.fmu` turns a compiled Diagram into an FMU.
+The names below are imported on first use, so `smarobot.models.errors` loads without SymPy.
 """
 
-from .block import EITHER, FALLING, RISING, Block, Memory, ModelError, Param, Port, State, When
-from .diagram import Diagram
-from .flat import Event, FlatModel, Variable
+from importlib import import_module
 
-__all__ = ["Block", "Diagram", "Event", "FlatModel", "Memory", "ModelError", "Param", "Port",
-           "State", "Variable", "When", "RISING", "FALLING", "EITHER"]
+_WHERE = {"Block": "block", "Memory": "block", "Param": "block", "Port": "block", "State": "block",
+          "When": "block", "RISING": "block", "FALLING": "block", "EITHER": "block",
+          "ModelError": "errors", "SmarobotError": "errors",
+          "Diagram": "diagram", "Event": "flat", "FlatModel": "flat", "Variable": "flat"}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(f".{_WHERE[name]}", __name__), name)
+    globals()[name] = value
+    return value

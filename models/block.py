@@ -36,11 +36,8 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
+from .errors import ModelError
 from .units import UnitError, parse_unit
-
-
-class ModelError(Exception):
-    """An error in a block or diagram declaration; the message names the culprit."""
 
 
 RISING, FALLING, EITHER = +1, -1, 0

@@ -26,13 +26,14 @@ from scipy.integrate import DOP853
 
 from .flat import FlatModel
 from .functions import python_namespace
+from .errors import SmarobotError
 
 MAX_EVENT_ITERATIONS = 100
 MAX_STEPS_PER_CALL = 100_000
 SAMPLES = 4          # relations are checked at the quarter points of every step, as in the FMU
 
 
-class SimulationError(RuntimeError):
+class SimulationError(SmarobotError, RuntimeError):
     """The reference simulation cannot continue; the message says where and why."""
 
 

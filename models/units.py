@@ -15,10 +15,12 @@ import math
 import re
 from dataclasses import dataclass
 
+from .errors import SmarobotError
+
 BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
-class UnitError(ValueError):
+class UnitError(SmarobotError, ValueError):
     """A unit string that cannot be parsed."""
 
 

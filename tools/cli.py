@@ -57,10 +57,16 @@ def cmd_export(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    from smarobot.tools.simulate import run, write_results
+    from smarobot.cosim.results import prepare_folder, write_simulation
+    from smarobot.cosim.simulate import run
+    from smarobot.tools.plots import plot_simulation
 
-    result, md = run(args.fmu, args.interface, args.stop_time, args.step, _parse_start(args.start), args.rtol)
-    files = write_results(result, md, args.output, Path(args.fmu).stem, args.interface)
+    start = _parse_start(args.start)
+    out = prepare_folder(args.output)
+    result, md = run(args.fmu, args.interface, args.stop_time, args.step, start, args.rtol)
+    stem = Path(args.fmu).stem
+    files = write_simulation(result, md, out, stem, args.interface)
+    files["png"] = plot_simulation(result, files["units"], md.modelName, out / f"{stem}.png")
     print(f"simulated {md.modelName} ({args.interface}) to t={result['time'][-1]:g} s, {len(result)} points")
     for kind in ("csv", "json", "png"):
         print(files[kind])
@@ -68,11 +74,13 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_figure(args) -> int:
-    from smarobot.fmu.plant import FmuPlant
-    from smarobot.tools.experiment import fmu_for
+    from smarobot.cosim.cache import fmu_for
+    from smarobot.cosim.plant import FmuPlant
+    from smarobot.cosim.results import prepare_folder
     from smarobot.tools.figures import FIGURES
 
-    fmu = args.fmu or fmu_for("SoftRobot", "smarobot figure")     # rebuilt only when a source is newer
+    prepare_folder(args.output)
+    fmu = fmu_for(args.fmu or "SoftRobot", "smarobot figure --fmu")     # rebuilt only when a source is newer
     with FmuPlant(fmu) as plant:
         for line in FIGURES[args.name](plant, Path(args.output)):
             print(line)
@@ -80,8 +88,11 @@ def cmd_figure(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from smarobot.tools.experiment import check, format_table, run_scenario
-    from smarobot.tools.scenario import load
+    from smarobot.cosim.results import output_names, prepare_folder, write_runs
+    from smarobot.cosim.runner import check, run_scenario
+    from smarobot.cosim.scenario import load
+    from smarobot.tools.plots import plot_runs
+    from smarobot.tools.tables import format_table
 
     if args.all == bool(args.scenarios):
         raise _CliError("smarobot run: give scenario files or --all, not both and not neither (see --help)", 2)
@@ -91,8 +102,12 @@ def cmd_run(args) -> int:
     scenarios = [load(p) for p in paths]          # check every file before anything runs
     for sc in scenarios:
         check(sc)
+    output_names(scenarios)
+    out = prepare_folder(args.output)
     for sc in scenarios:
-        runs = run_scenario(sc, Path(args.output), progress=not args.quiet)
+        runs = run_scenario(sc, progress=not args.quiet)
+        write_runs(sc, runs, out)
+        plot_runs(sc, runs, out / f"{sc.name}.png")
         print("\n".join(format_table(sc, runs)))
         print()
     print(f"results in {args.output}")
@@ -100,13 +115,14 @@ def cmd_run(args) -> int:
 
 
 def cmd_analyse(args) -> int:
-    from smarobot.tools.analyse import analyse
-    from smarobot.tools.experiment import check
-    from smarobot.tools.scenario import load
+    from smarobot.analysis.report import analyse
+    from smarobot.cosim.results import prepare_folder
+    from smarobot.cosim.runner import check
+    from smarobot.cosim.scenario import load
 
     sc = load(args.scenario)
     check(sc)
-    out = Path(args.output)
+    out = prepare_folder(args.output)
     r = analyse(sc, out, x_op=args.x, dt=args.dt)
     h = r["closed_loops"]["heating"]
     print(f"{sc.name}: dt = {r['dt']:g} s, x = {args.x:g} mm; Eq 31 poles "
@@ -171,16 +187,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from smarobot.fmu.build import BuildError
-    from smarobot.fmu.plant import FmuError
-    from smarobot.models.block import ModelError
-    from smarobot.models.units import UnitError
-    from smarobot.controllers import ControllerError
-    from smarobot.tools.analysis import AnalysisError
-    from smarobot.tools.cosim import WiringError
-    from smarobot.tools.linearize import OperatingPointError
-    from smarobot.tools.scenario import ScenarioError
-    from smarobot.tools.simulate import SimulationFailed
+    from smarobot.models.errors import SmarobotError     # imports nothing else: start-up stays light
 
     try:
         args = parser().parse_args(argv)
@@ -188,10 +195,8 @@ def main(argv=None) -> int:
     except _CliError as e:
         print(str(e), file=sys.stderr)
         return e.status
-    except (ModelError, BuildError, UnitError, SimulationFailed, FmuError, ScenarioError, ControllerError,
-            WiringError, AnalysisError, OperatingPointError, FileNotFoundError, KeyError, ValueError) as e:
-        msg = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
-        print(f"smarobot: error: {msg}", file=sys.stderr)
+    except SmarobotError as e:
+        print(f"smarobot: error: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("smarobot: interrupted", file=sys.stderr)

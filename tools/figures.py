@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from smarobot.fmu.plant import FmuPlant
+from smarobot.cosim.plant import FmuPlant
 
-from .calibrate import calibrate_actuator, eq14
-from .plots import pyplot
+from smarobot.cosim.calibration import calibrate_actuator, eq14
+from smarobot.cosim.results import prepare_folder, pyplot, save_figure
 
 CURRENTS = (0.4, 0.5, 0.6, 0.7, 0.8, 1.0, 1.2)
 ANGLES_DEG = (30, 60, 90)
@@ -64,9 +64,7 @@ def stiffness(plant: FmuPlant, out_dir: Path) -> list[str]:
     ax[0, 0].legend(fontsize=8)
     fig.suptitle("On-off heating of SMA-3 (10-30 s on), cf. paper Fig. 3")
     fig.tight_layout()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / "fig03_stiffness.png"
-    fig.savefig(path, dpi=110)
+    path = save_figure(fig, prepare_folder(out_dir) / "fig03_stiffness.png")
     plt.close(fig)
 
     lines = [f"{'i [A]':>6} {'T_max [degC]':>12} {'xi_min':>7} {'S_b max':>8} {'class':>6} {'paper':>6}  "
@@ -105,9 +103,7 @@ def actuator(plant: FmuPlant, out_dir: Path) -> list[str]:
         a.grid(alpha=0.3)
     fig.suptitle("Quasi-static loop of SMA-2 (0-6-0 V in 1200 s), cf. paper Fig. 5")
     fig.tight_layout()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / "fig05_actuator.png"
-    fig.savefig(path, dpi=110)
+    path = save_figure(fig, prepare_folder(out_dir) / "fig05_actuator.png")
     plt.close(fig)
     return [f"{'':8s} {'ours':>8s} {'paper':>8s}",
             f"{'n1 [V]':8s} {c['n1']:8.3f} {4.4:8.3f}", f"{'n2':8s} {c['n2']:8.3f} {5:8.3f}",

@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smarobot.tools.experiment import error, run_scenario
-from smarobot.tools.scenario import load
+from smarobot.cosim.metrics import error
+from smarobot.cosim.runner import run_scenario
+from smarobot.cosim.scenario import load
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -22,7 +23,7 @@ def results():
     def get(name):
         if name not in cache:
             sc = load(SCENARIOS / f"{name}.toml")
-            cache[name] = (sc, {r.controller: r for r in run_scenario(sc, None, progress=False)})
+            cache[name] = (sc, {r.controller: r for r in run_scenario(sc, progress=False)})
         return cache[name]
     return get
 

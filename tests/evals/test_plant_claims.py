@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from smarobot.fmu.build import build_fmu
-from smarobot.fmu.plant import FmuPlant
+from smarobot.cosim.plant import FmuPlant
 from smarobot.models.soft_robot import SoftRobot
-from smarobot.tools.calibrate import calibrate_actuator
+from smarobot.cosim.calibration import calibrate_actuator
 from smarobot.tools.figures import CURRENTS, bending_force, on_off_heating
 
 

@@ -13,7 +13,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2Error
 
-from smarobot.fmu.plant import callbacks
+from smarobot.cosim.plant import callbacks
 
 _UNZIPPED: dict = {}
 

@@ -72,3 +72,44 @@ def test_simulate_reports_the_fmu_message(fmu_path, tmp_path, capsys):
 def test_bad_start_value(fmu_path, capsys):
     assert main(["simulate", str(fmu_path("VanDerPol")), "--start", "osc.mu"]) == 2
     assert "--start 'osc.mu': expected NAME=NUMBER" in capsys.readouterr().err
+
+
+HEAVY = ("sympy", "scipy", "matplotlib", "control")
+
+
+@pytest.mark.parametrize("args, forbidden", [(["--version"], HEAVY), (["bogus-command"], HEAVY),
+                                             (["list"], ("scipy", "matplotlib", "control"))])
+def test_start_up_imports_only_what_the_job_needs(args, forbidden):
+    code = ("import sys\nfrom smarobot.tools.cli import main\n"
+            f"try:\n    main({args!r})\nexcept SystemExit:\n    pass\n"
+            f"print('imported:' + ','.join(m for m in {forbidden!r} if m in sys.modules))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().splitlines()[-1] == "imported:", f"{args}: {p.stdout.strip()}"
+
+
+def test_every_reported_error_has_the_one_base_class():
+    from smarobot.analysis.linearize import OperatingPointError
+    from smarobot.analysis.loops import AnalysisError
+    from smarobot.controllers import ControllerError
+    from smarobot.cosim.master import WiringError
+    from smarobot.cosim.plant import FmuError
+    from smarobot.cosim.results import ResultsError
+    from smarobot.cosim.scenario import ScenarioError
+    from smarobot.cosim.simulate import SimulationFailed
+    from smarobot.fmu.build import BuildError
+    from smarobot.models.errors import ModelError, SmarobotError
+    from smarobot.models.units import UnitError
+    for cls in (OperatingPointError, AnalysisError, ControllerError, WiringError, FmuError, ResultsError,
+                ScenarioError, SimulationFailed, BuildError, ModelError, UnitError):
+        assert issubclass(cls, SmarobotError), cls
+
+
+def test_a_bug_is_not_reported_as_a_one_line_error(monkeypatch):
+    import smarobot.tools.cli as cli
+
+    def broken(args):
+        raise KeyError("a real bug")
+    monkeypatch.setattr(cli, "cmd_list", broken)
+    with pytest.raises(KeyError):
+        main(["list"])

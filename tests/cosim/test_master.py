@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from smarobot.controllers.base import Controller
-from smarobot.fmu.plant import FmuPlant
-from smarobot.tools.cosim import CoSimulation, WiringError, block_node, fmu_node
-from smarobot.tools.experiment import run_scenario
-from smarobot.tools.scenario import load
+from smarobot.cosim.plant import FmuPlant
+from smarobot.cosim.master import CoSimulation, WiringError, block_node, fmu_node
+from smarobot.cosim.results import prepare_folder, write_runs
+from smarobot.cosim.runner import run_scenario
+from smarobot.cosim.scenario import load
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -102,7 +103,9 @@ window = [30, 60]
 def test_scenario_with_an_extra_fmu_in_the_loop(tmp_path):
     path = tmp_path / "extra.toml"
     path.write_text(EXTRA)
-    run, = run_scenario(load(path), tmp_path / "out", progress=False)
+    sc = load(path)
+    run, = run_scenario(sc, progress=False)
+    write_runs(sc, [run], prepare_folder(tmp_path / "out"))
     r = run.result
     assert "V_filtered" in r.signals and "tendon_heat.T" in r.signals
     # the filter is a first-order lag of 0.05 s of the sensor voltage held over each step
@@ -123,7 +126,8 @@ def test_the_same_scenario_twice_gives_identical_csvs(tmp_path):
     path.write_text(text)
     outputs = []
     for k in range(2):
-        run_scenario(load(path), tmp_path / f"run{k}", progress=False)
+        sc = load(path)
+        write_runs(sc, run_scenario(sc, progress=False), prepare_folder(tmp_path / f"run{k}"))
         outputs.append({f.name: f.read_bytes() for f in sorted((tmp_path / f"run{k}").glob("*.csv"))})
     assert outputs[0].keys() == {"twice_estimated_force.csv", "twice_tde.csv"}
     assert outputs[0] == outputs[1]

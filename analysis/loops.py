@@ -24,13 +24,14 @@ import numpy as np
 
 from smarobot.controllers import EstimatedForceController, IncrementalPI, TimeDelayController
 from smarobot.controllers.rbf import RbfNetwork
+from smarobot.models.errors import SmarobotError
 
 
 MARGINAL = 1e-3       # |spectral radius - 1| below this: poles on the unit circle (uncontrolled integrators;
                       # a repeated one is computed to only about 1e-4)
 
 
-class AnalysisError(ValueError):
+class AnalysisError(SmarobotError, ValueError):
     """A request the analysis cannot serve; the message says what was expected."""
 
 
@@ -200,7 +201,7 @@ def simulate_tde(plant, point, B: float, dt: float, duration: float = 120.0, ste
     """Close the TDE loop around the nonlinear plant FMU at an operating point: the reference
     steps by step_mm at t = 2 s; an ideal sensor. Returns the trajectory and how it ends."""
     from smarobot.controllers import FlexSensorReader, PositionReference
-    from smarobot.tools.cosim import CoSimulation, block_node, fmu_node
+    from smarobot.cosim.master import CoSimulation, block_node, fmu_node
 
     _check_dt(dt)
     x0 = float(point.values["flex.x_f"])

@@ -21,10 +21,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from smarobot.fmu.plant import FmuPlant
+from smarobot.cosim.plant import FmuPlant
+from smarobot.models.errors import SmarobotError
 
 
-class WiringError(ValueError):
+class WiringError(SmarobotError, ValueError):
     """A signal consumed but never produced, produced twice, or a cycle among Python blocks."""
 
 

@@ -24,12 +24,13 @@ import control as ct
 import numpy as np
 from fmpy.fmi2 import FMU2Model
 
-from smarobot.fmu.plant import FmuError, FmuPlant, callbacks
+from smarobot.cosim.plant import FmuError, FmuPlant, callbacks
+from smarobot.models.errors import SmarobotError
 
 BRANCHES = ("heating", "cooling", "minor")
 
 
-class OperatingPointError(ValueError):
+class OperatingPointError(SmarobotError, ValueError):
     """An operating point the plant cannot reach; the message gives the reachable range."""
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from pathlib import Path
@@ -11,36 +10,19 @@ import control as ct
 import numpy as np
 
 from smarobot.controllers import TimeDelayController
-from smarobot.fmu.plant import FmuPlant
+from smarobot.cosim.plant import FmuPlant
 
-from . import analysis as an
-from .experiment import fmu_for
+from smarobot.cosim.cache import fmu_for
+from smarobot.cosim.results import atomic_write, pyplot, save_figure, write_json
+from smarobot.cosim.scenario import Scenario
+
+from . import loops as an
 from .linearize import BRANCHES, linearize, operating_point, second_order
-from .plots import pyplot
-from .scenario import Scenario
 
 CONTROLLERS = ("tde", "estimated_force", "estimated_force_smc", "pi")
 DT_GRID = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 L_GRID = (0.001, 0.02, 0.05, 0.1, 0.5, 1.0)
 NO_REVERSALS = {"tendon_phase.rate_band": 1e6}   # keeps SMA-2 on its branch: the linearisation holds globally
-
-
-def _num(v):
-    if isinstance(v, complex):
-        return [v.real, v.imag]
-    if isinstance(v, (float, np.floating)) and not math.isfinite(v):
-        return str(v)
-    return v
-
-
-def _clean(obj):
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, np.ndarray)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.floating, np.integer)):
-        return _num(obj.item())
-    return _num(obj)
 
 
 def analyse(sc: Scenario, out_dir: Path, x_op: float = 35.0, dt: float | None = None) -> dict:
@@ -107,10 +89,10 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None) -> dict
                                 for s in sims]
         report["B_max_heating"] = b_max
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "analysis.json").write_text(json.dumps(_clean(report), indent=1) + "\n")
+    write_json(out_dir / "analysis.json", report)
     _plots(out_dir, loop_tfs, smap, B_grid, sims, dt, tde_ctrl.B)
-    (out_dir / "analysis.md").write_text(_markdown(sc, report))
+    text = _markdown(sc, report).encode()
+    atomic_write(out_dir / "analysis.md", lambda f: f.write(text))
     return report
 
 
@@ -127,7 +109,7 @@ def _plots(out, loop_tfs, smap, B_grid, sims, dt, B_paper):
                 ct.nyquist_plot(L, omega_limits=(1e-3, math.pi / dt), label=c, warn_encirclements=False,
                                 warn_nyquist=False)
         plt.suptitle(f"Loop transfer functions at the heating point, dt = {dt:g} s ({kind})")
-        plt.savefig(out / f"{kind}.png", dpi=100)
+        save_figure(plt.gcf(), out / f"{kind}.png", dpi=100)
         plt.close("all")
     fig, ax = plt.subplots(figsize=(7, 4.5))
     ax.pcolormesh(np.arange(len(DT_GRID) + 1), np.geomspace(B_grid[0], B_grid[-1], len(B_grid) + 1), smap,
@@ -140,7 +122,7 @@ def _plots(out, loop_tfs, smap, B_grid, sims, dt, B_paper):
     ax.set_title("Linearised TDE loop at the heating point: stable (green) / unstable (red)")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "stability_map.png", dpi=100)
+    save_figure(fig, out / "stability_map.png", dpi=100)
     plt.close(fig)
     fig, ax = plt.subplots(len(sims), 1, sharex=True, figsize=(8, 1.8 * len(sims) + 0.8))
     for a, s in zip(ax, sims):
@@ -151,7 +133,7 @@ def _plots(out, loop_tfs, smap, B_grid, sims, dt, B_paper):
                     f"{s['plant']})", fontsize=9)
     ax[-1].set_xlabel("time [s]")
     fig.tight_layout()
-    fig.savefig(out / "prediction.png", dpi=100)
+    save_figure(fig, out / "prediction.png", dpi=100)
     plt.close(fig)
 
 

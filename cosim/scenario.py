@@ -51,6 +51,7 @@ else:  # pragma: no cover
 
 from smarobot.controllers import POSITION_CONTROLLERS
 from smarobot.controllers.expressions import ExpressionError, parse
+from smarobot.models.errors import SmarobotError
 
 STIFFNESS_KINDS = ("none", "open_loop", "closed_loop")
 METRIC_KINDS = ("rms_error", "max_min_error", "settling_time", "stiffness_error")
@@ -59,7 +60,7 @@ BLOCKS = ("reference", "reader", "estimator", "controller", "schedule", "stiffne
           "self_sensing", "stiffness_controller")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(SmarobotError, ValueError):
     """A scenario file that cannot run; the message is one line naming the file and the key."""
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from smarobot.tools.scenario import ScenarioError, load
+from smarobot.cosim.scenario import ScenarioError, load
 
 ROOT = Path(__file__).resolve().parents[2]
 GOOD = """
@@ -86,7 +86,7 @@ def test_cli_rejects_in_one_line_before_running(tmp_path, extra, message):
 
 
 def test_all_paper_scenarios_load_and_check():
-    from smarobot.tools.experiment import check
+    from smarobot.cosim.runner import check
     paths = sorted((ROOT / "scenarios").glob("*.toml"))
     assert len(paths) == 6
     for p in paths:

@@ -16,9 +16,10 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import calloc, free
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from smarobot.models.errors import SmarobotError
 
 
-class FmuError(RuntimeError):
+class FmuError(SmarobotError, RuntimeError):
     """An FMU call failed; the message is the FMU's."""
 
 

@@ -13,10 +13,10 @@ from scipy.optimize import brentq
 
 from smarobot.controllers import EstimatedForceController, IncrementalPI, TimeDelayController
 from smarobot.fmu.build import build_fmu
-from smarobot.fmu.plant import FmuPlant
+from smarobot.cosim.plant import FmuPlant
 from smarobot.models.soft_robot import SoftRobot
-from smarobot.tools import analysis as an
-from smarobot.tools.linearize import OperatingPointError, linearize, operating_point, second_order
+from smarobot.analysis import loops as an
+from smarobot.analysis.linearize import OperatingPointError, linearize, operating_point, second_order
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -158,8 +158,8 @@ def test_cli_errors_are_one_line(args, message):
 def test_analyse_writes_report_plots_and_json(tmp_path):
     import json
 
-    from smarobot.tools.analyse import analyse
-    from smarobot.tools.scenario import load
+    from smarobot.analysis.report import analyse
+    from smarobot.cosim.scenario import load
 
     r = analyse(load(ROOT / "scenarios" / "fig09_step_stiffness.toml"), tmp_path)
     for name in ("analysis.md", "analysis.json", "bode.png", "nyquist.png", "stability_map.png", "prediction.png"):

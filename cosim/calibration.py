@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import curve_fit
 
-from smarobot.fmu.plant import FmuPlant
+from smarobot.cosim.plant import FmuPlant
 
 
 def eq14(F, a, b, c):

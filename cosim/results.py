@@ -1,0 +1,158 @@
+"""Result files: CSV, strict JSON and PNG, written so that a failed, interrupted or disk-full
+run leaves nothing that looks like a result.
+
+Every file is written under a temporary name in its own folder and renamed over its final
+name only when complete (os.replace is atomic on one file system and replaces a symlink
+itself, never the file it points to). The output folder is created and checked for writing
+before a simulation starts (`prepare_folder`). JSON is strict: a non-finite number is written
+as a string ("never" for a settling time that never comes, "nan"), never as Infinity/NaN.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import tempfile
+from importlib.metadata import version
+from pathlib import Path
+
+import numpy as np
+
+from smarobot.models.errors import SmarobotError
+
+
+class ResultsError(SmarobotError):
+    """The output folder cannot take the results; the message names the path."""
+
+
+def pyplot():
+    """matplotlib for files only: the Agg backend, imported when a plot is drawn (not at start-up)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _why(e: OSError) -> str:
+    return e.strerror or str(e)
+
+
+def prepare_folder(path: str | Path) -> Path:
+    """Create the output folder and prove it takes a file, before any simulation runs."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ResultsError(f"output folder {str(path)!r}: expected a folder, found a file")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".smarobot-probe-", dir=path)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise ResultsError(f"output folder {str(path)!r}: cannot write there ({_why(e)})") from None
+    return path
+
+
+def atomic_write(path: Path, write) -> Path:
+    """Call write(file_object) on a temporary file beside `path`, then rename it to `path`."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as e:
+        _discard(tmp)
+        raise ResultsError(f"{path}: could not be written ({_why(e)}); nothing was left there") from None
+    except BaseException:
+        _discard(tmp)
+        raise
+    return path
+
+
+def _discard(tmp):
+    try:
+        os.unlink(tmp)
+    except OSError:
+        pass
+
+
+def write_csv(path: Path, names: list, columns: list, fmt: str = "%.12g") -> Path:
+    data = np.column_stack(columns)
+    return atomic_write(path, lambda f: np.savetxt(f, data, delimiter=",", header=",".join(names), comments="",
+                                                   fmt=fmt))
+
+
+def strict(obj):
+    """The JSON form of `obj`, non-finite numbers written as the strings "inf", "-inf", "nan"."""
+    if isinstance(obj, dict):
+        return {str(k): strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, np.ndarray)):
+        return [strict(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer)):
+        obj = obj.item()
+    if isinstance(obj, complex):
+        return [strict(obj.real), strict(obj.imag)]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return "inf" if obj > 0 else ("-inf" if obj < 0 else "nan")
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path: Path, obj) -> Path:
+    text = json.dumps(strict(obj), indent=2, allow_nan=False) + "\n"
+    return atomic_write(path, lambda f: f.write(text.encode()))
+
+
+def save_figure(fig, path: Path, dpi: int = 110) -> Path:
+    return atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=dpi))
+
+
+def versions() -> dict:
+    return {p: version(p) for p in ("smarobot", "fmpy", "numpy", "scipy", "sympy")} | \
+        {"python": platform.python_version()}
+
+
+def output_names(scenarios: list) -> None:
+    """Refuse a run whose scenarios would write the same output files (same file stem)."""
+    seen = {}
+    for sc in scenarios:
+        if sc.name in seen:
+            raise ResultsError(f"{sc.path} and {seen[sc.name]} would write the same results ({sc.name}_*.csv): "
+                               f"run them into different folders")
+        seen[sc.name] = sc.path
+
+
+def write_runs(sc, runs: list, out_dir: Path) -> list:
+    """One CSV and one JSON sidecar per controller run of a scenario; returns the paths."""
+    text = sc.path.read_bytes()
+    paths = []
+    for r in runs:
+        csv = out_dir / f"{sc.name}_{r.controller}.csv"
+        write_csv(csv, ["time", *r.result.signals], [r.result.time, *r.result.signals.values()])
+        meta = {
+            "scenario": str(sc.path), "scenario_sha256": hashlib.sha256(text).hexdigest(),
+            "title": sc.title, "controller": r.controller, "seed": sc.seed, "dt": sc.dt, "duration": sc.duration,
+            "units": {"time": "s", **r.result.units},
+            "metrics": {k: "never" if v == math.inf else v for k, v in r.metrics.items()},   # a settling that never comes
+            "paper": {m.name: m.paper.get(r.controller) for m in sc.metrics},
+            "fmu": {"path": str(r.fmu), "guid": r.guid}, "versions": versions(),
+        }
+        paths += [csv, write_json(csv.with_suffix(".json"), meta)]
+    return paths
+
+
+def write_simulation(result, md, out_dir: Path, stem: str, interface: str) -> dict:
+    """`smarobot simulate`: CSV (one column per signal) and JSON sidecar (units, FMU GUID, versions)."""
+    units = {v.name: v.unit or (v.declaredType.unit if v.declaredType else "") for v in md.modelVariables}
+    units["time"] = "s"
+    names = list(result.dtype.names)
+    csv = write_csv(out_dir / f"{stem}.csv", names, [result[n] for n in names], fmt="%.17g")
+    meta = {"model": md.modelName, "guid": md.guid, "fmi_type": interface, "units": {n: units.get(n) for n in names},
+            "versions": versions()}
+    return {"csv": csv, "json": write_json(out_dir / f"{stem}.json", meta), "units": units}

@@ -1,0 +1,42 @@
+"""Simulate any FMI 2.0 FMU with fmpy (`smarobot simulate`); cosim.results writes what it returns."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fmpy import read_model_description, simulate_fmu
+
+from smarobot.models.errors import SmarobotError
+
+
+class SimulationFailed(SmarobotError, RuntimeError):
+    """fmpy could not simulate the FMU; the message carries the FMU's own log."""
+
+
+def run(fmu: str | Path, interface: str = "cs", stop_time: float | None = None, step: float | None = None,
+        start_values: dict | None = None, rtol: float | None = None) -> tuple:
+    """Simulate; return (result array, model description)."""
+    fmu = Path(fmu)
+    if not fmu.is_file():
+        raise SimulationFailed(f"FMU {str(fmu)!r} does not exist")
+    md = read_model_description(str(fmu))
+    fmi_type = {"cs": "CoSimulation", "me": "ModelExchange"}[interface]
+    exp = md.defaultExperiment
+    stop_time = stop_time if stop_time is not None else (exp.stopTime if exp and exp.stopTime else 1.0)
+    step = step if step is not None else (exp.stepSize if exp and exp.stepSize else stop_time / 500)
+    names = {v.name for v in md.modelVariables}
+    for k in start_values or {}:
+        if k not in names:
+            raise SimulationFailed(f"--start {k}: {fmu.name} has no variable {k!r}")
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"] or \
+        [v.name for v in md.modelVariables if v.causality == "local" and not v.name.startswith("der(")]
+    log = []
+    try:
+        result = simulate_fmu(str(fmu), fmi_type=fmi_type, stop_time=float(stop_time), output_interval=float(step),
+                              start_values=dict(start_values or {}), output=outputs, relative_tolerance=rtol,
+                              record_events=False,
+                              logger=lambda *a: log.append(a[-1].decode() if isinstance(a[-1], bytes) else str(a[-1])))
+    except Exception as e:
+        detail = "; ".join(log[-3:]) if log else str(e)
+        raise SimulationFailed(f"{fmu.name}: {detail}") from None
+    return result, md

@@ -1,0 +1,26 @@
+"""Our metrics printed beside the paper's."""
+
+from __future__ import annotations
+
+import math
+
+
+def format_table(sc, runs: list) -> list[str]:
+    """Our metrics with the paper's beside them: one row per metric, ours | paper per controller."""
+    unit = {"rms_error": "mm", "max_min_error": "mm", "settling_time": "s", "stiffness_error": "1e-6 N m2"}
+
+    def fmt(v):
+        if v is None:
+            return "-"
+        if isinstance(v, list):
+            return "/".join(f"{x:.1f}" for x in v)
+        return "never" if v == math.inf else f"{v:.2f}"
+
+    head = f"{'metric':34s}" + "".join(f" {r.controller + ' (ours | paper)':>32s}" for r in runs)
+    lines = [f"{sc.name}: {sc.title}", head]
+    for m in sc.metrics:
+        row = f"{m.name + ' [' + unit[m.kind] + ']':34s}"
+        for r in runs:
+            row += f" {fmt(r.metrics[m.name]) + ' | ' + fmt(m.paper.get(r.controller)):>32s}"
+        lines.append(row)
+    return lines
