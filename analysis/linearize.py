@@ -44,16 +44,21 @@ class OperatingPoint:
 
 
 def _settle(plant: FmuPlant, V: float, hold: float, dt: float):
-    for _ in range(int(round(hold / dt))):
-        plant.set({"V_sma2": V})
-        plant.step(dt)
+    """Hold V for `hold` seconds: a constant input needs no communication points (the FMU's own
+    integrator steps through; 1 s steps keep its step-size control warm)."""
+    plant.setter(["V_sma2"])([V])
+    step = plant.stepper()
+    n = max(1, int(round(hold)))
+    for _ in range(n):
+        step(hold / n)
 
 
 def _ramp(plant: FmuPlant, v0: float, v1: float, rate: float, dt: float):
     n = max(1, int(round(abs(v1 - v0) / rate / dt)))
+    put, step = plant.setter(["V_sma2"]), plant.stepper()
     for k in range(1, n + 1):
-        plant.set({"V_sma2": v0 + (v1 - v0) * k / n})
-        plant.step(dt)
+        put([v0 + (v1 - v0) * k / n])
+        step(dt)
 
 
 def _steady_x(plant, branch, V, start, dt, v_max, hold=150.0, rate=0.02):

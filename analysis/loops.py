@@ -5,7 +5,7 @@
   0 < gamma = B_bar/B < 2; and the sampled-data characteristic polynomial of the TDE law on a
   zero-order-hold double integrator x'' = u/B (READING.md section 3):
       z (z - 1)^3 + (gamma/2)(z + 1)[(z - 1)^2 + K_D L z (z - 1) + K_P L^2 z^2] = 0.
-* The plant linearised from its FMU (tools/linearize.py) on a heating branch, a cooling branch
+* The plant linearised from its FMU (analysis/linearize.py) on a heating branch, a cooling branch
   and inside a minor loop; its second-order reduction (Eq 25, B = J/omega).
 * Each position controller as a discrete transfer function from -x to V at the sample time dt,
   around the zero-order-hold discretisation of the linearised plant: closed-loop poles, gain,
@@ -59,22 +59,35 @@ def tde_error_recursion(gamma: float) -> dict:
     return {"gamma": gamma, "factor": 1.0 - gamma, "bounded": abs(1.0 - gamma) < 1.0}
 
 
+def _tde_numerator(L: float, K_D: float, K_P: float) -> np.ndarray:
+    """(z - 1)^2 + K_D L z (z - 1) + K_P L^2 z^2: the numerator of the TDE law (Eq 32) over L^2."""
+    return np.array([1.0 + K_D * L + K_P * L**2, -2.0 - K_D * L, 1.0])
+
+
+def _tde_polynomial_parts(L: float, K_D: float, K_P: float) -> tuple:
+    """(p0, p1) with the characteristic polynomial p0 + gamma p1 (both of degree 4)."""
+    p0 = np.array([1.0, -3.0, 3.0, -1.0, 0.0])                      # z (z - 1)^3
+    p1 = 0.5 * np.polymul([1.0, 1.0], _tde_numerator(L, K_D, K_P))   # (1/2)(z + 1)[...]
+    return p0, np.concatenate([[0.0], p1])
+
+
 def tde_characteristic_polynomial(gamma: float, L: float, K_D: float, K_P: float) -> np.ndarray:
     """Coefficients (highest power first) of the sampled-data characteristic polynomial."""
-    z_minus_1 = np.array([1.0, -1.0])
-    left = np.polymul([1.0, 0.0], np.polymul(z_minus_1, np.polymul(z_minus_1, z_minus_1)))
-    inner = np.polyadd(np.polyadd(np.polymul(z_minus_1, z_minus_1), K_D * L * np.polymul([1.0, 0.0], z_minus_1)),
-                       [K_P * L**2, 0.0, 0.0])
-    right = 0.5 * gamma * np.polymul([1.0, 1.0], inner)
-    return np.polyadd(left, right)
+    p0, p1 = _tde_polynomial_parts(L, K_D, K_P)
+    return p0 + gamma * p1
+
+
+def _schur_stable(poly: np.ndarray) -> bool:
+    """All roots strictly inside the unit circle."""
+    return bool(np.max(np.abs(np.roots(poly))) < 1.0)
 
 
 def tde_gamma_range(L: float, K_D: float, K_P: float, gamma_max: float = 3.0, n: int = 3001) -> tuple:
     """The interval of gamma = B_bar/B for which all roots lie inside the unit circle."""
     _check_dt(L)
     gammas = np.linspace(1e-4, gamma_max, n)
-    stable = np.array([np.max(np.abs(np.roots(tde_characteristic_polynomial(g, L, K_D, K_P)))) < 1.0
-                       for g in gammas])
+    p0, p1 = _tde_polynomial_parts(L, K_D, K_P)
+    stable = np.array([_schur_stable(p0 + g * p1) for g in gammas])
     if not stable.any():
         return (math.nan, math.nan)
     idx = np.flatnonzero(stable)
@@ -144,19 +157,28 @@ def closed_loop(plant_d: ct.TransferFunction, controller: ct.TransferFunction) -
             "delay_margin_s": float(delay), "loop": loop}
 
 
-def _tde_stable(pd: ct.TransferFunction, dt: float, B: float, params: dict | None) -> bool:
-    """Closed-loop stability from the characteristic polynomial only (no margins: fast)."""
-    loop = controller_tf("tde", dt, {**(params or {}), "B": float(B)}) * pd
-    return bool(np.max(np.abs(ct.poles(ct.feedback(loop, 1)))) < 1.0)
+def tde_loop_stability(pd: ct.TransferFunction, dt: float, params: dict | None = None):
+    """A function B_bar -> closed-loop stable?, for TDE around the discrete plant pd.
+
+    With C(z) = B_bar N(z) / (L^2 z (z - 1)) and pd = n(z)/d(z), the closed loop's characteristic
+    polynomial is L^2 z (z - 1) d(z) + B_bar N(z) n(z): two fixed polynomials, so each verdict is
+    one root computation (no transfer-function algebra; the same poles as ct.feedback(C pd, 1))."""
+    c = TimeDelayController(dt=dt).with_params(**{k: v for k, v in (params or {}).items() if k != "B"})
+    num, den = (np.atleast_1d(np.squeeze(a)) for a in (pd.num[0][0], pd.den[0][0]))
+    p0 = np.polymul(dt**2 * np.array([1.0, -1.0, 0.0]), den)
+    p1 = np.polymul(_tde_numerator(dt, c.lam + c.zeta, c.lam * c.zeta), num)
+    width = max(len(p0), len(p1))
+    p0, p1 = (np.concatenate([np.zeros(width - len(p)), p]) for p in (p0, p1))
+    return lambda B: _schur_stable(p0 + float(B) * p1)
 
 
 def stability_map(plant: ct.StateSpace, B_values, dt_values, params: dict | None = None) -> np.ndarray:
     """stable[i, j] for B_bar = B_values[i] and dt = dt_values[j] (TDE around the linear plant)."""
     out = np.zeros((len(B_values), len(dt_values)), dtype=bool)
     for j, dt in enumerate(dt_values):
-        pd = discretize(plant, dt)
+        stable = tde_loop_stability(discretize(plant, dt), dt, params)
         for i, b in enumerate(B_values):
-            out[i, j] = _tde_stable(pd, dt, b, params)
+            out[i, j] = stable(b)
     return out
 
 
@@ -166,10 +188,7 @@ def stable_B_range(plant: ct.StateSpace, dt: float, params: dict | None = None, 
 
     A log-spaced scan finds the first stable interval, whose ends are refined by bisection;
     (nan, nan) if no B_bar in [lo, hi] is stable."""
-    pd = discretize(plant, dt)
-
-    def stable(b):
-        return _tde_stable(pd, dt, b, params)
+    stable = tde_loop_stability(discretize(plant, dt), dt, params)
 
     grid = np.geomspace(lo, hi, n)
     flags = [stable(b) for b in grid]

@@ -13,6 +13,7 @@ from smarobot.controllers import TimeDelayController
 from smarobot.cosim.plant import FmuPlant
 
 from smarobot.cosim.cache import fmu_for
+from smarobot.cosim.master import Progress
 from smarobot.cosim.results import atomic_write, pyplot, save_figure, write_json
 from smarobot.cosim.scenario import Scenario
 
@@ -25,13 +26,20 @@ L_GRID = (0.001, 0.02, 0.05, 0.1, 0.5, 1.0)
 NO_REVERSALS = {"tendon_phase.rate_band": 1e6}   # keeps SMA-2 on its branch: the linearisation holds globally
 
 
-def analyse(sc: Scenario, out_dir: Path, x_op: float = 35.0, dt: float | None = None) -> dict:
+STAGES = 9      # progress steps: Eq 31, 3 operating points, closed loops, stable B, map, simulations, files
+
+
+def analyse(sc: Scenario, out_dir: Path, x_op: float = 35.0, dt: float | None = None, progress: bool = False) -> dict:
+    bar = Progress(STAGES, enabled=progress)
     with warnings.catch_warnings():      # scipy/python-control notices on the cancelled tiny terms
         warnings.simplefilter("ignore", UserWarning)
-        return _analyse(sc, out_dir, x_op, dt)
+        try:
+            return _analyse(sc, out_dir, x_op, dt, bar)
+        finally:
+            bar.close()
 
 
-def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None) -> dict:
+def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Progress) -> dict:
     dt = sc.dt if dt is None else dt
     an._check_dt(dt)
     tde_params = {k: v for k, v in sc.controller_parameters.get("tde", {}).items() if k in ("B", "lam", "zeta")}
@@ -45,14 +53,16 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None) -> dict
     K_D, K_P = eq31["K_D"], eq31["K_P"]
     report["tde_recursion"] = [an.tde_error_recursion(g) for g in (0.5, 1.0, 1.9, 2.1)]
     report["tde_gamma_range"] = {str(L): an.tde_gamma_range(L, K_D, K_P) for L in L_GRID}
+    bar.update(0, "operating points")
 
     # the plant, linearised from its FMU
     start = {k: v for k, v in sc.plant_parameters.items() if k not in ("flex.adc_bits", "flex.noise_std")}
     plant_path = fmu_for(sc.plant_fmu, f"{sc.path}: plant.fmu")
     points, plants = {}, {}
     with FmuPlant(plant_path) as plant:
-        for branch in BRANCHES:
+        for i, branch in enumerate(BRANCHES):
             op = operating_point(plant, x_op, branch, start=start)
+            bar.update(1 + i, f"linearised on the {branch} branch")
             P = linearize(plant, op, start=start)
             red = second_order(P)
             plants[branch] = (op, P)
@@ -72,12 +82,15 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None) -> dict
                 loop_tfs[(branch, c)] = r.pop("loop")
                 loops[branch][c] = r
         report["closed_loops"] = loops
+        bar.update(4, "stable B_bar against dt")
         # stable B_bar against dt
         report["stable_B"] = {b: {str(d): an.stable_B_range(plants[b][1], d, tde_params) for d in DT_GRID}
                               for b in ("heating", "cooling")}
+        bar.update(5, "stability map")
         B_grid = np.geomspace(1e-4, 1e-1, 40)
         smap = an.stability_map(plants["heating"][1], B_grid, DT_GRID, tde_params)
         # analysis against simulation, at the heating point
+        bar.update(6, "analysis against simulation")
         b_max = an.largest_stable_B(plants["heating"][1], dt, tde_params)
         sims = []
         for factor in (0.5, 2.0):
@@ -89,6 +102,7 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None) -> dict
                                 for s in sims]
         report["B_max_heating"] = b_max
 
+    bar.update(7, "report and plots")
     write_json(out_dir / "analysis.json", report)
     _plots(out_dir, loop_tfs, smap, B_grid, sims, dt, tde_ctrl.B)
     text = _markdown(sc, report).encode()

@@ -149,7 +149,7 @@ class CoSimulation:
         plan = [(b.block.step, list(b.inputs.items()), list(b.outputs.items())) for b in self.blocks]
         rec = np.empty((n + 1, len(self.signals)))
         signals = self.signals
-        bar = _Progress(n, enabled=progress)
+        bar = Progress(n, enabled=progress)
         for _, get, _, _, out_sigs, _ in io:
             bus.update(zip(out_sigs, get()))
         for k in range(n + 1):
@@ -174,14 +174,15 @@ class CoSimulation:
                       {s: self.units.get(s, "") for s in signals})
 
 
-class _Progress:
-    """A one-line progress bar on stderr, shown once a run has taken more than a second."""
+class Progress:
+    """A one-line progress bar on stderr, shown once a job has taken more than a second;
+    `update(k, label)` after item k of n."""
 
     def __init__(self, n: int, enabled: bool = True):
         self.n, self.enabled, self.start, self.shown = n, enabled and n > 0, time.perf_counter(), False
         self.next_check = 1
 
-    def update(self, k: int):
+    def update(self, k: int, label: str = ""):
         if not self.enabled or k < self.next_check:
             return
         self.next_check = k + max(1, self.n // 200)
@@ -191,10 +192,10 @@ class _Progress:
         self.shown = True
         frac = (k + 1) / self.n
         bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r[{bar:30s}] {100 * frac:5.1f}%  {elapsed:5.1f} s")
+        sys.stderr.write(f"\r[{bar:30s}] {100 * frac:5.1f}%  {elapsed:5.1f} s  {label[:40]:40s}")
         sys.stderr.flush()
 
     def close(self):
         if self.shown:
-            sys.stderr.write("\r" + " " * 60 + "\r")
+            sys.stderr.write("\r" + " " * 100 + "\r")
             sys.stderr.flush()

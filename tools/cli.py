@@ -123,7 +123,7 @@ def cmd_analyse(args) -> int:
     sc = load(args.scenario)
     check(sc)
     out = prepare_folder(args.output)
-    r = analyse(sc, out, x_op=args.x, dt=args.dt)
+    r = analyse(sc, out, x_op=args.x, dt=args.dt, progress=not args.quiet)
     h = r["closed_loops"]["heating"]
     print(f"{sc.name}: dt = {r['dt']:g} s, x = {args.x:g} mm; Eq 31 poles "
           f"{', '.join(f'{p.real:g}' for p in r['eq31']['poles'])}")
@@ -180,6 +180,7 @@ def parser() -> argparse.ArgumentParser:
     a.add_argument("-o", "--output", default="out/analysis", help="output folder (default: out/analysis)")
     a.add_argument("--x", type=float, default=35.0, help="tip position of the operating points [mm] (default 35)")
     a.add_argument("--dt", type=float, help="sample time [s] (default: the scenario's)")
+    a.add_argument("--quiet", action="store_true", help="no progress bar")
     a.set_defaults(func=cmd_analyse)
     ls = sub.add_parser("list", help="list the diagrams of the catalog")
     ls.set_defaults(func=cmd_list)

@@ -145,6 +145,18 @@ def test_analysis_predicts_simulation(plant, points):
     assert bad["tail_rms_error"] > 5.0 or bad["tail_voltage_peak_to_peak"] > 1.0
 
 
+def test_characteristic_polynomial_verdicts_equal_the_transfer_function_poles(plant, points):
+    """The fast stability verdict (two fixed polynomials) against ct.feedback's poles on 121 gains."""
+    P = linearize(plant, points["heating"])
+    for dt in (0.02, 0.05, 0.2):
+        pd = an.discretize(P, dt)
+        fast = an.tde_loop_stability(pd, dt)
+        for B in np.geomspace(1e-4, 1e-1, 121):
+            loop = an.controller_tf("tde", dt, {"B": B}) * pd
+            slow = np.max(np.abs(ct.poles(ct.feedback(loop, 1)))) < 1.0
+            assert fast(B) == slow, (dt, B)
+
+
 @pytest.mark.parametrize("args, message", [
     (["--dt", "0"], "smarobot: error: the sample time dt must be a positive number of seconds, got 0.0"),
     (["--x", "90"], "smarobot: error: operating point x = 90 mm is outside the plant's range"),
