@@ -20,6 +20,7 @@ CATALOG = {
     "VanDerPol": "smarobot.models.examples.van_der_pol:VanDerPol",
     "BouncingBall": "smarobot.models.examples.bouncing_ball:BouncingBall",
     "Thermostat": "smarobot.models.examples.thermostat:Thermostat",
+    "SampledPILoop": "smarobot.models.examples.sampled_pi:SampledPILoop",
 }
 DEFAULT = "SoftRobot"
 

@@ -21,7 +21,8 @@ from sympy.core.relational import Relational
 from sympy.logic.boolalg import BooleanAtom, BooleanFunction
 
 from .block import TIME, Block, ModelError, Namespace, When, symbol
-from .flat import Event, FlatModel, Variable
+from .flat import Clock, Event, FlatModel, Variable
+from .sampled import COUNTER, OFFSET, PERIOD, SampledBlock
 from .units import parse_unit
 
 
@@ -117,7 +118,28 @@ class _Compiler:
                           f"of the block ({', '.join(sorted(targets)) or 'none'})")
             upd = self._exprs(own, f"event {name!r} update", dict(w.update), set(w.update), allowed)
             whens.append((name, ind, w.direction, upd))
-        return {"block": blk, "p": p, "x": x, "u": u, "deriv": deriv, "out": out, "events": whens}
+        sample = self._sample_update(own, bname, blk, ns, allowed) if isinstance(blk, SampledBlock) else None
+        return {"block": blk, "p": p, "x": x, "u": u, "deriv": deriv, "out": out, "events": whens,
+                "sample": sample}
+
+    def _sample_update(self, own, bname, blk, ns, allowed) -> dict:
+        """A sampled block's update(k, x, u, p), checked like an event update."""
+        k = symbol(f"{bname}.{COUNTER}")
+        try:
+            upd = blk.update(k, *ns[1:])
+        except ModelError:
+            raise
+        except Exception as e:
+            raise ModelError(f"{self.where}: {own}: update() raised {type(e).__name__}: {e}") from e
+        upd = {} if upd is None else upd
+        if not isinstance(upd, dict):
+            self.fail(f"{own}: update() must return a dict, got {type(upd).__name__}")
+        targets = set(blk.states) | set(blk.memories)
+        bad = set(upd) - targets
+        if bad:
+            self.fail(f"{own}: update() sets {', '.join(sorted(bad))}, which are not memories or states "
+                      f"of the block ({', '.join(sorted(targets)) or 'none'})")
+        return self._exprs(own, "update()", upd, set(upd), allowed | {k})
 
     def _exprs(self, own, what, given, expected, allowed) -> dict:
         if not isinstance(given, dict):
@@ -308,4 +330,14 @@ class _Compiler:
             for name, ind, direction, upd in raw["events"]:
                 m.events.append(Event(f"{bname}.{name}", self._substitute(bname, ind), direction,
                                       {f"{bname}.{k}": self._substitute(bname, e) for k, e in upd.items()}))
+            if raw["sample"] is not None:
+                m.clocks.append(self._clock(m, bname, raw))
         return m
+
+    def _clock(self, m, bname, raw) -> Clock:
+        """The clock of a sampled block and its counter memory (the number of samples taken)."""
+        counter = f"{bname}.{COUNTER}"
+        m.memories.append(Variable(counter, "memory", "1", "samples taken so far (the index of the next one)", 0.0))
+        updates = {f"{bname}.{k}": self._substitute(bname, e) for k, e in raw["sample"].items()}
+        updates[counter] = symbol(counter) + 1
+        return Clock(bname, raw["p"][PERIOD], raw["p"].get(OFFSET, sp.S.Zero), counter, updates)

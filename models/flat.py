@@ -2,7 +2,8 @@
 Python reference simulator both consume.
 
 Every expression is written in the symbols of parameters, inputs, continuous states,
-memories and `time` only; the connections have been substituted away.
+memories and `time` only; the connections have been substituted away. State events are
+`Event`s (zero crossings), time events of sampled blocks are `Clock`s.
 """
 
 from __future__ import annotations
@@ -44,6 +45,22 @@ class Event:
 
 
 @dataclass
+class Clock:
+    """A sampled block's clock: it ticks at offset + k period (k = 0, 1, ...).
+
+    At a tick every update is evaluated with the values from just before it (pre()) and
+    all are assigned at once; `counter` (a memory, the number of ticks so far) is among the
+    updates, incremented by one. `period` and `offset` are expressions in parameters.
+    """
+
+    name: str
+    period: sp.Expr
+    offset: sp.Expr
+    counter: str
+    updates: dict = field(default_factory=dict)   # variable name -> expression
+
+
+@dataclass
 class FlatModel:
     name: str
     description: str = ""
@@ -54,6 +71,7 @@ class FlatModel:
     outputs: list = field(default_factory=list)
     locals: list = field(default_factory=list)
     events: list = field(default_factory=list)
+    clocks: list = field(default_factory=list)       # Clock: the sampled blocks' sample instants
     experiment: dict = field(default_factory=dict)   # start_time, stop_time, step_size
 
     time = TIME

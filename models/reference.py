@@ -10,7 +10,12 @@ Dormand-Prince 5(4)) and applies the same event semantics as the generated FMU:
   and the updates of the indicators that crossed in their direction fire with pre()
   values; indicators are evaluated again until no relation changes (event iteration);
 * inputs are held constant over a step (zero-order hold), and an input change is
-  handled as an event at the start of the next step.
+  handled as an event at the start of the next step;
+* sampled blocks tick at offset + k period: the integration stops exactly there, pending
+  state events are handled, then every clock due at that instant takes its sample (all
+  updates from pre() values, assigned at once), then the event iteration runs again.
+  A sample instant within 1e-9 (relative) of the end of a step is taken at the end of
+  that step, so a recorded point shows the values just after its samples.
 
 The interface mirrors a co-simulation slave (`set`, `get`, `step`) so the benchmark
 and the tests can drive the reference and the FMU the same way.
@@ -30,6 +35,7 @@ from .functions import python_namespace
 MAX_EVENT_ITERATIONS = 100
 MAX_STEPS_PER_CALL = 100_000
 SAMPLES = 4          # relations are checked at the quarter points of every step, as in the FMU
+SAMPLE_TOL = 1e-9    # relative: a sample instant this close to a stop is taken there, as in the FMU
 
 
 class SimulationError(RuntimeError):
@@ -67,6 +73,10 @@ def locate_crossing(g, a, b, ga, gb, crossed, tol):
     return b
 
 
+def _sample_tol(t: float) -> float:
+    return SAMPLE_TOL * max(1.0, abs(t))
+
+
 class ReferenceSimulator:
     """Simulate a FlatModel in Python with FMU-equivalent semantics."""
 
@@ -81,6 +91,8 @@ class ReferenceSimulator:
         self._y = _lambdify(args, [v.expr for v in computed])
         self._updates = [(list(e.updates), _lambdify(args, e.updates.values())) for e in model.events]
         self._computed = {v.name: k for k, v in enumerate(computed)}
+        self._clock_timing = _lambdify(args, [e for c in model.clocks for e in (c.period, c.offset)])
+        self._samples = [(list(c.updates), _lambdify(args, c.updates.values())) for c in model.clocks]
         self._slot = {}
         for group, vars_ in zip(("x", "u", "p", "m"), (model.states, model.inputs, model.params, model.memories)):
             for k, v in enumerate(vars_):
@@ -97,6 +109,7 @@ class ReferenceSimulator:
         self.m = [float(v.start) for v in m.memories]
         self.cond = None
         self.n_events = 0
+        self.n_sample_instants = 0
 
     def set(self, name: str, value: float):
         group, k = self._where(name)
@@ -125,8 +138,47 @@ class ReferenceSimulator:
 
     # -- events ---------------------------------------------------------------------
     def initialize(self):
-        """Fix the relations of all indicators at the start values (no event fires)."""
+        """Fix the relations of all indicators at the start values (no state event fires),
+        then take the samples due at the start time and handle the events they cause."""
         self.cond = [z > 0 for z in self._z(*self._args())]
+        if self.model.clocks:
+            self._start_clocks()
+            self._instant()
+
+    # -- sampled blocks (time events) --------------------------------------------------------
+    def _start_clocks(self):
+        """Check the periods and set each counter to the first sample at or after the start."""
+        timing = self._clock_timing(*self._args())
+        self._periods, self._offsets = timing[0::2], timing[1::2]
+        for c, period, offset in zip(self.model.clocks, self._periods, self._offsets):
+            if not (math.isfinite(period) and period > 0) or not math.isfinite(offset):
+                raise SimulationError(f"{self.model.name}: sampled block {c.name!r}: period {period} and offset "
+                                      f"{offset} must be finite and the period positive")
+            first = math.ceil((self.t - _sample_tol(self.t) - offset) / period)
+            self.set(c.counter, max(0, first))
+
+    def _sample_time(self, j) -> float:
+        """The instant of clock j's next sample, from its counter: offset + k period."""
+        return self._offsets[j] + self.get(self.model.clocks[j].counter) * self._periods[j]
+
+    def next_sample_time(self) -> float:
+        """The earliest next sample instant of all clocks (inf without sampled blocks)."""
+        return min((self._sample_time(j) for j in range(len(self.model.clocks))), default=math.inf)
+
+    def _instant(self):
+        """At the current time: pending state events, then the samples due now, all at
+        once from pre() values, then the state events the samples cause."""
+        self._event_iteration()
+        due = [j for j in range(len(self.model.clocks)) if self._sample_time(j) <= self.t + _sample_tol(self.t)]
+        if not due:
+            return
+        pre = self._args()
+        results = [(self._samples[j][0], self._samples[j][1](*pre)) for j in due]
+        for names, values in results:
+            for name, value in zip(names, values):
+                self.set(name, value)
+        self.n_sample_instants += 1
+        self._event_iteration()
 
     def _event_iteration(self):
         for _ in range(MAX_EVENT_ITERATIONS):
@@ -155,11 +207,19 @@ class ReferenceSimulator:
         if not h > 0:
             raise SimulationError(f"step size must be positive, got {h}")
         t_end = self.t + h
-        self._event_iteration()
-        while self.t < t_end:
-            if not self._integrate_until_event(t_end):
+        self._instant()
+        while True:       # one stretch per sample instant inside the step
+            t_stop = min(self.next_sample_time() if self.model.clocks else math.inf, t_end)
+            if t_stop > t_end - _sample_tol(t_end):
+                t_stop = t_end
+            while self.t < t_stop:
+                if not self._integrate_until_event(t_stop):
+                    break
+            self.t = t_stop
+            if self.model.clocks:
+                self._instant()
+            if t_stop == t_end:
                 break
-        self.t = t_end
 
     def _integrate_until_event(self, t_end) -> bool:
         """Integrate towards t_end; return True if stopped at an event before t_end."""

@@ -2,7 +2,8 @@
 
 from .bouncing_ball import BouncingBall
 from .first_order_lag import FirstOrderLag
+from .sampled_pi import SampledPILoop
 from .thermostat import Thermostat
 from .van_der_pol import VanDerPol
 
-__all__ = ["BouncingBall", "FirstOrderLag", "Thermostat", "VanDerPol"]
+__all__ = ["BouncingBall", "FirstOrderLag", "SampledPILoop", "Thermostat", "VanDerPol"]
