@@ -23,8 +23,9 @@ from smarobot.models.diagram import Diagram
 from smarobot.models.flat import FlatModel
 
 from .codegen import Generated, generate
+from .runtime import FOLDER as RUNTIME
+from .runtime import SOURCES
 
-RUNTIME = Path(__file__).parent / "runtime"
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra")
 
@@ -70,7 +71,7 @@ def write_sources(model: FlatModel, folder: Path) -> Generated:
 
 def compile_binary(sources: Path, output: Path, extra_flags=()) -> None:
     cmd = [*_compiler(), *CFLAGS, *extra_flags, "-I", str(sources), "-o", str(output),
-           *(str(sources / f) for f in ("model.c", "fmi2_api.c", "solver.c")), "-lm"]
+           *(str(sources / f) for f in SOURCES), "-lm"]
     if sys.platform.startswith("linux"):
         cmd[1:1] = ["-static-libgcc", "-DSMAROBOT_PIN_GLIBC"]
     try:

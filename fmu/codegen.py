@@ -23,6 +23,8 @@ from sympy.printing.c import C99CodePrinter
 from smarobot.models.flat import FlatModel, Variable
 from smarobot.models.units import parse_unit
 
+from .runtime import SOURCES
+
 TEMPLATES = Path(__file__).parent / "templates"
 
 # Parameters of the embedded CoSimulation integrator, added to every FMU.
@@ -306,7 +308,7 @@ def generate(model: FlatModel) -> Generated:
         "structure": structure,
         "units": layout.units(),
         "experiment": model.experiment,
-        "source_files": ["model.c", "fmi2_api.c", "solver.c"],
+        "source_files": SOURCES,
     }
     ctx["vr_der0"] = ctx["vr_state0"] + len(layout.states)
     env = _environment()

@@ -1,6 +1,6 @@
-/* The FMI 2.0 API of every smarobot FMU: call-sequence state machine, argument checks,
- * logging, FMU state, directional derivatives, and the ModelExchange and CoSimulation
- * entry points. Model specifics come from config.h and model.c only.
+/* The FMI 2.0 API of every smarobot FMU: the functions of fmi2Functions.h with their
+ * call-sequence state machine and argument checks. What they act on is the instance
+ * (instance.c); model specifics come from config.h and model.c only.
  *
  * Conventions:
  * - A misuse (illegal call sequence, bad argument, non-finite or out-of-range value)
@@ -11,13 +11,10 @@
  *   the categories switch the debug categories (logEvents, logStatusWarning).
  */
 #include <math.h>
-#include <stdarg.h>
-#include <stdint.h>
 #include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 
-#include "smarobot_fmu.h"
+#include "instance.h"
 
 #define ANY_BUT_START (S_INSTANTIATED | S_INIT_MODE | S_EVENT_MODE | S_CONT_TIME_MODE | S_STEP_COMPLETE | \
                        S_STEP_IN_PROGRESS | S_STEP_FAILED | S_STEP_CANCELED | S_TERMINATED | S_ERROR)
@@ -29,11 +26,7 @@
                         S_STEP_FAILED | S_STEP_CANCELED | S_TERMINATED | S_ERROR)
 #define MASK_CS_STATUS (S_STEP_COMPLETE | S_STEP_IN_PROGRESS | S_STEP_FAILED | S_TERMINATED | S_ERROR)
 #define MASK_ME_QUERY (S_INIT_MODE | S_EVENT_MODE | S_CONT_TIME_MODE | S_TERMINATED | S_ERROR)
-#define MAX_EVENT_ITERATIONS 100
 #define EVENT_EPSILON 1e-9
-
-static const char SERIAL_MAGIC[8] = {'S', 'M', 'R', 'O', 'B', 'O', 'T', '1'};
-typedef struct { char magic[8]; uint64_t token; uint64_t size; } SerialHeader;
 
 static const char *state_name(ModelState s) {
     switch (s) {
@@ -59,26 +52,6 @@ static const char *kind_name(VarKind k) {
     return names[k];
 }
 
-/* --- logging ------------------------------------------------------------------------- */
-void log_message(ModelInstance *c, fmi2Status status, unsigned category, const char *fmt, ...) {
-    char text[1024], escaped[2048];
-    const char *cat = category == LOG_EVENTS ? "logEvents" : category == LOG_WARNING ? "logStatusWarning"
-                                                                                     : "logStatusError";
-    size_t j = 0;
-    va_list ap;
-    if (!c || !c->cb.logger || !(c->log_mask & category)) return;
-    va_start(ap, fmt);
-    vsnprintf(text, sizeof text, fmt, ap);
-    va_end(ap);
-    /* The message is a format string for the importer: a literal '%' must be doubled. */
-    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
-        if (text[i] == '%') escaped[j++] = '%';
-        escaped[j++] = text[i];
-    }
-    escaped[j] = '\0';
-    c->cb.logger(c->cb.componentEnvironment, c->name, status, cat, escaped);
-}
-
 #define ERR(...) (log_message(c, fmi2Error, LOG_ERROR, __VA_ARGS__), fmi2Error)
 
 static int allowed(ModelInstance *c, const char *fn, unsigned mask) {
@@ -100,91 +73,6 @@ static int allowed(ModelInstance *c, const char *fn, unsigned mask) {
          (t) == fmi2ModelExchange ? "ModelExchange" : "CoSimulation",                                \
          c->type == fmi2ModelExchange ? "ModelExchange" : "CoSimulation")
 
-/* --- values -------------------------------------------------------------------------- */
-static void reset_values(ModelInstance *c) {
-    memset(&c->d, 0, sizeof c->d);
-    for (int i = 0; i < N_REALS; i++) c->d.r[i] = MODEL_VARS[i].start;
-    c->d.time = c->start_time = 0.0;
-    c->stop_time_defined = c->tolerance_defined = 0;
-    c->dirty = 1;
-    c->states_changed = 0;
-}
-
-void ensure_computed(ModelInstance *c) {
-    if (!c->dirty) return;
-    double *r = c->d.r;
-    model_derivatives(c->d.time, r + VR_STATE0, r, r + VR_DER0);
-    model_computed(c->d.time, r + VR_STATE0, r);
-    c->dirty = 0;
-}
-
-/* The first computed variable that is not finite, or -1. */
-static int first_non_finite(ModelInstance *c) {
-    ensure_computed(c);
-    for (int i = 0; i < N_REALS; i++) {
-        VarKind k = MODEL_VARS[i].kind;
-        if ((k == VK_DERIVATIVE || k == VK_OUTPUT || k == VK_LOCAL) && !isfinite(c->d.r[i])) return i;
-    }
-    return -1;
-}
-
-static int indicators(ModelInstance *c, double *z) {
-    model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
-    for (int i = 0; i < N_EVENTS; i++)
-        if (!isfinite(z[i])) {
-            log_message(c, fmi2Error, LOG_ERROR, "event indicator %s is not finite (%g) at t=%.17g",
-                        EVENT_NAMES[i], z[i], c->d.time);
-            return -1;
-        }
-    return 0;
-}
-
-int any_relation_changed(ModelInstance *c) {
-    double z[ALLOC_SIZE(N_EVENTS)];
-    model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
-    for (int i = 0; i < N_EVENTS; i++)
-        if ((z[i] > 0) != c->d.cond[i]) return 1;
-    return 0;
-}
-
-/* Modelica-style event iteration: relations that changed fire their updates (if in the
- * event's direction), with pre() values, until no relation changes any more. */
-int event_iteration(ModelInstance *c, int *fired_any) {
-    double z[ALLOC_SIZE(N_EVENTS)];
-    int fired[ALLOC_SIZE(N_EVENTS)];
-    for (int iter = 0; iter < MAX_EVENT_ITERATIONS; iter++) {
-        int any = 0;
-        if (indicators(c, z)) return -1;
-        for (int i = 0; i < N_EVENTS; i++) {
-            int now = z[i] > 0;
-            fired[i] = 0;
-            if (now != c->d.cond[i]) {
-                int dir = now ? 1 : -1;
-                if (EVENT_DIRECTION[i] == 0 || EVENT_DIRECTION[i] == dir) {
-                    fired[i] = any = 1;
-                    log_message(c, fmi2OK, LOG_EVENTS, "event %s at t=%.17g", EVENT_NAMES[i], c->d.time);
-                }
-                c->d.cond[i] = now;
-            }
-        }
-        if (!any) return 0;
-        c->d.n_events++;
-        if (fired_any) *fired_any = 1;
-        if (model_event_update(c->d.time, c->d.r + VR_STATE0, c->d.r, fired)) c->states_changed = 1;
-        c->dirty = 1;
-    }
-    log_message(c, fmi2Error, LOG_ERROR,
-                "event iteration did not converge after %d iterations at t=%.17g (chattering events)",
-                MAX_EVENT_ITERATIONS, c->d.time);
-    return -1;
-}
-
-static void init_relations(ModelInstance *c) {
-    double z[ALLOC_SIZE(N_EVENTS)];
-    model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
-    for (int i = 0; i < N_EVENTS; i++) c->d.cond[i] = z[i] > 0;
-}
-
 /* --- common functions -------------------------------------------------------------- */
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
@@ -204,7 +92,6 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
         else return ERR("fmi2SetDebugLogging: unknown log category '%s' (expected logEvents, "
                         "logStatusWarning, logStatusError or logAll)", s);
     }
-    c->logging_on = loggingOn ? 1 : 0;
     c->log_mask = !loggingOn ? LOG_ERROR : nCategories == 0 ? LOG_ALL : mask;
     return fmi2OK;
 }
@@ -233,27 +120,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         log_message(c, fmi2Error, LOG_ERROR, "fmi2Instantiate: unknown fmuType %d", (int)fmuType);
         return NULL;
     }
-    c = functions->allocateMemory ? (ModelInstance *)functions->allocateMemory(1, sizeof *c)
-                                  : (ModelInstance *)calloc(1, sizeof *c);
-    if (!c) {
-        log_message(&probe, fmi2Error, LOG_ERROR, "fmi2Instantiate: out of memory");
-        return NULL;
-    }
-    memcpy(c, &probe, sizeof probe);
-    c->type = fmuType;
-    c->logging_on = loggingOn ? 1 : 0;
-    c->log_mask = loggingOn ? LOG_ALL : LOG_ERROR;
-    reset_values(c);
-    c->state = S_INSTANTIATED;
+    probe.type = fmuType;
+    probe.log_mask = loggingOn ? LOG_ALL : LOG_ERROR;
+    probe.state = S_INSTANTIATED;
+    c = instance_new(&probe);
+    if (!c) log_message(&probe, fmi2Error, LOG_ERROR, "fmi2Instantiate: out of memory");
     return c;
 }
 
 void fmi2FreeInstance(fmi2Component comp) {
     ModelInstance *c = (ModelInstance *)comp;
     if (!c || !allowed(c, "fmi2FreeInstance", ANY_BUT_START)) return;
-    c->state = S_START_END;
-    if (c->cb.freeMemory) c->cb.freeMemory(c);
-    else free(c);
+    instance_free(c);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance,
@@ -293,14 +171,14 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
 fmi2Status fmi2Terminate(fmi2Component comp) {
     BEGIN(fmi2Terminate, S_EVENT_MODE | S_CONT_TIME_MODE | S_STEP_COMPLETE | S_STEP_FAILED);
     log_message(c, fmi2OK, LOG_EVENTS, "terminated at t=%.17g after %lu steps (%lu rejected), %lu events",
-                c->d.time, c->d.n_steps, c->d.n_rejected, c->d.n_events);
+                c->d.time, c->d.solver.n_steps, c->d.solver.n_rejected, c->d.n_events);
     c->state = S_TERMINATED;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component comp) {
     BEGIN(fmi2Reset, ANY_BUT_START);
-    reset_values(c);
+    instance_reset(c);
     c->state = S_INSTANTIATED;
     return fmi2OK;
 }
@@ -365,25 +243,10 @@ NO_VARIABLES(fmi2SetBoolean, "Boolean", MASK_SET_REAL, const fmi2Boolean)
 NO_VARIABLES(fmi2SetString, "String", MASK_SET_REAL, const fmi2String)
 
 /* --- FMU state ------------------------------------------------------------------------ */
-static uint64_t token_hash(void) {          /* FNV-1a of the instantiation token */
-    uint64_t h = 1469598103934665603ULL;
-    for (const char *s = INSTANTIATION_TOKEN; *s; s++) h = (h ^ (unsigned char)*s) * 1099511628211ULL;
-    return h;
-}
-
-static void *allocate(ModelInstance *c, size_t size) {
-    return c->cb.allocateMemory ? c->cb.allocateMemory(1, size) : calloc(1, size);
-}
-
-static void release(ModelInstance *c, void *p) {
-    if (c->cb.freeMemory) c->cb.freeMemory(p);
-    else free(p);
-}
-
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     BEGIN(fmi2GetFMUstate, MASK_FMU_STATE);
     NEED(FMUstate, "fmi2GetFMUstate: FMUstate is NULL");
-    if (!*FMUstate) *FMUstate = allocate(c, sizeof(ModelData));
+    if (!*FMUstate) *FMUstate = instance_alloc(c, sizeof(ModelData));
     NEED(*FMUstate, "fmi2GetFMUstate: out of memory");
     memcpy(*FMUstate, &c->d, sizeof(ModelData));
     return fmi2OK;
@@ -401,7 +264,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
 fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     BEGIN(fmi2FreeFMUstate, MASK_FMU_STATE);
     NEED(FMUstate, "fmi2FreeFMUstate: FMUstate is NULL");
-    if (*FMUstate) release(c, *FMUstate);
+    if (*FMUstate) instance_release(c, *FMUstate);
     *FMUstate = NULL;
     return fmi2OK;
 }
@@ -409,40 +272,28 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
     BEGIN(fmi2SerializedFMUstateSize, MASK_FMU_STATE);
     NEED(FMUstate && size, "fmi2SerializedFMUstateSize: FMUstate or size is NULL");
-    *size = sizeof(SerialHeader) + sizeof(ModelData);
+    *size = instance_serialized_size();
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                  size_t size) {
     BEGIN(fmi2SerializeFMUstate, MASK_FMU_STATE);
-    SerialHeader h;
     NEED(FMUstate && serializedState, "fmi2SerializeFMUstate: FMUstate or serializedState is NULL");
-    NEED(size >= sizeof h + sizeof(ModelData), "fmi2SerializeFMUstate: buffer of %zu bytes is too small (%zu needed)",
-         size, sizeof h + sizeof(ModelData));
-    memcpy(h.magic, SERIAL_MAGIC, sizeof h.magic);
-    h.token = token_hash();
-    h.size = sizeof(ModelData);
-    memcpy(serializedState, &h, sizeof h);
-    memcpy(serializedState + sizeof h, FMUstate, sizeof(ModelData));
+    NEED(size >= instance_serialized_size(), "fmi2SerializeFMUstate: buffer of %zu bytes is too small (%zu needed)",
+         size, instance_serialized_size());
+    instance_serialize((const ModelData *)FMUstate, serializedState);
     return fmi2OK;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
     BEGIN(fmi2DeSerializeFMUstate, MASK_FMU_STATE);
-    SerialHeader h;
     NEED(serializedState && FMUstate, "fmi2DeSerializeFMUstate: serializedState or FMUstate is NULL");
-    NEED(size >= sizeof h, "fmi2DeSerializeFMUstate: %zu bytes are not a serialized smarobot FMU state", size);
-    memcpy(&h, serializedState, sizeof h);
-    NEED(!memcmp(h.magic, SERIAL_MAGIC, sizeof h.magic), "fmi2DeSerializeFMUstate: not a serialized smarobot FMU state");
-    NEED(h.token == token_hash() && h.size == sizeof(ModelData),
-         "fmi2DeSerializeFMUstate: the state was serialized by a different FMU (model token mismatch)");
-    NEED(size == sizeof h + sizeof(ModelData),
-         "fmi2DeSerializeFMUstate: %zu bytes given, a state of this FMU has %zu", size, sizeof h + sizeof(ModelData));
-    if (!*FMUstate) *FMUstate = allocate(c, sizeof(ModelData));
+    if (instance_check_serialized(c, serializedState, size)) return fmi2Error;
+    if (!*FMUstate) *FMUstate = instance_alloc(c, sizeof(ModelData));
     NEED(*FMUstate, "fmi2DeSerializeFMUstate: out of memory");
-    memcpy(*FMUstate, serializedState + sizeof h, sizeof(ModelData));
+    instance_deserialize(serializedState, (ModelData *)*FMUstate);
     return fmi2OK;
 }
 
@@ -503,7 +354,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
     ONLY(fmi2NewDiscreteStates, fmi2ModelExchange);
     NEED(info, "fmi2NewDiscreteStates: fmi2EventInfo is NULL");
     c->states_changed = 0;
-    if (event_iteration(c, NULL)) return fmi2Error;
+    if (event_iteration(c)) return fmi2Error;
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
@@ -529,7 +380,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUS
     /* A crossing the importer's root finder missed is still caught here. */
     *enterEventMode = any_relation_changed(c) ? fmi2True : fmi2False;
     *terminateSimulation = fmi2False;
-    c->d.n_steps++;
+    c->d.solver.n_steps++;
     return fmi2OK;
 }
 
@@ -574,7 +425,7 @@ fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real z[], size_t ni) {
     NEED(ni == N_EVENTS, "fmi2GetEventIndicators: ni = %zu, this FMU has %d event indicators", ni, N_EVENTS);
     NEED(ni == 0 || z, "fmi2GetEventIndicators: z is NULL");
     if (ni == 0) return fmi2OK;
-    if (indicators(c, z)) return fmi2Error;
+    if (instance_indicators(c, z)) return fmi2Error;
     /* Shift each indicator away from zero on the side of its relation, as the standard
      * recommends: the importer's root then lies just past the true crossing (so the
      * relation has surely changed in fmi2NewDiscreteStates) and z != 0 at a restart. */
@@ -635,8 +486,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
          "fmi2DoStep: the step to %.17g would pass stopTime %.17g", t_end, c->stop_time);
     ModelData before = c->d;
     c->d.time = currentCommunicationPoint;
-    /* Inputs set since the last step may have switched a relation: handle that first. */
-    if (event_iteration(c, NULL) || cs_integrate(c, t_end)) {
+    if (instance_do_step(c, t_end)) {
         /* Roll back: every value then describes the last communication point, which is
          * also fmi2LastSuccessfulTime; a restored FMU state or fmi2Reset continues. */
         c->d = before;

@@ -1,27 +1,22 @@
-/* The CoSimulation integrator: Dormand-Prince 5(4) with error control (Hairer's DOPRI5
- * tableau, FSAL), its 4th-order continuous extension for event location, and the same
- * event semantics as ModelExchange.
+/* Dormand-Prince 5(4) with error control (Hairer's DOPRI5 tableau, FSAL) and its
+ * 4th-order continuous extension for event location; see solver.h for the contract.
  *
  * After every accepted step the relations (indicator > 0) are compared with the
  * indicators at the step end. If any changed, the earliest crossing is located on the
- * dense output with the Illinois method, the state is set just past it (the right end
- * of the final bracket, so the indicator has changed side), the event iteration runs,
- * and integration restarts there. The relations are also checked at the quarter points
- * of each step, so a crossing that reverts within the step (a bounce) is still seen;
- * one that reverts within a quarter step is not: solver.max_step bounds the step there.
+ * dense output with the Illinois method. The relations are also checked at the quarter
+ * points of each step, so a crossing that reverts within the step (a bounce) is still
+ * seen; one that reverts within a quarter step is not: solver.max_step bounds the step there.
  *
- * Tolerances: solver.rtol (or the tolerance of fmi2SetupExperiment) and solver.atol,
- * in a weighted RMS norm. The step size carries over between communication steps.
+ * Tolerances: rtol and atol in a weighted RMS norm.
  */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
-#include "smarobot_fmu.h"
+#include "solver.h"
 
 #define NX ALLOC_SIZE(N_STATES)
 #define NZ ALLOC_SIZE(N_EVENTS)
-#define MAX_STEPS_PER_CALL 10000000UL
 #define SAMPLES 4   /* relations are checked at the quarter points of every step */
 
 /* Dormand-Prince 5(4) */
@@ -67,6 +62,15 @@ static int all_finite(const double *v, int n) {
     return 1;
 }
 
+static int too_small(double h, double t) { return !(h > 1e-14 * fmax(1.0, fabs(t))); }
+
+static SolverResult fail(SolverRun *run, const char *why) {
+    snprintf(run->why, sizeof run->why, "%s", why);
+    return SOLVER_FAILED;
+}
+
+#define STEP_UNDERFLOW "the step size fell below 1e-14 (stiff, discontinuous or non-finite derivatives)"
+
 /* Hairer's starting step estimate. */
 static double initial_step(double t, const double *x, const double *f0, const double *r, double rtol,
                            double atol, double hmax) {
@@ -83,17 +87,52 @@ static double initial_step(double t, const double *x, const double *f0, const do
     return isfinite(h) && h > 0 ? h : 0.0;   /* 0: the estimate overflowed; the caller fails */
 }
 
-/* Earliest time in (a, b] at which indicator i has left the side recorded in cond[i]. */
-static double locate_crossing(ModelInstance *c, const Dense *dn, int i, double a, double b, double ga,
+/* One Dormand-Prince step of size h from (t, x) with k1 = f(t, x): the solution y1, its
+ * derivative k7 (FSAL), the dense output over [t, t + h] and the weighted error. */
+static double dopri5_step(double t, double h, const double *x, const double *k1, const double *r, double rtol,
+                          double atol, double *y1, double *k7, Dense *dn) {
+    double k2[NX], k3[NX], k4[NX], k5[NX], k6[NX], yt[NX], err_v[NX];
+    for (int i = 0; i < N_STATES; i++) yt[i] = x[i] + h * A21 * k1[i];
+    model_derivatives(t + C2 * h, yt, r, k2);
+    for (int i = 0; i < N_STATES; i++) yt[i] = x[i] + h * (A31 * k1[i] + A32 * k2[i]);
+    model_derivatives(t + C3 * h, yt, r, k3);
+    for (int i = 0; i < N_STATES; i++) yt[i] = x[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
+    model_derivatives(t + C4 * h, yt, r, k4);
+    for (int i = 0; i < N_STATES; i++)
+        yt[i] = x[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
+    model_derivatives(t + C5 * h, yt, r, k5);
+    for (int i = 0; i < N_STATES; i++)
+        yt[i] = x[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
+    model_derivatives(t + h, yt, r, k6);
+    for (int i = 0; i < N_STATES; i++)
+        y1[i] = x[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
+    model_derivatives(t + h, y1, r, k7);
+    for (int i = 0; i < N_STATES; i++)
+        err_v[i] = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+    dn->t0 = t, dn->h = h;
+    for (int i = 0; i < N_STATES; i++) {
+        double ydiff = y1[i] - x[i], bspl = h * k1[i] - ydiff;
+        dn->c1[i] = x[i];
+        dn->c2[i] = ydiff;
+        dn->c3[i] = bspl;
+        dn->c4[i] = ydiff - h * k7[i] - bspl;
+        dn->c5[i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]);
+    }
+    double err = wrms(err_v, x, y1, rtol, atol);
+    return isfinite(err) && all_finite(k7, N_STATES) ? err : 1e10;
+}
+
+/* Earliest time in (a, b] at which indicator i has left the side recorded in cond. */
+static double locate_crossing(const Dense *dn, const double *r, int i, int cond, double a, double b, double ga,
                               double gb) {
     double y[NX], z[NZ];
     double tol = 1e-13 * fmax(1.0, fabs(b));
-    int cond = c->d.cond[i], side = 0;
+    int side = 0;
     for (int it = 0; it < 200 && b - a > tol; it++) {
         double tm = gb != ga ? a - ga * (b - a) / (gb - ga) : 0.5 * (a + b);
         if (!(tm > a && tm < b)) tm = 0.5 * (a + b);
         dense_eval(dn, tm, y);
-        model_indicators(tm, y, c->d.r, z);
+        model_indicators(tm, y, r, z);
         if ((z[i] > 0) != cond) {
             b = tm, gb = z[i];
             if (side == 1) ga *= 0.5;
@@ -107,136 +146,89 @@ static double locate_crossing(ModelInstance *c, const Dense *dn, int i, double a
     return b;
 }
 
-/* fmi2DoStep rolls the instance back to the communication point. */
-static int failure(ModelInstance *c, double t, const char *why) {
-    log_message(c, fmi2Error, LOG_ERROR, "fmi2DoStep: integration failed at t=%.17g: %s", t, why);
-    return -1;
+/* The earliest changed relation within an accepted step, or HUGE_VAL. z0 are the
+ * indicators at the step start, zend at its end. */
+static double first_event(const Dense *dn, const double *r, const int *cond, const double *z0in,
+                          const double *zend) {
+    double z0[NZ], z1[NZ], y[NX];
+    double t = dn->t0, h = dn->h, ta = t, tb = t + h, te;
+    int crossed = 0;
+    memcpy(z0, z0in, sizeof z0);
+    for (int j = 1; j <= SAMPLES && !crossed; j++) {
+        tb = j == SAMPLES ? t + h : t + h * j / SAMPLES;
+        if (j == SAMPLES) {
+            memcpy(z1, zend, sizeof z1);
+        } else {
+            dense_eval(dn, tb, y);
+            model_indicators(tb, y, r, z1);
+        }
+        for (int i = 0; i < N_EVENTS; i++) crossed |= (z1[i] > 0) != cond[i];
+        if (!crossed) {
+            ta = tb;
+            memcpy(z0, z1, sizeof z0);
+        }
+    }
+    if (!crossed) return HUGE_VAL;
+    te = tb;
+    for (int i = 0; i < N_EVENTS; i++)
+        if ((z1[i] > 0) != cond[i]) {
+            double ti = locate_crossing(dn, r, i, cond[i], ta, tb, z0[i], z1[i]);
+            if (ti < te) te = ti;
+        }
+    return te;
 }
 
-int cs_integrate(ModelInstance *c, double t_end) {
-    ModelData *d = &c->d;
-    double *r = d->r, *x = r + VR_STATE0;
-    double rtol = c->tolerance_defined ? c->tolerance : r[VR_RTOL];
-    double atol = r[VR_ATOL];
-    double hmax = r[VR_MAX_STEP] > 0 ? r[VR_MAX_STEP] : HUGE_VAL;
-    double k1[NX], k2[NX], k3[NX], k4[NX], k5[NX], k6[NX], k7[NX], y1[NX], yt[NX], err_v[NX];
-    double z0[NZ], z1[NZ], zend[NZ];
-    double t = d->time;
-    unsigned long steps = 0;
+SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t_end, double *r,
+                            const int *cond) {
+    double *x = r + VR_STATE0;
+    double k1[NX], k7[NX], y1[NX], z0[NZ], zend[NZ];
     Dense dn;
 
-    model_derivatives(t, x, r, k1);
+    model_derivatives(*t, x, r, k1);
     for (int i = 0; i < N_STATES; i++)
         if (!isfinite(k1[i])) {
-            char why[256];
-            snprintf(why, sizeof why, "%s is not finite (%g)", MODEL_VARS[VR_DER0 + i].name, k1[i]);
-            return failure(c, t, why);
+            snprintf(run->why, sizeof run->why, "%s is not finite (%g)", MODEL_VARS[VR_DER0 + i].name, k1[i]);
+            return SOLVER_FAILED;
         }
-    double h_try = d->h > 0 ? d->h : (N_STATES ? initial_step(t, x, k1, r, rtol, atol, fmin(hmax, t_end - t))
-                                             : t_end - t);
-    if (!(h_try > 1e-14 * fmax(1.0, fabs(t))))
-        return failure(c, t, "no usable starting step size (derivatives too large)");
-    model_indicators(t, x, r, z0);
+    if (m->h <= 0)
+        m->h = N_STATES ? initial_step(*t, x, k1, r, run->rtol, run->atol, fmin(run->hmax, t_end - *t)) : t_end - *t;
+    if (too_small(m->h, *t)) return fail(run, "no usable starting step size (derivatives too large)");
+    model_indicators(*t, x, r, z0);
 
-    while (t < t_end) {
-        if (++steps > MAX_STEPS_PER_CALL) return failure(c, t, "too many internal steps in one communication step");
-        double h = fmin(h_try, hmax);
+    while (*t < t_end) {
+        if (run->budget == 0) return fail(run, "too many internal steps in one communication step");
+        run->budget--;
+        double h = fmin(m->h, run->hmax);
         int truncated = 0;
-        if (N_STATES == 0 || t + 1.01 * h >= t_end) { /* land exactly on the communication point */
-            truncated = h > t_end - t || N_STATES == 0;
-            h = t_end - t;
+        if (N_STATES == 0 || *t + 1.01 * h >= t_end) { /* land exactly on the communication point */
+            truncated = h > t_end - *t || N_STATES == 0;
+            h = t_end - *t;
         }
-        for (int i = 0; i < N_STATES; i++) yt[i] = x[i] + h * A21 * k1[i];
-        model_derivatives(t + C2 * h, yt, r, k2);
-        for (int i = 0; i < N_STATES; i++) yt[i] = x[i] + h * (A31 * k1[i] + A32 * k2[i]);
-        model_derivatives(t + C3 * h, yt, r, k3);
-        for (int i = 0; i < N_STATES; i++) yt[i] = x[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
-        model_derivatives(t + C4 * h, yt, r, k4);
-        for (int i = 0; i < N_STATES; i++)
-            yt[i] = x[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
-        model_derivatives(t + C5 * h, yt, r, k5);
-        for (int i = 0; i < N_STATES; i++)
-            yt[i] = x[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
-        model_derivatives(t + h, yt, r, k6);
-        for (int i = 0; i < N_STATES; i++)
-            y1[i] = x[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
-        model_derivatives(t + h, y1, r, k7);
-        for (int i = 0; i < N_STATES; i++)
-            err_v[i] = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
-        double err = wrms(err_v, x, y1, rtol, atol);
-        if (!isfinite(err) || !all_finite(k7, N_STATES)) err = 1e10;
-
+        double err = dopri5_step(*t, h, x, k1, r, run->rtol, run->atol, y1, k7, &dn);
         if (err > 1.0) { /* reject */
-            d->n_rejected++;
-            h_try = h * fmax(0.1, 0.9 * pow(err, -0.2));
-            if (h_try < 1e-14 * fmax(1.0, fabs(t)))
-                return failure(c, t, "the step size fell below 1e-14 (stiff, discontinuous or non-finite derivatives)");
+            m->n_rejected++;
+            m->h = h * fmax(0.1, 0.9 * pow(err, -0.2));
+            if (too_small(m->h, *t)) return fail(run, STEP_UNDERFLOW);
             continue;
         }
-        d->n_steps++;
-        if (N_STATES == 0 || !truncated) h_try = h * fmin(5.0, fmax(0.2, 0.9 * pow(fmax(err, 1e-10), -0.2)));
-        if (N_STATES > 0 && !(h_try > 1e-14 * fmax(1.0, fabs(t))))
-            return failure(c, t, "the step size fell below 1e-14 (stiff, discontinuous or non-finite derivatives)");
+        m->n_steps++;
+        if (N_STATES == 0 || !truncated) m->h = h * fmin(5.0, fmax(0.2, 0.9 * pow(fmax(err, 1e-10), -0.2)));
+        if (N_STATES > 0 && too_small(m->h, *t)) return fail(run, STEP_UNDERFLOW);
 
-        model_indicators(t + h, y1, r, zend);
-        if (N_EVENTS == 0) {
-            t = (t + h >= t_end) ? t_end : t + h;
-            memcpy(x, y1, sizeof(double) * N_STATES);
-            memcpy(k1, k7, sizeof(double) * N_STATES);
-            continue;
+        double te = HUGE_VAL;
+        if (N_EVENTS > 0) {
+            model_indicators(*t + h, y1, r, zend);
+            te = first_event(&dn, r, cond, z0, zend);
         }
-        /* dense output over [t, t + h] */
-        dn.t0 = t, dn.h = h;
-        for (int i = 0; i < N_STATES; i++) {
-            double ydiff = y1[i] - x[i], bspl = h * k1[i] - ydiff;
-            dn.c1[i] = x[i];
-            dn.c2[i] = ydiff;
-            dn.c3[i] = bspl;
-            dn.c4[i] = ydiff - h * k7[i] - bspl;
-            dn.c5[i] = h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]);
+        if (te < HUGE_VAL) {
+            *t = te > t_end ? t_end : te;
+            dense_eval(&dn, *t, x);
+            return SOLVER_EVENT;
         }
-        /* Look for a changed relation at the quarter points too, so that a crossing and its
-         * return within one step (a bounce) are not missed. */
-        double ta = t, tb = t + h;
-        int crossed = 0;
-        for (int j = 1; j <= SAMPLES && !crossed; j++) {
-            tb = j == SAMPLES ? t + h : t + h * j / SAMPLES;
-            if (j == SAMPLES) {
-                memcpy(z1, zend, sizeof z1);
-            } else {
-                dense_eval(&dn, tb, yt);
-                model_indicators(tb, yt, r, z1);
-            }
-            for (int i = 0; i < N_EVENTS; i++) crossed |= (z1[i] > 0) != d->cond[i];
-            if (!crossed) {
-                ta = tb;
-                memcpy(z0, z1, sizeof z0);
-            }
-        }
-        if (!crossed) {
-            t = (t + h >= t_end) ? t_end : t + h;
-            memcpy(x, y1, sizeof(double) * N_STATES);
-            memcpy(k1, k7, sizeof(double) * N_STATES);
-            memcpy(z0, zend, sizeof z0);
-            continue;
-        }
-        double te = tb;
-        for (int i = 0; i < N_EVENTS; i++)
-            if ((z1[i] > 0) != d->cond[i]) {
-                double ti = locate_crossing(c, &dn, i, ta, tb, z0[i], z1[i]);
-                if (ti < te) te = ti;
-            }
-        if (te > t_end) te = t_end;
-        dense_eval(&dn, te, yt);
-        memcpy(x, yt, sizeof(double) * N_STATES);
-        t = d->time = te;
-        c->dirty = 1;
-        if (event_iteration(c, NULL)) return -1;
-        model_derivatives(t, x, r, k1);
-        model_indicators(t, x, r, z0);
+        *t = *t + h >= t_end ? t_end : *t + h;
+        memcpy(x, y1, sizeof(double) * N_STATES);
+        memcpy(k1, k7, sizeof(double) * N_STATES);
+        memcpy(z0, zend, sizeof z0);
     }
-    d->h = h_try;
-    d->time = t_end;
-    c->dirty = 1;
-    return 0;
+    return SOLVER_DONE;
 }

@@ -16,7 +16,8 @@ from smarobot.models.examples import Thermostat, VanDerPol
 def test_archive_layout(fmu_path):
     names = set(zipfile.ZipFile(fmu_path("Thermostat")).namelist())
     assert {"modelDescription.xml", "binaries/linux64/Thermostat.so", "sources/model.c", "sources/config.h",
-            "sources/fmi2_api.c", "sources/solver.c", "sources/smarobot_fmu.h", "sources/fmi2Functions.h",
+            "sources/fmi2_api.c", "sources/instance.c", "sources/solver.c", "sources/model.h",
+            "sources/instance.h", "sources/solver.h", "sources/fmi2Functions.h",
             "sources/fmi2FunctionTypes.h", "sources/fmi2TypesPlatform.h"} <= names
 
 
@@ -110,7 +111,7 @@ def test_units_are_declared_with_base_units(fmu_path):
 
 
 def test_compiler_failure_is_reported(tmp_path, monkeypatch):
-    monkeypatch.setenv("CC", "cc -DSMAROBOT_FMU_H -DALLOC_SIZE=")
+    monkeypatch.setenv("CC", "cc -DSMAROBOT_MODEL_H -DALLOC_SIZE=")
     with pytest.raises(BuildError, match="C compiler failed"):
         build_fmu(VanDerPol(), tmp_path / "x.fmu")
 

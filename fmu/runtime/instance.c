@@ -1,0 +1,219 @@
+/* The instance: values, logging, the event iteration, the CoSimulation step and FMU
+ * state snapshots (see instance.h). FMI call-sequence and argument checks are the
+ * caller's (fmi2_api.c); numerical integration is the solver's.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "instance.h"
+
+#define MAX_EVENT_ITERATIONS 100
+#define MAX_STEPS_PER_CALL 10000000UL
+
+/* --- lifecycle ------------------------------------------------------------------------ */
+ModelInstance *instance_new(const ModelInstance *probe) {
+    const fmi2CallbackFunctions *cb = &probe->cb;
+    ModelInstance *c = cb->allocateMemory ? (ModelInstance *)cb->allocateMemory(1, sizeof *c)
+                                          : (ModelInstance *)calloc(1, sizeof *c);
+    if (!c) return NULL;
+    memcpy(c, probe, sizeof *c);
+    instance_reset(c);
+    return c;
+}
+
+void instance_free(ModelInstance *c) {
+    c->state = S_START_END;
+    if (c->cb.freeMemory) c->cb.freeMemory(c);
+    else free(c);
+}
+
+void instance_reset(ModelInstance *c) {
+    memset(&c->d, 0, sizeof c->d);
+    for (int i = 0; i < N_REALS; i++) c->d.r[i] = MODEL_VARS[i].start;
+    c->d.time = c->start_time = 0.0;
+    c->stop_time_defined = c->tolerance_defined = 0;
+    c->dirty = 1;
+    c->states_changed = 0;
+}
+
+/* --- logging ------------------------------------------------------------------------- */
+void log_message(ModelInstance *c, fmi2Status status, unsigned category, const char *fmt, ...) {
+    char text[1024], escaped[2048];
+    const char *cat = category == LOG_EVENTS ? "logEvents" : category == LOG_WARNING ? "logStatusWarning"
+                                                                                     : "logStatusError";
+    size_t j = 0;
+    va_list ap;
+    if (!c || !c->cb.logger || !(c->log_mask & category)) return;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    /* The message is a format string for the importer: a literal '%' must be doubled. */
+    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    c->cb.logger(c->cb.componentEnvironment, c->name, status, cat, escaped);
+}
+
+/* --- values -------------------------------------------------------------------------- */
+void ensure_computed(ModelInstance *c) {
+    if (!c->dirty) return;
+    double *r = c->d.r;
+    model_derivatives(c->d.time, r + VR_STATE0, r, r + VR_DER0);
+    model_computed(c->d.time, r + VR_STATE0, r);
+    c->dirty = 0;
+}
+
+int first_non_finite(ModelInstance *c) {
+    ensure_computed(c);
+    for (int i = 0; i < N_REALS; i++) {
+        VarKind k = MODEL_VARS[i].kind;
+        if ((k == VK_DERIVATIVE || k == VK_OUTPUT || k == VK_LOCAL) && !isfinite(c->d.r[i])) return i;
+    }
+    return -1;
+}
+
+/* --- events -------------------------------------------------------------------------- */
+int instance_indicators(ModelInstance *c, double *z) {
+    model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
+    for (int i = 0; i < N_EVENTS; i++)
+        if (!isfinite(z[i])) {
+            log_message(c, fmi2Error, LOG_ERROR, "event indicator %s is not finite (%g) at t=%.17g",
+                        EVENT_NAMES[i], z[i], c->d.time);
+            return -1;
+        }
+    return 0;
+}
+
+void init_relations(ModelInstance *c) {
+    double z[ALLOC_SIZE(N_EVENTS)];
+    model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
+    for (int i = 0; i < N_EVENTS; i++) c->d.cond[i] = z[i] > 0;
+}
+
+int any_relation_changed(ModelInstance *c) {
+    double z[ALLOC_SIZE(N_EVENTS)];
+    model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
+    for (int i = 0; i < N_EVENTS; i++)
+        if ((z[i] > 0) != c->d.cond[i]) return 1;
+    return 0;
+}
+
+/* Modelica-style event iteration: relations that changed fire their updates (if in the
+ * event's direction), with pre() values, until no relation changes any more. */
+int event_iteration(ModelInstance *c) {
+    double z[ALLOC_SIZE(N_EVENTS)];
+    int fired[ALLOC_SIZE(N_EVENTS)];
+    for (int iter = 0; iter < MAX_EVENT_ITERATIONS; iter++) {
+        int any = 0;
+        if (instance_indicators(c, z)) return -1;
+        for (int i = 0; i < N_EVENTS; i++) {
+            int now = z[i] > 0;
+            fired[i] = 0;
+            if (now != c->d.cond[i]) {
+                int dir = now ? 1 : -1;
+                if (EVENT_DIRECTION[i] == 0 || EVENT_DIRECTION[i] == dir) {
+                    fired[i] = any = 1;
+                    log_message(c, fmi2OK, LOG_EVENTS, "event %s at t=%.17g", EVENT_NAMES[i], c->d.time);
+                }
+                c->d.cond[i] = now;
+            }
+        }
+        if (!any) return 0;
+        c->d.n_events++;
+        if (model_event_update(c->d.time, c->d.r + VR_STATE0, c->d.r, fired)) c->states_changed = 1;
+        c->dirty = 1;
+    }
+    log_message(c, fmi2Error, LOG_ERROR,
+                "event iteration did not converge after %d iterations at t=%.17g (chattering events)",
+                MAX_EVENT_ITERATIONS, c->d.time);
+    return -1;
+}
+
+/* --- CoSimulation ---------------------------------------------------------------------- */
+int instance_do_step(ModelInstance *c, double t_end) {
+    double *r = c->d.r;
+    SolverRun run;
+    run.rtol = c->tolerance_defined ? c->tolerance : r[VR_RTOL];
+    run.atol = r[VR_ATOL];
+    run.hmax = r[VR_MAX_STEP] > 0 ? r[VR_MAX_STEP] : HUGE_VAL;
+    run.budget = MAX_STEPS_PER_CALL;
+    run.why[0] = '\0';
+    /* Inputs set since the last step may have switched a relation: handle that first. */
+    if (event_iteration(c)) return -1;
+    while (c->d.time < t_end) {
+        SolverResult res = solver_advance(&run, &c->d.solver, &c->d.time, t_end, r, c->d.cond);
+        c->dirty = 1;
+        if (res == SOLVER_FAILED) {
+            log_message(c, fmi2Error, LOG_ERROR, "fmi2DoStep: integration failed at t=%.17g: %s", c->d.time, run.why);
+            return -1;
+        }
+        if (res == SOLVER_EVENT && event_iteration(c)) return -1;
+    }
+    c->d.time = t_end;
+    return 0;
+}
+
+/* --- FMU state ------------------------------------------------------------------------ */
+static const char SERIAL_MAGIC[8] = {'S', 'M', 'R', 'O', 'B', 'O', 'T', '1'};
+typedef struct { char magic[8]; uint64_t token; uint64_t size; } SerialHeader;
+
+static uint64_t token_hash(void) {          /* FNV-1a of the instantiation token */
+    uint64_t h = 1469598103934665603ULL;
+    for (const char *s = INSTANTIATION_TOKEN; *s; s++) h = (h ^ (unsigned char)*s) * 1099511628211ULL;
+    return h;
+}
+
+void *instance_alloc(ModelInstance *c, size_t size) {
+    return c->cb.allocateMemory ? c->cb.allocateMemory(1, size) : calloc(1, size);
+}
+
+void instance_release(ModelInstance *c, void *p) {
+    if (c->cb.freeMemory) c->cb.freeMemory(p);
+    else free(p);
+}
+
+size_t instance_serialized_size(void) { return sizeof(SerialHeader) + sizeof(ModelData); }
+
+void instance_serialize(const ModelData *d, fmi2Byte *out) {
+    SerialHeader h;
+    memcpy(h.magic, SERIAL_MAGIC, sizeof h.magic);
+    h.token = token_hash();
+    h.size = sizeof(ModelData);
+    memcpy(out, &h, sizeof h);
+    memcpy(out + sizeof h, d, sizeof(ModelData));
+}
+
+int instance_check_serialized(ModelInstance *c, const fmi2Byte *in, size_t size) {
+    SerialHeader h;
+    const char *fn = "fmi2DeSerializeFMUstate";
+    if (size < sizeof h) {
+        log_message(c, fmi2Error, LOG_ERROR, "%s: %zu bytes are not a serialized smarobot FMU state", fn, size);
+        return -1;
+    }
+    memcpy(&h, in, sizeof h);
+    if (memcmp(h.magic, SERIAL_MAGIC, sizeof h.magic)) {
+        log_message(c, fmi2Error, LOG_ERROR, "%s: not a serialized smarobot FMU state", fn);
+        return -1;
+    }
+    if (h.token != token_hash() || h.size != sizeof(ModelData)) {
+        log_message(c, fmi2Error, LOG_ERROR,
+                    "%s: the state was serialized by a different FMU (model token mismatch)", fn);
+        return -1;
+    }
+    if (size != instance_serialized_size()) {
+        log_message(c, fmi2Error, LOG_ERROR, "%s: %zu bytes given, a state of this FMU has %zu", fn, size,
+                    instance_serialized_size());
+        return -1;
+    }
+    return 0;
+}
+
+void instance_deserialize(const fmi2Byte *in, ModelData *d) {
+    memcpy(d, in + sizeof(SerialHeader), sizeof(ModelData));
+}

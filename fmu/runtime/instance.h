@@ -1,0 +1,79 @@
+/* The instance of an FMU: its values, logging, event iteration, the CoSimulation step
+ * and FMU state snapshots. fmi2_api.c calls it; it calls the solver and the model
+ * (see model.h for the direction of the dependencies).
+ */
+#ifndef SMAROBOT_INSTANCE_H
+#define SMAROBOT_INSTANCE_H
+
+#include "fmi2Functions.h"
+#include "solver.h"
+
+typedef enum {
+    S_START_END = 1 << 0, S_INSTANTIATED = 1 << 1, S_INIT_MODE = 1 << 2, S_EVENT_MODE = 1 << 3,
+    S_CONT_TIME_MODE = 1 << 4, S_STEP_COMPLETE = 1 << 5, S_STEP_IN_PROGRESS = 1 << 6,
+    S_STEP_FAILED = 1 << 7, S_STEP_CANCELED = 1 << 8, S_TERMINATED = 1 << 9, S_ERROR = 1 << 10,
+    S_FATAL = 1 << 11
+} ModelState;
+
+enum { LOG_EVENTS = 1 << 0, LOG_WARNING = 1 << 1, LOG_ERROR = 1 << 2, LOG_ALL = 0x7 };
+
+/* Everything an FMU state snapshot holds: plain values, no pointers, so a snapshot can
+ * be serialised byte for byte and restored in another process running the same binary. */
+typedef struct {
+    double time;
+    double r[N_REALS];
+    int cond[ALLOC_SIZE(N_EVENTS)];   /* the relation indicator > 0, changed only at events */
+    SolverMemory solver;              /* CS: step size and step counts */
+    int failed;                       /* a numerical failure: only reset or a restored state helps */
+    unsigned long n_events;
+} ModelData;
+
+typedef struct {
+    ModelData d;
+    ModelState state;
+    fmi2Type type;
+    char name[128];
+    fmi2CallbackFunctions cb;
+    unsigned log_mask;
+    int dirty;                        /* computed values (derivatives, outputs) are stale */
+    int states_changed;               /* ME: an event re-initialised a continuous state */
+    double start_time, stop_time;
+    int stop_time_defined;
+    double tolerance;                 /* from fmi2SetupExperiment, else solver.rtol */
+    int tolerance_defined;
+} ModelInstance;
+
+/* Lifecycle. instance_new copies the callbacks and name of the probe; NULL: out of memory. */
+ModelInstance *instance_new(const ModelInstance *probe);
+void instance_free(ModelInstance *c);
+void instance_reset(ModelInstance *c);            /* start values, time 0 */
+
+/* Logging: to the importer's logger if the category is enabled (errors always are). */
+void log_message(ModelInstance *c, fmi2Status status, unsigned category, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+
+/* Values. */
+void ensure_computed(ModelInstance *c);           /* derivatives, outputs, locals of the current state */
+int first_non_finite(ModelInstance *c);           /* first computed variable that is not finite, or -1 */
+
+/* Events. */
+int instance_indicators(ModelInstance *c, double *z); /* 0, or -1 with a log message if one is not finite */
+void init_relations(ModelInstance *c);
+int any_relation_changed(ModelInstance *c);
+int event_iteration(ModelInstance *c);            /* 0 on success, -1 with a log message */
+
+/* CoSimulation: from d.time to t_end; 0 on success, -1 with a log message (values then unspecified). */
+int instance_do_step(ModelInstance *c, double t_end);
+
+/* FMU state snapshots: a ModelData in memory, serialised behind a header. */
+void *instance_alloc(ModelInstance *c, size_t size);
+void instance_release(ModelInstance *c, void *p);
+size_t instance_serialized_size(void);
+void instance_serialize(const ModelData *d, fmi2Byte *out);
+int instance_check_serialized(ModelInstance *c, const fmi2Byte *in, size_t size); /* 0, or -1 with a log message */
+void instance_deserialize(const fmi2Byte *in, ModelData *d);
+
+#endif

@@ -1,0 +1,67 @@
+/* The generated model, as the runtime sees it.
+ *
+ * A generated model is a `config.h` (sizes, value references, the model token) and a
+ * `model.c` (the variable table and the equations). The runtime depends one way:
+ *
+ *     fmi2_api.c  (FMI functions: call sequence, argument checks)       fmi2_api.h is fmi2Functions.h
+ *       -> instance.c (instance, logging, values, events, FMU state)    instance.h
+ *         -> solver.c (Dormand-Prince 5(4), event location)            solver.h
+ *           -> model.c (generated equations)                            model.h (this file)
+ *
+ * All real variables of an instance live in one array r[] indexed by value reference,
+ * so get/set are table driven and cannot drift from modelDescription.xml, which is
+ * rendered from the same spec as config.h and model.c.
+ */
+#ifndef SMAROBOT_MODEL_H
+#define SMAROBOT_MODEL_H
+
+#include <stddef.h>
+#include "glibc_compat.h"
+#include "config.h"
+
+#define ALLOC_SIZE(n) ((n) > 0 ? (n) : 1)
+
+/* Strict C99 has no M_PI & co.; SymPy's C printer uses them. */
+#ifndef M_PI
+#define M_E        2.7182818284590452354
+#define M_LOG2E    1.4426950408889634074
+#define M_LOG10E   0.43429448190325182765
+#define M_LN2      0.69314718055994530942
+#define M_LN10     2.30258509299404568402
+#define M_PI       3.14159265358979323846
+#define M_PI_2     1.57079632679489661923
+#define M_PI_4     0.78539816339744830962
+#define M_1_PI     0.31830988618379067154
+#define M_2_PI     0.63661977236758134308
+#define M_2_SQRTPI 1.12837916709551257390
+#define M_SQRT2    1.41421356237309504880
+#define M_SQRT1_2  0.70710678118654752440
+#endif
+
+typedef enum {
+    VK_PARAMETER, VK_INPUT, VK_STATE, VK_DERIVATIVE, VK_MEMORY, VK_OUTPUT, VK_LOCAL
+} VarKind;
+
+typedef struct {
+    const char *name;
+    const char *unit;
+    VarKind kind;
+    double start;
+    double min;   /* -HUGE_VAL when unbounded */
+    double max;   /* +HUGE_VAL when unbounded */
+} VarInfo;
+
+extern const VarInfo MODEL_VARS[N_REALS];
+extern const char *const EVENT_NAMES[ALLOC_SIZE(N_EVENTS)];
+extern const int EVENT_DIRECTION[ALLOC_SIZE(N_EVENTS)];
+extern const int JAC_ROW_VR[ALLOC_SIZE(N_JAC_ROWS)];   /* der(x)..., outputs... */
+extern const int JAC_COL_VR[ALLOC_SIZE(N_JAC_COLS)];   /* x..., inputs... */
+
+/* x are the continuous states, r all reals by value reference (parameters, inputs, memories). */
+void model_derivatives(double time, const double *x, const double *r, double *dx);
+void model_indicators(double time, const double *x, const double *r, double *z);
+void model_computed(double time, const double *x, double *r);          /* outputs and locals into r */
+int model_event_update(double time, double *x, double *r, const int *fired); /* 1 if a state was re-initialised */
+void model_jacobian(double time, const double *x, const double *r, double *J); /* row-major */
+
+#endif
