@@ -165,6 +165,7 @@ class ReferenceSimulator:
         """Integrate towards t_end; return True if stopped at an event before t_end."""
         u, p, m = self.u, self.p, self.m
         nx = len(self.x)
+        solver = None        # a model without continuous states only has events in time
         if nx:
             solver = DOP853(lambda t, x: self._f(t, x, u, p, m), self.t, self.x, t_end,
                             rtol=self.rtol, atol=self.atol, max_step=self.max_step)
@@ -193,7 +194,7 @@ class ReferenceSimulator:
     def _changed_window(self, t0, t1, x1, solver):
         """The first quarter of the step in which a relation changed, as the FMU checks it."""
         u, p, m = self.u, self.p, self.m
-        dense = solver.dense_output() if len(self.x) else (lambda t: self.x)
+        dense = solver.dense_output() if solver is not None else (lambda t: self.x)
         ta = t0
         for j in range(1, SAMPLES + 1):
             tb = t1 if j == SAMPLES else t0 + (t1 - t0) * j / SAMPLES
