@@ -269,15 +269,18 @@ def generate(model: FlatModel) -> Generated:
     ncols = len(cols)
     jac_entries = [(i * ncols + j, jac[i, j]) for i in range(jac.rows) for j in range(jac.cols) if jac[i, j] != 0]
 
-    updates = []
-    for k, ev in enumerate(model.events):
+    def simultaneous(prefix, k, assignments):
+        """Updates evaluated into temporaries first (pre() values), assigned afterwards."""
         assigns = []
-        for j, (name, expr) in enumerate(ev.updates.items()):
+        for j, (name, expr) in enumerate(assignments.items()):
             target = layout.by_name[name]
-            slot = names[target.symbol]
-            assigns.append({"tmp": f"e{k}_{j}", "target": slot, "expr": expr, "is_state": target.kind == "state"})
+            assigns.append({"tmp": f"{prefix}{k}_{j}", "target": names[target.symbol], "expr": expr,
+                            "is_state": target.kind == "state"})
         body = c_statements(p, [a["tmp"] for a in assigns], [a["expr"] for a in assigns], indent="        ")
-        updates.append({"index": k, "assigns": assigns, "body": body})
+        return {"index": k, "assigns": assigns, "body": body}
+
+    updates = [simultaneous("e", k, ev.updates) for k, ev in enumerate(model.events)]
+    samples = [simultaneous("c", k, clock.updates) for k, clock in enumerate(model.clocks)]
 
     state_syms = {v.symbol: v.index for v in layout.states}
     input_syms = {v.symbol: v.index for v in layout.inputs}
@@ -303,6 +306,10 @@ def generate(model: FlatModel) -> Generated:
         "computed_code": c_statements(p, [f"r[{v.c_name}]" for v in computed], [v.expr for v in computed]),
         "jacobian_code": c_statements(p, [f"J[{k}]" for k, _ in jac_entries], [e for _, e in jac_entries]),
         "updates": updates,
+        "samples": samples, "n_clocks": len(model.clocks),
+        "clock_counter_vrs": [layout.by_name[c.counter].c_name for c in model.clocks],
+        "clock_timing_code": c_statements(p, [f"{w}[{j}]" for j in range(len(model.clocks)) for w in ("period", "offset")],
+                                          [e for c in model.clocks for e in (c.period, c.offset)]),
         "jac_row_vrs": [v.c_name for v in layout.derivatives + layout.outputs],
         "jac_col_vrs": [v.c_name for v in layout.states + layout.inputs],
         "structure": structure,

@@ -164,6 +164,9 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     NEED(bad < 0, "fmi2ExitInitializationMode: %s is not finite (%g) at the start values",
          MODEL_VARS[bad].name, c->d.r[bad]);
     init_relations(c);
+    /* The samples due at the start time are taken here, in both interfaces, so the first
+     * outputs already show them (ME: fmi2NewDiscreteStates then reports the next instant). */
+    if (samples_start(c) || event_instant(c)) return fmi2Error;
     c->state = c->type == fmi2CoSimulation ? S_STEP_COMPLETE : S_EVENT_MODE;
     return fmi2OK;
 }
@@ -354,13 +357,19 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info) {
     ONLY(fmi2NewDiscreteStates, fmi2ModelExchange);
     NEED(info, "fmi2NewDiscreteStates: fmi2EventInfo is NULL");
     c->states_changed = 0;
-    if (event_iteration(c)) return fmi2Error;
-    info->newDiscreteStatesNeeded = fmi2False;
+    if (event_instant(c)) return fmi2Error;
+    double tn = next_sample_time(c);
+    /* An importer that passed sample instants (ignoring nextEventTime) gets them one per call, late. */
+    int overdue = sample_due(c);
+    if (overdue)
+        log_message(c, fmi2Warning, LOG_WARNING, "fmi2NewDiscreteStates: the sample instant t=%.17g was passed "
+                    "(time is %.17g); it is taken late", tn, c->d.time);
+    info->newDiscreteStatesNeeded = overdue ? fmi2True : fmi2False;
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
     info->valuesOfContinuousStatesChanged = c->states_changed ? fmi2True : fmi2False;
-    info->nextEventTimeDefined = fmi2False;
-    info->nextEventTime = 0.0;
+    info->nextEventTimeDefined = N_CLOCKS > 0 ? fmi2True : fmi2False;   /* the next sample instant */
+    info->nextEventTime = N_CLOCKS > 0 ? tn : 0.0;
     return fmi2OK;
 }
 
@@ -377,8 +386,8 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUS
     ONLY(fmi2CompletedIntegratorStep, fmi2ModelExchange);
     (void)noSetFMUStatePriorToCurrentPoint;
     NEED(enterEventMode && terminateSimulation, "fmi2CompletedIntegratorStep: NULL output argument");
-    /* A crossing the importer's root finder missed is still caught here. */
-    *enterEventMode = any_relation_changed(c) ? fmi2True : fmi2False;
+    /* A crossing the importer's root finder missed, or a sample instant it passed, is still caught here. */
+    *enterEventMode = any_relation_changed(c) || sample_due(c) ? fmi2True : fmi2False;
     *terminateSimulation = fmi2False;
     c->d.solver.n_steps++;
     return fmi2OK;

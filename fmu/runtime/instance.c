@@ -135,6 +135,63 @@ int event_iteration(ModelInstance *c) {
     return -1;
 }
 
+/* --- time events: sampled blocks ----------------------------------------------------- */
+static double sample_tol(double t) { return SAMPLE_TOL * fmax(1.0, fabs(t)); }
+
+/* Instants are offset + k period with the integer k kept in the counter: no drift. */
+static double sample_time(const double *r, const double *period, const double *offset, int j) {
+    return offset[j] + r[CLOCK_COUNTER_VR[j]] * period[j];
+}
+
+int samples_start(ModelInstance *c) {
+    double period[ALLOC_SIZE(N_CLOCKS)], offset[ALLOC_SIZE(N_CLOCKS)];
+    if (N_CLOCKS == 0) return 0;
+    model_clock_timing(c->d.r, period, offset);
+    for (int j = 0; j < N_CLOCKS; j++) {
+        if (!(isfinite(period[j]) && period[j] > 0 && isfinite(offset[j]))) {
+            log_message(c, fmi2Error, LOG_ERROR, "sampled block %s: the sample period %g must be positive and "
+                        "finite, the offset %g finite", CLOCK_NAMES[j], period[j], offset[j]);
+            return -1;
+        }
+        double first = ceil((c->d.time - sample_tol(c->d.time) - offset[j]) / period[j]);
+        c->d.r[CLOCK_COUNTER_VR[j]] = first > 0 ? first : 0.0;
+    }
+    c->dirty = 1;
+    return 0;
+}
+
+double next_sample_time(const ModelInstance *c) {
+    double period[ALLOC_SIZE(N_CLOCKS)], offset[ALLOC_SIZE(N_CLOCKS)], tn = HUGE_VAL;
+    if (N_CLOCKS == 0) return HUGE_VAL;
+    model_clock_timing(c->d.r, period, offset);
+    for (int j = 0; j < N_CLOCKS; j++) tn = fmin(tn, sample_time(c->d.r, period, offset, j));
+    return tn;
+}
+
+int sample_due(const ModelInstance *c) {
+    return N_CLOCKS > 0 && next_sample_time(c) <= c->d.time + sample_tol(c->d.time);
+}
+
+int event_instant(ModelInstance *c) {
+    double period[ALLOC_SIZE(N_CLOCKS)], offset[ALLOC_SIZE(N_CLOCKS)];
+    int due[ALLOC_SIZE(N_CLOCKS)], any = 0;
+    if (event_iteration(c)) return -1;
+    if (N_CLOCKS == 0) return 0;
+    model_clock_timing(c->d.r, period, offset);
+    for (int j = 0; j < N_CLOCKS; j++) {
+        due[j] = sample_time(c->d.r, period, offset, j) <= c->d.time + sample_tol(c->d.time);
+        if (due[j]) {
+            any = 1;
+            log_message(c, fmi2OK, LOG_EVENTS, "sample %.0f of %s at t=%.17g", c->d.r[CLOCK_COUNTER_VR[j]],
+                        CLOCK_NAMES[j], c->d.time);
+        }
+    }
+    if (!any) return 0;
+    if (model_sample_update(c->d.time, c->d.r + VR_STATE0, c->d.r, due)) c->states_changed = 1;
+    c->dirty = 1;
+    return event_iteration(c);           /* the state events the samples cause */
+}
+
 /* --- CoSimulation ---------------------------------------------------------------------- */
 int instance_do_step(ModelInstance *c, double t_end) {
     double *r = c->d.r;
@@ -145,15 +202,24 @@ int instance_do_step(ModelInstance *c, double t_end) {
     run.budget = MAX_STEPS_PER_CALL;
     run.why[0] = '\0';
     /* Inputs set since the last step may have switched a relation: handle that first. */
-    if (event_iteration(c)) return -1;
+    if (event_instant(c)) return -1;
     while (c->d.time < t_end) {
-        SolverResult res = solver_advance(&run, &c->d.solver, &c->d.time, t_end, r, c->d.cond);
-        c->dirty = 1;
-        if (res == SOLVER_FAILED) {
-            log_message(c, fmi2Error, LOG_ERROR, "fmi2DoStep: integration failed at t=%.17g: %s", c->d.time, run.why);
-            return -1;
+        /* One stretch per sample instant: the solver lands on it exactly. An instant within
+         * SAMPLE_TOL of t_end is taken at t_end, so the outputs there are those after it. */
+        double t_stop = t_end, tn = next_sample_time(c);
+        if (tn < t_end - sample_tol(t_end)) t_stop = tn;
+        while (c->d.time < t_stop) {
+            SolverResult res = solver_advance(&run, &c->d.solver, &c->d.time, t_stop, r, c->d.cond);
+            c->dirty = 1;
+            if (res == SOLVER_FAILED) {
+                log_message(c, fmi2Error, LOG_ERROR, "fmi2DoStep: integration failed at t=%.17g: %s", c->d.time,
+                            run.why);
+                return -1;
+            }
+            if (res == SOLVER_EVENT && event_iteration(c)) return -1;
         }
-        if (res == SOLVER_EVENT && event_iteration(c)) return -1;
+        c->d.time = t_stop;
+        if (N_CLOCKS > 0 && event_instant(c)) return -1;
     }
     c->d.time = t_end;
     return 0;

@@ -56,6 +56,8 @@ extern const char *const EVENT_NAMES[ALLOC_SIZE(N_EVENTS)];
 extern const int EVENT_DIRECTION[ALLOC_SIZE(N_EVENTS)];
 extern const int JAC_ROW_VR[ALLOC_SIZE(N_JAC_ROWS)];   /* der(x)..., outputs... */
 extern const int JAC_COL_VR[ALLOC_SIZE(N_JAC_COLS)];   /* x..., inputs... */
+extern const char *const CLOCK_NAMES[ALLOC_SIZE(N_CLOCKS)];   /* the sampled blocks */
+extern const int CLOCK_COUNTER_VR[ALLOC_SIZE(N_CLOCKS)];      /* memory: samples taken so far */
 
 /* x are the continuous states, r all reals by value reference (parameters, inputs, memories). */
 void model_derivatives(double time, const double *x, const double *r, double *dx);
@@ -63,5 +65,9 @@ void model_indicators(double time, const double *x, const double *r, double *z);
 void model_computed(double time, const double *x, double *r);          /* outputs and locals into r */
 int model_event_update(double time, double *x, double *r, const int *fired); /* 1 if a state was re-initialised */
 void model_jacobian(double time, const double *x, const double *r, double *J); /* row-major */
+/* Sampled blocks: clock j ticks at offset[j] + k period[j]; the updates of the clocks with due[j]
+ * (counters included) are evaluated from pre() values and assigned at once. */
+void model_clock_timing(const double *r, double *period, double *offset);
+int model_sample_update(double time, double *x, double *r, const int *due);  /* 1 if a state was re-initialised */
 
 #endif
