@@ -11,7 +11,8 @@
 Block instances are the class attributes (or the `blocks` argument); a connection goes
 from "block.output" to "block.input". Compiling checks that every block input is
 driven exactly once, that connected units agree, and that no chain of direct
-feedthroughs closes on itself; each error names the culprit.
+feedthroughs closes on itself; each error names the culprit. A SampledBlock
+(models/sampled.py) becomes a Clock of the flat model with a counter memory.
 """
 
 from __future__ import annotations

@@ -9,14 +9,15 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from support.cosim import run_libcosim
 from support.fmi import Instance, rejected
-from support.sampled_models import Mixed, Simultaneous, TwoClocks
+from support.sampled_models import FunctionsSampled, Mixed, Simultaneous, TwoClocks
 
 from smarobot.fmu.build import build_fmu
 from smarobot.models.examples import SampledPILoop
 from smarobot.models.reference import ReferenceSimulator
 
 CS_TIGHT = {"solver.rtol": 1e-10, "solver.atol": 1e-12}
-DIAGRAMS = {"TwoClocks": TwoClocks, "Simultaneous": Simultaneous, "Mixed": Mixed, "SampledPILoop": SampledPILoop}
+DIAGRAMS = {"TwoClocks": TwoClocks, "Simultaneous": Simultaneous, "Mixed": Mixed, "SampledPILoop": SampledPILoop,
+            "FunctionsSampled": FunctionsSampled}
 INPUT = {"Mixed": {"r": 0.7}, "SampledPILoop": {"r": 1.0}}
 STEP = 0.03          # not a multiple of any period here
 

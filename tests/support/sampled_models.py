@@ -1,6 +1,8 @@
 """Test-only sampled blocks and the diagrams the reference and FMU tests share."""
 
-from smarobot.models import RISING, Diagram, Memory, Param, Port, SampledBlock, When
+import sympy as sp
+
+from smarobot.models import RISING, Block, Diagram, Memory, Param, Port, SampledBlock, State, When, clip, sat
 from smarobot.models.examples.first_order_lag import Lag
 
 
@@ -94,4 +96,42 @@ class Mixed(Diagram):
     connections = [("integ.w", "lag.u")]
     inputs = {"r": "integ.r"}
     outputs = {"w": "integ.w", "y": "lag.y"}
+    experiment = {"stop_time": 1.02, "step_size": 0.03}
+
+
+class Oscillator(Block):
+    """s'' = -s: a smooth signal for sampled functions to chew on."""
+
+    outputs = {"s": Port("1", "position")}
+    states = {"s": State(0.9, "1", "position"), "v": State(0.0, "1", "velocity")}
+
+    def deriv(self, t, x, u, p):
+        return {"s": x.v, "v": -x.s * 4}
+
+    def output(self, t, x, u, p):
+        return {"s": x.s}
+
+
+class SampledFunctions(SampledBlock):
+    """The functions a controller update needs, sampled: sign, tanh, exp, Piecewise, clip, sat."""
+
+    params = {"period": Param(0.07, "s", "sample period"), "offset": Param(0.02, "s", "first sample")}
+    inputs = {"e": Port("1", "sampled signal")}
+    memories = {"sgn": Memory(0.0, "1", "sign"), "th": Memory(0.0, "1", "tanh"),
+                "pw": Memory(0.0, "1", "piecewise"), "sx": Memory(0.0, "1", "sat and exp")}
+
+    def update(self, k, x, u, p):
+        e = u.e
+        return {"sgn": sp.sign(e), "th": sp.tanh(3 * e) + x.th / 2,
+                "pw": sp.Piecewise((e, e > 0.2), (0.5 * e, True)),
+                "sx": sat(e / 0.3) + sp.exp(-e**2) + clip(k, 0, 5)}
+
+
+class FunctionsSampled(Diagram):
+    """A continuous oscillator sampled through nonlinear functions."""
+
+    osc = Oscillator()
+    f = SampledFunctions()
+    connections = [("osc.s", "f.e")]
+    outputs = {"s": "osc.s"}
     experiment = {"stop_time": 1.02, "step_size": 0.03}
