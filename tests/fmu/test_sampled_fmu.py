@@ -198,3 +198,12 @@ def test_sample_log_messages(built):
     samples = [text for _, cat, text in inst.messages if cat == "logEvents" and text.startswith("sample")]
     assert samples == ["sample 0 of fast at t=0", "sample 0 of slow at t=0.01",
                        "sample 1 of fast at t=0.050000000000000003"]
+
+
+def test_a_later_start_time_begins_with_the_next_instant(built):
+    _, path = built["TwoClocks"]
+    inst = Instance(path, "cs").initialize(start_time=0.12)
+    assert inst.get("fast.n_samples", "fast.count") == [3.0, 0.0]
+    inst.fmu.doStep(0.12, 0.03)
+    assert inst.get("fast.count", "fast.stamp") == [1.0, pytest.approx(0.15)]
+    inst.free()
