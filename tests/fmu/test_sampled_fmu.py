@@ -9,7 +9,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 from support.cosim import run_libcosim
 from support.fmi import Instance, rejected
-from support.sampled_models import FunctionsSampled, Mixed, Simultaneous, TwoClocks
+from support.sampled_models import Dump, FunctionsSampled, Mixed, Simultaneous, TwoClocks
 
 from smarobot.fmu.build import build_fmu
 from smarobot.models.examples import SampledPILoop
@@ -17,7 +17,7 @@ from smarobot.models.reference import ReferenceSimulator
 
 CS_TIGHT = {"solver.rtol": 1e-10, "solver.atol": 1e-12}
 DIAGRAMS = {"TwoClocks": TwoClocks, "Simultaneous": Simultaneous, "Mixed": Mixed, "SampledPILoop": SampledPILoop,
-            "FunctionsSampled": FunctionsSampled}
+            "FunctionsSampled": FunctionsSampled, "Dump": Dump}
 INPUT = {"Mixed": {"r": 0.7}, "SampledPILoop": {"r": 1.0}}
 STEP = 0.03          # not a multiple of any period here
 
@@ -60,12 +60,15 @@ def test_fmpy_cs_hits_every_instant_with_steps_that_are_not_a_multiple(built, na
     ref = reference(model, stop, **INPUT.get(name, {}))
     assert np.allclose(res["time"], ref["time"], atol=1e-12)
     assert_agrees(res, ref, recorded(model))
+    if name == "Dump":          # z restarts from 0 at every instant; peak is z just before it
+        assert np.allclose(res["z"], ref["time"] - 0.05 * np.floor(ref["time"] / 0.05 + 1e-9), atol=1e-12)
+        assert np.allclose(res["dump.peak"][2:], 0.05, atol=1e-12)
     if name == "TwoClocks":     # floor(t / period) + 1 samples by time t, the one at t included
         assert np.array_equal(res["fast"], np.floor(ref["time"] / 0.05 + 1e-9) + 1)
         assert res["slow"][-1] == 13
 
 
-@pytest.mark.parametrize("name", ["Mixed", "SampledPILoop", "TwoClocks"])
+@pytest.mark.parametrize("name", ["Mixed", "SampledPILoop", "TwoClocks", "Dump"])
 def test_fmpy_me_with_its_own_solver_stops_at_next_event_time(built, name):
     model, path = built[name]
     stop = 1.02

@@ -135,3 +135,29 @@ class FunctionsSampled(Diagram):
     connections = [("osc.s", "f.e")]
     outputs = {"s": "osc.s"}
     experiment = {"stop_time": 1.02, "step_size": 0.03}
+
+
+class IntegrateAndDump(SampledBlock):
+    """z' = 1, z := 0 at every sample: a sampled update that re-initialises a continuous state."""
+
+    params = {"period": Param(0.05, "s", "sample period")}
+    outputs = {"z": Port("s", "time since the last sample")}
+    states = {"z": State(0.3, "s", "time since the last sample")}
+    memories = {"peak": Memory(0.0, "s", "z just before the last sample")}
+
+    def deriv(self, t, x, u, p):
+        return {"z": 1}
+
+    def update(self, k, x, u, p):
+        return {"z": 0, "peak": x.z}
+
+    def output(self, t, x, u, p):
+        return {"z": x.z}
+
+
+class Dump(Diagram):
+    """A continuous state reset at every sample."""
+
+    dump = IntegrateAndDump()
+    outputs = {"z": "dump.z"}
+    experiment = {"stop_time": 1.02, "step_size": 0.03}
