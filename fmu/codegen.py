@@ -308,7 +308,8 @@ def generate(model: FlatModel) -> Generated:
         "updates": updates,
         "samples": samples, "n_clocks": len(model.clocks),
         "clock_counter_vrs": [layout.by_name[c.counter].c_name for c in model.clocks],
-        "clock_timing_code": c_statements(p, [f"{w}[{j}]" for j in range(len(model.clocks)) for w in ("period", "offset")],
+        "clock_timing_code": c_statements(p, [f"{w}[{j}]" for j in range(len(model.clocks))
+                                              for w in ("period", "offset")],
                                           [e for c in model.clocks for e in (c.period, c.offset)]),
         "jac_row_vrs": [v.c_name for v in layout.derivatives + layout.outputs],
         "jac_col_vrs": [v.c_name for v in layout.states + layout.inputs],
