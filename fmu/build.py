@@ -3,11 +3,24 @@
 The archive holds modelDescription.xml, binaries/<platform>/<modelIdentifier>.so
 (compiled -O2 with only the fmi2* symbols visible) and sources/ (the generated model,
 this project's FMI runtime and the standard FMI 2.0 headers), so any tool can rebuild it.
+
+Concurrent builds are safe: a build holds `locked(path)` and writes the archive with
+`replace_atomically(path)`, so a reader sees the old FMU or the new one, never a part.
+Both helpers are for any file that several processes may write (result caches too):
+
+    with locked(cache):                        # one writer at a time (<cache>.lock, flock)
+        if not cache.exists():
+            with atomic_write(cache, "w") as f:    # a per-process temporary name, then os.replace
+                f.write(text)
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
+import secrets
+import threading
 import platform
 import shlex
 import shutil
@@ -32,6 +45,73 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
 
 class BuildError(RuntimeError):
     """The FMU could not be built; the message says which step failed and why."""
+
+
+# --- files that several processes write ---------------------------------------------------
+_held = threading.local()   # lock files this thread holds: path -> depth
+
+
+@contextlib.contextmanager
+def locked(path: str | os.PathLike):
+    """Hold an exclusive lock for `path` across processes and threads: fcntl.flock on the
+    file `<path>.lock` beside it (created if missing, never removed, since removing a lock
+    file races with the next locker). Re-entrant within one thread, so a caller may hold
+    the lock around a check-then-build that locks again inside. Blocks until free."""
+    lock = Path(str(path) + ".lock").resolve()
+    depth = getattr(_held, "paths", None)
+    if depth is None:
+        depth = _held.paths = {}
+    if depth.get(lock):
+        depth[lock] += 1
+        try:
+            yield
+        finally:
+            depth[lock] -= 1
+        return
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        depth[lock] = 1
+        try:
+            yield
+        finally:
+            del depth[lock]
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def replace_atomically(path: str | os.PathLike):
+    """Yield a fresh per-process temporary path in path's folder; when the block succeeds,
+    rename it over `path` with os.replace (atomic on POSIX: readers see the old file or the
+    new one); when it fails, remove it. The temporary file is created empty (mode 0666 less
+    the umask, as an ordinary file) so that its name cannot be taken by another writer."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | os.PathLike, mode: str = "w", **open_args):
+    """Open a file for writing under a temporary name (see replace_atomically) and put it in
+    place as `path` only when the block completes: a failed or interrupted write (a full
+    disk included) leaves any previous file untouched and no part-file behind."""
+    if not mode.startswith(("w", "x")):
+        raise ValueError(f"atomic_write: mode must be 'w' or 'wb', got {mode!r}")
+    with replace_atomically(path) as tmp:
+        with open(tmp, mode.replace("x", "w"), **open_args) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
 
 
 def fmi_platform() -> tuple[str, str]:
@@ -59,7 +139,7 @@ def write_sources(model: FlatModel, folder: Path) -> Generated:
     folder.mkdir(parents=True, exist_ok=True)
     for name, text in gen.files.items():
         if name != "modelDescription.xml":
-            (folder / name).write_text(text)
+            (folder / name).write_text(text, encoding="utf-8")
     for f in sorted(RUNTIME.iterdir()):
         if f.suffix in (".c", ".h"):
             shutil.copy(f, folder / f.name)
@@ -92,25 +172,24 @@ def build_fmu(model: FlatModel | Diagram, path: str | os.PathLike | None = None,
     path = Path(path) if path else Path("build") / f"{model.name}.fmu"
     if path.suffix != ".fmu":
         raise BuildError(f"output file {str(path)!r} must end in .fmu")
-    with tempfile.TemporaryDirectory(prefix="smarobot-fmu-") as tmp:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with locked(path), tempfile.TemporaryDirectory(prefix="smarobot-fmu-") as tmp:
         root = Path(tmp)
         gen = write_sources(model, root / "sources")
-        (root / "modelDescription.xml").write_text(gen.files["modelDescription.xml"])
+        (root / "modelDescription.xml").write_text(gen.files["modelDescription.xml"], encoding="utf-8")
         binary = root / "binaries" / folder / (gen.layout.identifier + suffix)
         binary.parent.mkdir(parents=True)
         compile_binary(root / "sources", binary, extra_flags)
-        path.parent.mkdir(parents=True, exist_ok=True)
         _zip(root, path)
     return path
 
 
 def _zip(root: Path, path: Path) -> None:
-    """A reproducible archive: sorted entries with a fixed timestamp."""
-    tmp = path.with_suffix(".fmu.part")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+    """A reproducible archive (sorted entries, a fixed timestamp), written under a
+    per-process temporary name and renamed into place."""
+    with atomic_write(path, "wb") as out, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
         for f in sorted(p for p in root.rglob("*") if p.is_file()):
             info = zipfile.ZipInfo(f.relative_to(root).as_posix(), date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
             z.writestr(info, f.read_bytes())
-    tmp.replace(path)
