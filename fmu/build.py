@@ -35,7 +35,7 @@ import fmpy
 from smarobot.models.diagram import Diagram
 from smarobot.models.flat import FlatModel
 
-from .codegen import Generated, generate
+from .codegen import Generated, check_model, generate
 from .runtime import FOLDER as RUNTIME
 from .runtime import SOURCES
 
@@ -158,9 +158,10 @@ def compile_binary(sources: Path, output: Path, extra_flags=()) -> None:
         res = subprocess.run(cmd, capture_output=True, text=True)
     except OSError as e:
         raise BuildError(f"cannot run the C compiler {cmd[0]!r}: {e}") from None
-    if res.returncode != 0:
+    if res.returncode != 0:   # the compiler's own lines, line breaks kept
         lines = (res.stderr or res.stdout).strip().splitlines()
-        raise BuildError(f"C compiler failed ({' '.join(cmd[:1])}): " + " | ".join(lines[:8]))
+        more = f"\n... ({len(lines) - 40} more lines)" if len(lines) > 40 else ""
+        raise BuildError(f"C compiler failed ({cmd[0]}):\n" + "\n".join(lines[:40]) + more)
 
 
 def build_fmu(model: FlatModel | Diagram, path: str | os.PathLike | None = None,
@@ -168,10 +169,18 @@ def build_fmu(model: FlatModel | Diagram, path: str | os.PathLike | None = None,
     """Export a diagram (or its flat model) as an FMI 2.0 FMU (ME + CS); return its path."""
     if isinstance(model, Diagram):
         model = model.compile()
+    check_model(model)          # the name is used in a path below: the rules first
     folder, suffix = fmi_platform()
     path = Path(path) if path else Path("build") / f"{model.name}.fmu"
     if path.suffix != ".fmu":
         raise BuildError(f"output file {str(path)!r} must end in .fmu")
+    try:
+        return _build(model, path, folder, suffix, extra_flags)
+    except OSError as e:
+        raise BuildError(f"cannot write the FMU {str(path)!r}: {e.strerror or e}") from None
+
+
+def _build(model: FlatModel, path: Path, folder: str, suffix: str, extra_flags) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     with locked(path), tempfile.TemporaryDirectory(prefix="smarobot-fmu-") as tmp:
         root = Path(tmp)

@@ -5,13 +5,22 @@ ScalarVariable index once; the C templates and the XML template are rendered fro
 same layout, so value references, XML and C cannot drift. Equations are printed with
 SymPy's C99 printer after common-subexpression elimination; the Jacobian for
 fmi2GetDirectionalDerivative is differentiated symbolically from the same expressions.
+
+No model text becomes code: `check_model` applies the name and text rules of
+models/block.py to the flat model before anything is rendered (whatever built it), the
+C identifiers derived from names are checked for collisions, text reaches C only as
+escaped string literals (`_c_string`, never in comments), and the XML is autoescaped
+and parsed once after rendering.
 """
 
 from __future__ import annotations
 
 import hashlib
+import math
+import numbers
 import re
 import uuid
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -20,8 +29,9 @@ import jinja2
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
+from smarobot.models.block import (ModelError, check_flat_name, check_model_name, check_text, check_unit_text)
 from smarobot.models.flat import FlatModel, Variable
-from smarobot.models.units import parse_unit
+from smarobot.models.units import UnitError, parse_unit
 
 from .runtime import SOURCES
 
@@ -51,8 +61,8 @@ _ATTRS = {  # causality, variability, initial
 
 
 def smarobot_version() -> str:
-    try:
-        return version("smarobot")
+    try:   # package metadata: kept to version characters, since it is written into C comments
+        return re.sub(r"[^0-9A-Za-z.+_-]", "", version("smarobot")) or "unknown"
     except PackageNotFoundError:
         return "unknown"
 
@@ -97,10 +107,36 @@ class FmuVariable:
 
 
 def model_identifier(name: str) -> str:
-    ident = re.sub(r"\W", "_", name)
-    if not ident or ident[0].isdigit():
-        ident = "M_" + ident
-    return ident
+    """The FMU's modelIdentifier: the model name itself (check_model_name makes it a C identifier)."""
+    return check_model_name(name, "model name")
+
+
+def check_model(model: FlatModel) -> None:
+    """Apply the name and text rules to everything of a flat model that reaches C or XML;
+    ModelError names the first offender. Diagram.compile() checks the same at the
+    declarations; this guards a FlatModel built by other means."""
+    check_model_name(model.name, "model name")
+    where = f"model {model.name!r}"
+    check_text(model.description, f"{where}: description")
+    for v in model.variables():
+        check_flat_name(v.name, f"{where}: {v.kind} name")
+        check_unit_text(v.unit, f"{where}: {v.kind} {v.name!r} unit")
+        try:
+            parse_unit(v.unit)
+        except UnitError as e:
+            raise ModelError(f"{where}: {v.kind} {v.name!r}: {e}") from None
+        check_text(v.description, f"{where}: {v.kind} {v.name!r} description")
+        for label in ("start", "min", "max"):
+            x = getattr(v, label)
+            if x is not None and not (isinstance(x, numbers.Real) and math.isfinite(x)):
+                raise ModelError(f"{where}: {v.kind} {v.name!r}: {label} must be a finite number, got {x!r}")
+    for e in model.events:
+        check_flat_name(e.name, f"{where}: event name")
+    for key, value in model.experiment.items():
+        if key not in ("start_time", "stop_time", "step_size"):
+            raise ModelError(f"{where}: experiment: unknown key {key!r}")
+        if not (isinstance(value, numbers.Real) and math.isfinite(value)):
+            raise ModelError(f"{where}: experiment[{key!r}]: expected a finite number, got {value!r}")
 
 
 @dataclass
@@ -130,9 +166,25 @@ class FmuLayout:
             add(v.name, "memory", v.unit, v.description, v.start, symbol=v.symbol)
         self.outputs = [add(v.name, "output", v.unit, v.description, expr=v.expr) for v in m.outputs]
         self.locals = [add(v.name, "local", v.unit, v.description, expr=v.expr) for v in m.locals]
+        self._check_c_names()
         self.by_name = {v.name: v for v in self.variables}
         self.inputs = [v for v in self.variables if v.kind == "input"]
         self.params = [v for v in self.variables if v.kind == "parameter"]
+
+    def _check_c_names(self):
+        """Two variables whose names map to one C identifier (e.g. `a_b.C` and `a.b_C`, both
+        `vr_a_b_C`) would not compile: say which two, before any C is written."""
+        by_name, by_c_name = {}, {}
+        for v in self.variables:
+            if v.name in by_name:
+                extra = (" (the exporter adds solver.rtol, solver.atol and solver.max_step)"
+                         if v.name in {p.name for p in SOLVER_PARAMS} else "")
+                raise ModelError(f"model {self.model.name!r}: variable {v.name!r} is declared twice{extra}")
+            by_name[v.name] = v
+            other = by_c_name.setdefault(v.c_name, v.name)
+            if other != v.name:
+                raise ModelError(f"model {self.model.name!r}: variables {other!r} and {v.name!r} both become the C "
+                                 f"identifier {v.c_name}; rename one of them")
 
     def _add(self, name, kind, unit, description, start=None, vmin=None, vmax=None, expr=None,
              derivative_of=None, symbol=None):
@@ -226,7 +278,26 @@ def _c_double(x, missing: str = "0.0") -> str:
 
 
 def _c_string(s: str) -> str:
-    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """A C string literal of any text: printable ASCII as is (backslash, double quote and
+    question mark escaped, the last against trigraphs), every other byte of its UTF-8 as a
+    3-digit octal escape."""
+    out = []
+    for b in s.encode("utf-8"):
+        ch = chr(b)
+        if ch in '\\"?':
+            out.append("\\" + ch)
+        elif 0x20 <= b < 0x7F:
+            out.append(ch)
+        else:
+            out.append(f"\\{b:03o}")
+    return '"' + "".join(out) + '"'
+
+
+def _xml_number(x) -> str:
+    x = float(x)
+    if not math.isfinite(x):
+        raise ModelError(f"cannot write {x} into modelDescription.xml (a finite number is expected)")
+    return repr(x)
 
 
 # --- rendering -------------------------------------------------------------------------
@@ -236,7 +307,7 @@ def _environment() -> jinja2.Environment:
                              keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True)
     env.filters["c_double"] = _c_double
     env.filters["c_string"] = _c_string
-    env.filters["xml_number"] = lambda x: repr(float(x))
+    env.filters["xml_number"] = _xml_number
     return env
 
 
@@ -255,6 +326,7 @@ class Generated:
 
 def generate(model: FlatModel) -> Generated:
     """Render config.h, model.c and modelDescription.xml for a flat model."""
+    check_model(model)
     layout = FmuLayout(model)
     names = {model.time: "time"}
     for v in layout.variables:
@@ -322,4 +394,8 @@ def generate(model: FlatModel) -> Generated:
         "model.c": model_c,
         "modelDescription.xml": env.get_template("modelDescription.xml.j2").render(ctx),
     }
+    try:
+        ET.fromstring(files["modelDescription.xml"].encode("utf-8"))
+    except ET.ParseError as e:   # cannot happen for a checked model: a bug in the exporter
+        raise ModelError(f"model {model.name!r}: the generated modelDescription.xml is not well-formed: {e}") from None
     return Generated(files, ctx["guid"], layout)

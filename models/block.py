@@ -27,11 +27,24 @@ update) records. When the indicator crosses zero in the given direction (+1 risi
 just before the event (Modelica's pre()) and then assigned, all at once. An update may
 set memories or re-initialise continuous states. After an update the indicators are
 evaluated again and further events fire until none does (event iteration).
+
+Names and text (docs/blocks.md, "Names"): every name a model declares (parameters,
+ports, states, memories, events, blocks, top-level inputs and outputs, the diagram) is
+`[A-Za-z][A-Za-z0-9_]*`, at most MAX_NAME characters and not a Python keyword; flat
+names join them with "." (`block.port`). The diagram's name is also the FMU's
+modelIdentifier, a C identifier and a file name, so it must not be a C keyword nor
+start with `fmi2`. Descriptions and units are one line of printable text (no control
+characters), at most MAX_DESCRIPTION and MAX_UNIT characters; units have no spaces.
+A declaration that breaks a rule is rejected with a ModelError naming it, before any
+code is generated.
 """
 
 from __future__ import annotations
 
+import keyword
 import math
+import numbers
+import re
 from dataclasses import dataclass, field
 
 import sympy as sp
@@ -44,6 +57,81 @@ class ModelError(Exception):
 
 
 RISING, FALLING, EITHER = +1, -1, 0
+
+# --- names and text ---------------------------------------------------------------------
+MAX_NAME = 64            # characters of one name (one part of a dotted flat name)
+MAX_DESCRIPTION = 1000   # characters of a description
+MAX_UNIT = 64            # characters of a unit string
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+C_KEYWORDS = frozenset("""auto break case char const continue default do double else enum extern float for goto
+    if inline int long register restrict return short signed sizeof static struct switch typedef union unsigned
+    void volatile while _Bool _Complex _Imaginary _Alignas _Alignof _Atomic _Generic _Noreturn _Static_assert
+    _Thread_local bool true false asm""".split())
+RESERVED_NAMES = frozenset({"time"})   # the independent variable of every equation
+
+
+def _shown(text: str, limit: int = 40) -> str:
+    return repr(text if len(text) <= limit else text[:limit] + "...")
+
+
+def check_name(name, what: str) -> str:
+    """`name` if it is a name (see the module docstring), else ModelError naming `what`."""
+    if not isinstance(name, str):
+        raise ModelError(f"{what}: a name must be a string, got {type(name).__name__} {name!r}")
+    if not _NAME.match(name):
+        raise ModelError(f"{what}: {_shown(name)} is not a valid name (a letter, then letters, digits or '_': "
+                         f"[A-Za-z][A-Za-z0-9_]*)")
+    if len(name) > MAX_NAME:
+        raise ModelError(f"{what}: name {_shown(name)} is {len(name)} characters long; at most {MAX_NAME} allowed")
+    if keyword.iskeyword(name):
+        raise ModelError(f"{what}: {name!r} is a Python keyword and cannot be a name")
+    return name
+
+
+def check_model_name(name, what: str) -> str:
+    """A diagram's name: a name that can also be the FMU's modelIdentifier (C and file names)."""
+    check_name(name, what)
+    if name in C_KEYWORDS:
+        raise ModelError(f"{what}: {name!r} is a C keyword; the model name becomes the FMU's modelIdentifier, "
+                         f"a C identifier")
+    if name.lower().startswith("fmi2"):
+        raise ModelError(f"{what}: {name!r} starts with 'fmi2', the prefix the FMI standard reserves for its "
+                         f"own C identifiers")
+    return name
+
+
+def check_text(text, what: str, limit: int = MAX_DESCRIPTION) -> str:
+    """`text` if it is one line of printable text within `limit` characters, else ModelError."""
+    if not isinstance(text, str):
+        raise ModelError(f"{what}: expected text (a string), got {type(text).__name__} {text!r}")
+    if len(text) > limit:
+        raise ModelError(f"{what}: {_shown(text)} is {len(text)} characters long; at most {limit} allowed")
+    for i, ch in enumerate(text):
+        code = ord(ch)
+        if code < 0x20 or 0x7F <= code < 0xA0:
+            raise ModelError(f"{what}: control character {ch!r} at position {i} of {_shown(text)} "
+                             f"(one line of printable text expected)")
+        if 0xD800 <= code < 0xE000 or code in (0xFFFE, 0xFFFF):
+            raise ModelError(f"{what}: character U+{code:04X} at position {i} is not allowed in text "
+                             f"(not a Unicode character XML can carry)")
+    return text
+
+
+def check_unit_text(unit, what: str) -> str:
+    """The text rule for a unit string: printable, at most MAX_UNIT characters, no spaces."""
+    check_text(unit, what, MAX_UNIT)
+    if any(ch.isspace() for ch in unit):
+        raise ModelError(f"{what}: unit {unit!r} contains a space (write e.g. 'N.m', 'W/(m2.K)')")
+    return unit
+
+
+def check_flat_name(name, what: str) -> str:
+    """A flat variable or event name: names joined by '.' (each part follows check_name)."""
+    if not isinstance(name, str):
+        raise ModelError(f"{what}: a name must be a string, got {type(name).__name__} {name!r}")
+    for part in name.split("."):
+        check_name(part, f"{what} {_shown(name)}")
+    return name
 
 
 @dataclass(frozen=True)
@@ -182,23 +270,55 @@ class Block:
 
     @classmethod
     def check_declaration(cls):
-        """Raise ModelError for a malformed declaration (bad unit, clashing names)."""
+        """Raise ModelError for a malformed declaration (bad name, text or unit, clashing names)."""
         kind = cls.__name__
         seen = {}
         for group in ("params", "inputs", "outputs", "states", "memories"):
-            for name, decl in getattr(cls, group).items():
-                if not name.isidentifier():
-                    raise ModelError(f"{kind}.{group}: {name!r} is not a valid identifier")
+            decls = getattr(cls, group)
+            if not isinstance(decls, dict):
+                raise ModelError(f"{kind}.{group}: expected a dict of declarations, got {type(decls).__name__}")
+            for name, decl in decls.items():
+                check_name(name, f"{kind}.{group}")
+                where = f"{kind}.{group}[{name!r}]"
                 # inputs and outputs live in their own namespaces; states and memories share x
                 space = {"states": "x", "memories": "x"}.get(group, group)
                 if (space, name) in seen:
                     raise ModelError(f"{kind}: {name!r} is declared twice ({seen[(space, name)]} and {group})")
                 seen[(space, name)] = group
-                unit = _port(decl).unit if group in ("inputs", "outputs") else decl.unit
+                decl = _port(decl) if group in ("inputs", "outputs") else decl
+                expected = {"params": Param, "inputs": Port, "outputs": Port, "states": State, "memories": Memory}
+                if not isinstance(decl, expected[group]):
+                    raise ModelError(f"{where}: expected a {expected[group].__name__}, got {decl!r}")
+                check_unit_text(decl.unit, f"{where} unit")
+                check_text(decl.description, f"{where} description")
                 try:
-                    parse_unit(unit)
+                    parse_unit(decl.unit)
                 except UnitError as e:
-                    raise ModelError(f"{kind}.{group}[{name!r}]: {e}") from None
+                    raise ModelError(f"{where}: {e}") from None
+                _check_numbers(where, decl, with_start=group != "outputs")   # an output's start is unused
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_numbers(where: str, decl, with_start: bool) -> None:
+    """Declared start values and bounds: finite numbers, bounds ordered, start inside them."""
+    lo, hi = getattr(decl, "min", None), getattr(decl, "max", None)
+    for label in ("min", "max"):
+        v = getattr(decl, label, None)
+        if v is not None and not _finite_number(v):
+            raise ModelError(f"{where}: {label} must be a finite number or None (unbounded), got {v!r}")
+    if lo is not None and hi is not None and lo > hi:
+        raise ModelError(f"{where}: min {lo} is greater than max {hi}")
+    if not with_start:
+        return
+    label = "value" if isinstance(decl, Param) else "start"
+    v = getattr(decl, label, None)
+    if not _finite_number(v):
+        raise ModelError(f"{where}: {label} must be a finite number, got {v!r}")
+    if lo is not None and v < lo or hi is not None and v > hi:
+        raise ModelError(f"{where}: {label} {v} is outside [{lo}, {hi}]")
 
 
 def _checked_value(what: str, value, decl) -> float:

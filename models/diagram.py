@@ -11,7 +11,9 @@
 Block instances are the class attributes (or the `blocks` argument); a connection goes
 from "block.output" to "block.input". Compiling checks that every block input is
 driven exactly once, that connected units agree, and that no chain of direct
-feedthroughs closes on itself; each error names the culprit.
+feedthroughs closes on itself; each error names the culprit. Every name and text
+follows the rules of models/block.py (docs/blocks.md, "Names"), checked here, before
+anything is generated from them.
 """
 
 from __future__ import annotations
@@ -20,7 +22,11 @@ import sympy as sp
 from sympy.core.relational import Relational
 from sympy.logic.boolalg import BooleanAtom, BooleanFunction
 
-from .block import TIME, Block, ModelError, Namespace, When, symbol
+import math
+import numbers
+
+from .block import (RESERVED_NAMES, TIME, Block, ModelError, Namespace, When, _shown, check_model_name, check_name,
+                    check_text, symbol)
 from .flat import Event, FlatModel, Variable
 from .units import parse_unit
 
@@ -57,16 +63,36 @@ def _first_line(doc: str | None) -> str:
     return (doc or "").strip().splitlines()[0].strip() if (doc or "").strip() else ""
 
 
+EXPERIMENT_KEYS = ("start_time", "stop_time", "step_size")
+
+
 class _Compiler:
     def __init__(self, diagram: Diagram):
         self.d = diagram
-        self.where = f"diagram {diagram.name!r}"
+        name = diagram.name
+        self.where = f"diagram {_shown(name) if isinstance(name, str) else repr(name)}"
 
     def fail(self, msg: str):
         raise ModelError(f"{self.where}: {msg}")
 
+    def _check_header(self):
+        """The diagram's own name, description and default experiment."""
+        check_model_name(self.d.name, "diagram name")
+        check_text(self.d.description, f"{self.where}: description")
+        exp = self.d.experiment
+        for key, value in exp.items():
+            if key not in EXPERIMENT_KEYS:
+                self.fail(f"experiment: unknown key {key!r} (known: {', '.join(EXPERIMENT_KEYS)})")
+            if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)):
+                self.fail(f"experiment[{key!r}]: expected a finite number, got {value!r}")
+        if exp.get("step_size", 1.0) <= 0:
+            self.fail(f"experiment['step_size']: must be positive, got {exp['step_size']}")
+        if "stop_time" in exp and exp["stop_time"] < exp.get("start_time", 0.0):
+            self.fail(f"experiment: stop_time {exp['stop_time']} is before start_time {exp.get('start_time', 0.0)}")
+
     # -- step 1: each block's own equations, in its own symbols --------------------
     def run(self) -> FlatModel:
+        self._check_header()
         if not self.d.blocks:
             self.fail("has no blocks")
         self.raw = {b: self._block_equations(b, blk) for b, blk in self.d.blocks.items()}
@@ -79,8 +105,10 @@ class _Compiler:
         return self._flatten()
 
     def _block_equations(self, bname: str, blk: Block) -> dict:
-        if not bname.isidentifier():
-            self.fail(f"block name {bname!r} is not a valid identifier")
+        try:
+            check_name(bname, "block name")
+        except ModelError as e:
+            self.fail(str(e))
         kind = type(blk).__name__
         own = f"block {bname!r} ({kind})"
         try:
@@ -102,13 +130,20 @@ class _Compiler:
             raise ModelError(f"{self.where}: {own}: equations raised {type(e).__name__}: {e}") from e
         deriv = self._exprs(own, "deriv()", deriv, set(blk.states), allowed)
         out = self._exprs(own, "output()", out, set(blk.outputs), allowed)
-        whens = []
+        whens, names = [], set()
         for k, w in enumerate(events):
             if not isinstance(w, When):
                 self.fail(f"{own}: events() must return When records, got {w!r}")
             if w.direction not in (-1, 0, 1):
                 self.fail(f"{own}: event direction must be +1, -1 or 0, got {w.direction!r}")
             name = w.name or f"event{k}"
+            try:
+                check_name(name, f"{own}: event name")
+            except ModelError as e:
+                self.fail(str(e))
+            if name in names:
+                self.fail(f"{own}: two events are named {name!r}; give each its own name")
+            names.add(name)
             ind = self._exprs(own, f"event {name!r} indicator", {"z": w.indicator}, {"z"}, allowed)["z"]
             targets = set(blk.states) | set(blk.memories)
             bad = set(w.update) - targets
@@ -189,9 +224,8 @@ class _Compiler:
     def _top_inputs(self):
         self.top_inputs = {}
         for name, targets in self.d.inputs.items():
+            self._check_top_name(name, "top-level input")
             ctx = f"top-level input {name!r}"
-            if not name.isidentifier():
-                self.fail(f"{ctx}: name must be an identifier without dots")
             targets = [targets] if isinstance(targets, str) else list(targets)
             if not targets:
                 self.fail(f"{ctx}: drives no block input")
@@ -202,6 +236,14 @@ class _Compiler:
             for t in targets:
                 self._drive(t, ("input", name), ctx)
             self.top_inputs[name] = ports[0]
+
+    def _check_top_name(self, name, what):
+        try:
+            check_name(name, what)
+        except ModelError as e:
+            self.fail(str(e))
+        if name in RESERVED_NAMES:
+            self.fail(f"{what} {name!r}: the name is reserved (it is the time of every equation)")
 
     def _check_all_driven(self):
         missing = [f"{b}.{i}" for b, blk in self.d.blocks.items() for i in blk.inputs
@@ -275,9 +317,8 @@ class _Compiler:
             m.inputs.append(Variable(name, "input", port.unit, port.description, port.start, port.min, port.max))
         exported = {}
         for name, ref in self.d.outputs.items():
+            self._check_top_name(name, "top-level output")
             ctx = f"top-level output {name!r}"
-            if not name.isidentifier():
-                self.fail(f"{ctx}: name must be an identifier without dots")
             if name in self.top_inputs:
                 self.fail(f"{ctx}: the name is already a top-level input")
             if not isinstance(ref, str):

@@ -133,7 +133,8 @@ def test_a_state_breaks_the_loop():
 
 def test_top_level_names_must_be_identifiers():
     msg = compile_error(blocks={"g": Gain()}, inputs={"g.u": "g.u"})
-    assert "top-level input 'g.u': name must be an identifier without dots" in msg
+    # the one name rule of models/block.py (issue 8): the message states the rule
+    assert "top-level input: 'g.u' is not a valid name (a letter, then letters, digits or '_'" in msg
 
 
 def test_equation_using_another_blocks_symbol():
