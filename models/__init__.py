@@ -9,7 +9,9 @@ from importlib import import_module
 _WHERE = {"Block": "block", "Memory": "block", "Param": "block", "Port": "block", "State": "block",
           "When": "block", "RISING": "block", "FALLING": "block", "EITHER": "block",
           "ModelError": "errors", "SmarobotError": "errors",
-          "Diagram": "diagram", "Event": "flat", "FlatModel": "flat", "Variable": "flat"}
+          "Diagram": "diagram", "Clock": "flat", "Event": "flat", "FlatModel": "flat", "Variable": "flat",
+          "SampledBlock": "sampled", "vector": "sampled", "elements": "sampled", "assign": "sampled",
+          "clip": "sampled", "sat": "sampled"}
 
 __all__ = sorted(_WHERE)
 
