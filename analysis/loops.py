@@ -44,12 +44,14 @@ def _check_dt(dt):
 def error_dynamics(lam: float, zeta: float) -> dict:
     """Poles, natural frequency, damping ratio and settling times of Eq 31."""
     sys = ct.tf([lam * zeta], [1.0, lam + zeta, lam * zeta])      # unit DC gain: step settles to 1
-    wn, damping, poles = ct.damp(sys, doprint=False)
+    poles = ct.poles(sys)
+    # of s^2 + 2 zeta w_n s + w_n^2 as a whole (ct.damp would give each real pole its own |p| and damping 1)
+    wn, damping = math.sqrt(lam * zeta), (lam + zeta) / (2 * math.sqrt(lam * zeta))
     info2 = ct.step_info(sys, SettlingTimeThreshold=0.02)
     info5 = ct.step_info(sys, SettlingTimeThreshold=0.05)
     return {"lambda": lam, "zeta": zeta, "K_D": lam + zeta, "K_P": lam * zeta,
-            "poles": [complex(p) for p in poles], "natural_frequency": float(wn[0]),
-            "damping_ratio": float(damping[0]), "settling_time_2pct": float(info2["SettlingTime"]),
+            "poles": [complex(p) for p in poles], "natural_frequency": wn,
+            "damping_ratio": damping, "settling_time_2pct": float(info2["SettlingTime"]),
             "settling_time_5pct": float(info5["SettlingTime"]), "system": sys}
 
 

@@ -25,8 +25,8 @@ def test_eq31_error_dynamics():
     r = an.error_dynamics(0.5, 0.2)
     assert sorted(p.real for p in r["poles"]) == pytest.approx([-0.5, -0.2])
     assert (r["K_D"], r["K_P"]) == (pytest.approx(0.7), pytest.approx(0.1))
-    assert r["damping_ratio"] == pytest.approx(1.0)             # real poles: overdamped
-    assert r["natural_frequency"] in (pytest.approx(0.5), pytest.approx(0.2))
+    assert r["natural_frequency"] == pytest.approx(math.sqrt(0.1))              # w_n^2 = lambda zeta
+    assert r["damping_ratio"] == pytest.approx(0.7 / (2 * math.sqrt(0.1)))      # 1.107: overdamped
     # step response of 0.1/((s + 0.5)(s + 0.2)): 1 - (5/3) e^-0.2t + (2/3) e^-0.5t
     y = lambda t: 1 - 5 / 3 * math.exp(-0.2 * t) + 2 / 3 * math.exp(-0.5 * t)  # noqa: E731
     for key, band in (("settling_time_2pct", 0.02), ("settling_time_5pct", 0.05)):
