@@ -47,8 +47,8 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None) -> dict
     report["tde_gamma_range"] = {str(L): an.tde_gamma_range(L, K_D, K_P) for L in L_GRID}
 
     # the plant, linearised from its FMU
-    start = {k: v for k, v in sc.plant_parameters.items() if k not in ("flex.adc_bits", "flex.noise_std")}
-    plant_path = fmu_for(sc.plant_fmu, f"{sc.path}: plant.fmu")
+    start = {k: v for k, v in sc.plant.parameters.items() if k not in ("flex.adc_bits", "flex.noise_std")}
+    plant_path = fmu_for(sc.plant.fmu, sc.key("plant.fmu"))
     points, plants = {}, {}
     with FmuPlant(plant_path) as plant:
         for branch in BRANCHES:

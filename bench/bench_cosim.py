@@ -9,6 +9,7 @@ Targets: the master (controller included) at most 3x the bare loop per step; `sm
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import subprocess
 import sys
 import tempfile
@@ -27,9 +28,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-all", action="store_true", help="do not time `smarobot run --all`")
     args = ap.parse_args(argv)
-    sc = load(ROOT / "scenarios" / "fig09_step_stiffness.toml")
-    sc.controllers = ["estimated_force"]
-    plant_path = cache.fmu_for(sc.plant_fmu, "bench")
+    sc = dataclasses.replace(load(ROOT / "scenarios" / "fig09_step_stiffness.toml"), controllers=("estimated_force",))
+    plant_path = cache.fmu_for(sc.plant.fmu, "bench")
     model_path = cache.fmu_for("StiffnessModel", "bench")
     with FmuPlant(plant_path) as plant, FmuPlant(model_path, instance_name="estimator") as model:
         start = runner.plant_start_values(sc, "estimated_force", plant)

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from smarobot.models.stiffness import N_WIRES
+
 from .plant import FmuPlant
 from .scenario import Scenario
 
@@ -35,7 +37,7 @@ def compute_metrics(sc: Scenario, result, plant: FmuPlant) -> dict:
         else:  # stiffness_error, where S_d is reachable
             e_m, e_a, e1, i1, i3 = plant.get(["stiffness_wires.E_M", "stiffness_wires.E_A", "stiffness.E1",
                                               "stiffness.I1", "stiffness.I3"])
-            lo, hi = e1 * i1 + 4 * e_m * i3, e1 * i1 + 4 * e_a * i3
+            lo, hi = e1 * i1 + N_WIRES * e_m * i3, e1 * i1 + N_WIRES * e_a * i3     # Eq 10 at xi = 1, 0
             sd = result["S_d"]
             ok = inside & (sd >= lo) & (sd <= hi)
             out[m.name] = float(np.sqrt(np.mean((result["S_b"][ok] - sd[ok]) ** 2)) * 1e6) if ok.any() else math.nan

@@ -1,19 +1,29 @@
 """Run a scenario: assemble the loop for each controller, co-simulate it and compute its
-metrics. Writing the results is cosim.results' job; printing and plotting are the CLI's."""
+metrics. Writing the results is cosim.results' job; printing and plotting are the CLI's.
+
+`check` does everything that can be done before a run: the FMUs' declared variables and
+ranges, the reference on the whole time grid, the wiring and the memory budget (it assembles
+every loop once without running it). A run's own failures (an FMU call, a formula) are one
+line naming the scenario file, the controller and the time."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from smarobot.controllers import (POSITION_CONTROLLERS, ControllerError, FlexSensorReader, OnOffStiffness,
                                   PositionReference, SelfSensingStiffness, StiffnessReference, StiffnessSmcRbf)
+from smarobot.controllers.expressions import ExpressionError, evaluate
 
 from .cache import calibration, fmu_for
 from .master import CoSimulation, WiringError, block_node, fmu_node
 from .metrics import compute_metrics
-from .plant import FmuPlant
-from .scenario import Scenario, ScenarioError
+from .plant import FmuError, FmuPlant
+from .scenario import MAX_VALUES, Scenario, ScenarioError, join
+
+ESTIMATOR_FMU = "StiffnessModel"            # the controller-side SMA-3 model (catalog diagram)
+ESTIMATOR_PORTS = ("i_sma3", "S_b_est")     # its signals, renamed by [wiring] "estimator.PORT"
 
 
 @dataclass
@@ -27,40 +37,54 @@ class Run:
     guid: str
 
 
+def loop_blocks(sc: Scenario, controller: str) -> dict:
+    """The Python blocks of a controller's loop, by node name (what [wiring] keys refer to)."""
+    blocks = {"reference": PositionReference, "reader": FlexSensorReader, "controller": POSITION_CONTROLLERS[controller]}
+    if sc.stiffness.kind == "closed_loop":
+        blocks |= {"stiffness_reference": StiffnessReference, "self_sensing": SelfSensingStiffness,
+                   "stiffness_controller": StiffnessSmcRbf}
+    else:
+        blocks["schedule"] = OnOffStiffness
+    return blocks
+
+
+def needs_estimator(sc: Scenario, controller: str) -> bool:
+    """The estimated-force controller in open-loop stiffness control reads S_b from the SMA-3 model."""
+    return controller == "estimated_force" and sc.stiffness.kind != "closed_loop"
+
+
 def _params(sc: Scenario, name: str, block, extra: dict | None = None):
     values = {**(extra or {}), **sc.controller_parameters.get(name, {})}
     try:
         return block.with_params(**values)
     except (ControllerError, TypeError) as e:
-        raise ScenarioError(f"{sc.path}: controller.{name}: {e}") from None
+        raise ScenarioError(f"{sc.key(f'controller.{name}')}: {e}") from None
 
 
-def assemble(sc: Scenario, controller: str, plant: FmuPlant, plant_start: dict, cal: dict,
+def assemble(sc: Scenario, controller: str, plant: FmuPlant, plant_start: dict, cal: dict | None,
              extras: list) -> CoSimulation:
-    dt, w = sc.dt, sc.wiring
-    ref = {k: (tuple(map(tuple, v)) if k == "segments" else v) for k, v in sc.reference.items()}
-    blocks = [block_node("reference", PositionReference(dt=dt, **ref), w.get("reference")),
+    """The loop of one controller; cal None leaves the calibrated constants at their defaults
+    (enough to check the wiring)."""
+    dt, w, st = sc.dt, sc.wiring, sc.stiffness
+    blocks = [block_node("reference", PositionReference(dt=dt, **sc.reference.parameters()), w.get("reference")),
               block_node("reader", _params(sc, "reader", FlexSensorReader(dt=dt)), w.get("reader"))]
-    ctrl = POSITION_CONTROLLERS[controller](dt=dt)
     auto = {}
-    if controller == "estimated_force":
+    if controller == "estimated_force" and cal is not None:
         auto = {k: cal[k] for k in ("n1", "n2", "n3", "m1", "m2", "m3")}
-    ctrl = _params(sc, controller, ctrl, auto)
+    ctrl = _params(sc, controller, POSITION_CONTROLLERS[controller](dt=dt), auto)
     wiring = dict(w.get("controller", {}))
-    kind = sc.stiffness["kind"]
-    if kind == "closed_loop":
+    if st.kind == "closed_loop":
         blocks.append(block_node("stiffness_reference", StiffnessReference(
-            dt=dt, segments=tuple(map(tuple, sc.stiffness["segments"])),
-            **({"initial": sc.stiffness["initial"]} if "initial" in sc.stiffness else {})), w.get("stiffness_reference")))
-        sensing = SelfSensingStiffness(dt=dt, z_heating=tuple(cal["z_heating"]), z_cooling=tuple(cal["z_cooling"]))
-        blocks.append(block_node("self_sensing", sensing, w.get("self_sensing")))
+            dt=dt, segments=st.segments, **({"initial": st.initial} if st.initial is not None else {})),
+            w.get("stiffness_reference")))
+        fits = {k: tuple(cal[k]) for k in ("z_heating", "z_cooling")} if cal is not None else {}
+        blocks.append(block_node("self_sensing", SelfSensingStiffness(dt=dt, **fits), w.get("self_sensing")))
         blocks.append(block_node("stiffness_controller", _params(sc, "stiffness", StiffnessSmcRbf(dt=dt)),
                                  w.get("stiffness_controller")))
         if controller == "estimated_force":
             wiring.setdefault("S_b_est", "S_a")
     else:
-        pulses = tuple(map(tuple, sc.stiffness.get("pulses", ())))
-        blocks.append(block_node("schedule", OnOffStiffness(dt=dt, pulses=pulses), w.get("schedule")))
+        blocks.append(block_node("schedule", OnOffStiffness(dt=dt, pulses=st.pulses), w.get("schedule")))
     blocks.append(block_node("controller", ctrl, wiring))
     fmus = [fmu_node("plant", plant, start=plant_start)]
     fmus[0].outputs.update({v: v for v in sc.record if v in plant.vr})
@@ -69,92 +93,267 @@ def assemble(sc: Scenario, controller: str, plant: FmuPlant, plant_start: dict, 
 
 
 def plant_start_values(sc: Scenario, controller: str, plant: FmuPlant) -> dict:
-    start = {"flex.seed": float(sc.seed), **sc.plant_parameters}
+    start = {"flex.seed": float(sc.seed), **sc.plant.parameters}
     if controller == "pi":
         start.setdefault("driver.mode", 1.0)
-    if sc.stiffness["kind"] == "closed_loop":
+    if sc.stiffness.kind == "closed_loop":
         start.setdefault("stiffness_heat.drive", 1.0)
     unknown = [k for k in start if k not in plant.vr]
     if unknown:
-        raise ScenarioError(f"{sc.path}: plant.parameters.{unknown[0]}: expected a variable of "
+        raise ScenarioError(f"{sc.key(join('plant.parameters', unknown[0]))}: expected a variable of "
                             f"{plant.path.name} (no variable {unknown[0]!r})")
     return start
 
 
-def check(sc: Scenario) -> None:
-    """Everything that can be checked before a run: FMU variables, controller parameters."""
-    from fmpy import read_model_description
+# ---- checks before a run -------------------------------------------------------------------
 
-    names = {v.name for v in read_model_description(str(fmu_for(sc.plant_fmu, f"{sc.path}: plant.fmu"))).modelVariables}
-    for key, values in (("plant.parameters", sc.plant_parameters), ("record", {r: 0 for r in sc.record})):
-        for name in values:
-            if name not in names:
-                raise ScenarioError(f"{sc.path}: {key}: no variable {name!r} in the plant FMU {sc.plant_fmu}")
-    for i, f in enumerate(sc.fmus):
-        fmu_names = {v.name for v in read_model_description(str(fmu_for(f.fmu, f"{sc.path}: fmus[{i}].fmu"))).modelVariables}
-        for part, table in (("inputs", f.inputs), ("outputs", f.outputs), ("parameters", f.parameters)):
-            for var in table:
-                if var not in fmu_names:
-                    raise ScenarioError(f"{sc.path}: fmus[{i}].{part}.{var}: no variable {var!r} in {f.fmu}")
+def declared_range(v) -> tuple:
+    """The [min, max] an FMU declares for a variable (its own or its type's; infinite if none)."""
+    def bound(name, default):
+        value = getattr(v, name, None)
+        if value is None and getattr(v, "declaredType", None) is not None:
+            value = getattr(v.declaredType, name, None)
+        return default if value is None else float(value)
+    return bound("min", -math.inf), bound("max", math.inf)
+
+
+def _settable(v) -> bool:
+    """A Real that can take a start value before initialisation: parameter, input or a state's start."""
+    return v.type == "Real" and v.variability != "constant" and (
+        v.causality in ("parameter", "input") or (v.causality == "local" and v.initial in ("exact", "approx")))
+
+
+def _check_start_values(sc: Scenario, key: str, values: dict, plant: FmuPlant):
+    for name, value in values.items():
+        where = sc.key(join(key, name))
+        v = plant.variables.get(name)
+        if v is None:
+            raise ScenarioError(f"{where}: expected a variable of {plant.path.name} (no variable {name!r})")
+        if not _settable(v):
+            raise ScenarioError(f"{where}: expected a parameter, input or state of {plant.path.name}; {name} is "
+                                f"{v.causality} ({v.variability}, initial {v.initial}) and takes no start value")
+        lo, hi = declared_range(v)
+        if not lo <= value <= hi:
+            raise ScenarioError(f"{where}: expected a value in [{lo:g}, {hi:g}] (the range {plant.path.name} "
+                                f"declares for {name}), got {value:g}")
+
+
+def _check_plant(sc: Scenario, plant: FmuPlant):
+    _check_start_values(sc, "plant.parameters", sc.plant.parameters, plant)
+    seed = plant.variables.get("flex.seed")
+    if seed is not None and "flex.seed" not in sc.plant.parameters:
+        lo, hi = declared_range(seed)
+        if not lo <= sc.seed <= hi:
+            raise ScenarioError(f"{sc.key('seed')}: expected a seed in [{lo:g}, {hi:g}] (flex.seed of "
+                                f"{plant.path.name}), got {sc.seed}")
+    for i, name in enumerate(sc.record):
+        v = plant.variables.get(name)
+        if v is None:
+            raise ScenarioError(f"{sc.key(f'record[{i}]')}: expected a variable of {plant.path.name} "
+                                f"(no variable {name!r})")
+        if v.causality == "input" or v.type != "Real":
+            raise ScenarioError(f"{sc.key(f'record[{i}]')}: expected a Real output or internal variable of "
+                                f"{plant.path.name}, got the {v.causality} {name!r} (inputs are recorded as "
+                                f"the signals that drive them)")
+    if sc.stiffness.kind == "open_loop":
+        signal = sc.wiring.get("schedule", {}).get("i_sma3", "i_sma3")
+        if signal in plant.variables:
+            lo, hi = declared_range(plant.variables[signal])
+            for i, (_, _, current) in enumerate(sc.stiffness.pulses):
+                if not lo <= current <= hi:
+                    raise ScenarioError(f"{sc.key(f'stiffness.pulses[{i}][2]')}: expected a current in "
+                                        f"[{lo:g}, {hi:g}] A (the range {plant.path.name} declares for {signal}), "
+                                        f"got {current:g}")
+
+
+def working_range(sc: Scenario) -> tuple:
+    """The positions the robot's flex-sensor reading spans (Eq 34 over the sensor's voltage span, with
+    the scenario's reader constants): a reference outside it could never be measured."""
+    reader = _params(sc, "reader", FlexSensorReader(dt=sc.dt))
+    try:
+        ends = reader(reader.V_min), reader(reader.V_max)
+    except ZeroDivisionError:
+        raise ScenarioError(f"{sc.key('controller.reader')}: expected V_min and V_max that differ "
+                            f"(Eq 34 divides by V_max - V_min), got {reader.V_min:g} and {reader.V_max:g}") from None
+    if not all(math.isfinite(x) for x in ends) or ends[0] == ends[1]:
+        raise ScenarioError(f"{sc.key('controller.reader')}: expected Eq 34 constants that map the sensor's "
+                            f"voltage span to a range of positions, got {min(ends):g} to {max(ends):g} mm")
+    return min(ends), max(ends)
+
+
+def _check_reference(sc: Scenario):
+    lo, hi = working_range(sc)
+    ref = PositionReference(dt=sc.dt, **sc.reference.parameters())      # the block's defaults filled in
+    expected = f"a position in the robot's working range [{lo:g}, {hi:g}] mm (what the flex-sensor reading " \
+               f"of Eq 34 spans)"
+    levels = [] if ref.kind == "square" or (ref.kind == "expr" and ref.start <= 0) else \
+        [("initial", ref.initial, "")]                               # initial: before the first segment
+    if ref.kind == "step":
+        levels.append(("value", ref.value, ""))
+    elif ref.kind == "square":
+        levels += [(f"segments[{i}][2]", row[2], "") for i, row in enumerate(ref.segments)]
+    elif ref.kind == "sine":
+        for i, (_, _, offset, amp, _) in enumerate(ref.segments):
+            levels += [(f"segments[{i}]", offset - abs(amp), "offset - amplitude = "),
+                       (f"segments[{i}]", offset + abs(amp), "offset + amplitude = ")]
+    for key, x, what in levels:
+        if not lo <= x <= hi:
+            raise ScenarioError(f"{sc.key('reference.' + key)}: expected {expected}, got {what}{x:g}")
+    if ref.kind == "expr":
+        t = sc.times()
+        t = t[t >= ref.start]
+        try:
+            x, _, _ = evaluate(ref.expr, t, derivatives=2)
+        except ExpressionError as e:
+            raise ScenarioError(f"{sc.key('reference.expr')}: {e}") from None
+        outside = ((x < lo) | (x > hi)).nonzero()[0]
+        if outside.size:
+            k = outside[0]
+            raise ScenarioError(f"{sc.key('reference.expr')}: expected {expected}, got {x[k]:g} at t = {t[k]:g} s")
+
+
+def _check_stiffness_reference(sc: Scenario):
+    t = sc.times()
+    for i, (t0, t1, text) in enumerate(sc.stiffness.segments):
+        last = i == len(sc.stiffness.segments) - 1
+        inside = t[(t >= t0) & ((t < t1) | ((t == t1) & last))]
+        try:
+            s_d, = evaluate(text, inside)
+        except ExpressionError as e:
+            raise ScenarioError(f"{sc.key(f'stiffness.segments[{i}][2]')}: {e}") from None
+        bad = (s_d <= 0).nonzero()[0]
+        if bad.size:
+            raise ScenarioError(f"{sc.key(f'stiffness.segments[{i}][2]')}: expected a positive stiffness S_d "
+                                f"[1e-6 N m2], got {s_d[bad[0]]:g} at t = {inside[bad[0]]:g} s")
+
+
+def _check_wiring_keys(sc: Scenario):
+    blocks = {}
     for c in sc.controllers:
-        _params(sc, c, POSITION_CONTROLLERS[c]())
-    for name, cls in (("stiffness", StiffnessSmcRbf), ("reader", FlexSensorReader)):
-        if name in sc.controller_parameters:
-            _params(sc, name, cls())
-    if sc.controller_parameters.get("estimator"):       # start values of the controller-side SMA-3 model
-        model_names = {v.name for v in read_model_description(str(fmu_for("StiffnessModel", str(sc.path)))).modelVariables}
-        for name, value in sc.controller_parameters["estimator"].items():
-            if name not in model_names or isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ScenarioError(f"{sc.path}: controller.estimator.{name}: expected a number for a variable of "
-                                    f"StiffnessModel (e.g. stiffness_heat.a1), got {value!r}")
+        blocks |= loop_blocks(sc, c)
     for block, ports in sc.wiring.items():
-        if block == "controller":
-            for c in sc.controllers:
-                ctrl = POSITION_CONTROLLERS[c]
-                bad = set(ports) - set(ctrl.inputs) - set(ctrl.outputs)
-                if bad:
-                    raise ScenarioError(f"{sc.path}: wiring.controller.{sorted(bad)[0]}: {c} has no such port "
-                                        f"(ports: {', '.join(ctrl.inputs + ctrl.outputs)})")
+        for port in ports:
+            where = sc.key(join("wiring", f"{block}.{port}"))
+            if block == "estimator":
+                if not any(needs_estimator(sc, c) for c in sc.controllers):
+                    raise ScenarioError(f"{where}: this loop has no estimator (only estimated_force with open-loop "
+                                        f"or no stiffness control has one)")
+                if port not in ESTIMATOR_PORTS:
+                    raise ScenarioError(f"{where}: the estimator has no port {port!r} (ports: "
+                                        f"{', '.join(ESTIMATOR_PORTS)})")
+                continue
+            if block not in blocks:
+                raise ScenarioError(f"{where}: this loop has no {block} block (stiffness.kind = "
+                                    f"{sc.stiffness.kind!r}; blocks: {', '.join(blocks)})")
+            classes = [loop_blocks(sc, c)[block] for c in sc.controllers] if block == "controller" else [blocks[block]]
+            for cls in classes:
+                if port not in cls.inputs + cls.outputs:
+                    raise ScenarioError(f"{where}: {cls.__name__} has no port {port!r} "
+                                        f"(ports: {', '.join(cls.inputs + cls.outputs)})")
+
+
+def _open_extras(sc: Scenario, check: bool) -> list:
+    """The FMU nodes beyond the plant: [[fmus]] and, where a controller needs it, the estimator."""
+    extras = []
+    try:
+        for i, f in enumerate(sc.fmus):
+            key = f"fmus[{i}]"
+            node_plant = FmuPlant(fmu_for(f.fmu, sc.key(f"{key}.fmu")), instance_name=f.name)
+            extras.append(node_plant)
+            if check:
+                for part, table in (("inputs", f.inputs), ("outputs", f.outputs)):
+                    for var in table:
+                        v = node_plant.variables.get(var)
+                        if v is None or v.type != "Real" or (part == "inputs" and v.causality != "input"):
+                            what = "a Real input" if part == "inputs" else "a Real variable"
+                            raise ScenarioError(f"{sc.key(join(f'{key}.{part}', var))}: expected {what} of "
+                                                f"{node_plant.path.name}, got {var!r}")
+                _check_start_values(sc, f"{key}.parameters", f.parameters, node_plant)
+            extras[-1] = fmu_node(f.name, node_plant, f.inputs, f.outputs, f.parameters)
+        if any(needs_estimator(sc, c) for c in sc.controllers):
+            model = FmuPlant(fmu_for(ESTIMATOR_FMU, sc.key("controller.estimator")), instance_name="estimator")
+            extras.append(model)
+            values = sc.controller_parameters.get("estimator", {})
+            if check:
+                _check_start_values(sc, "controller.estimator", values, model)
+            port = {p: p for p in ESTIMATOR_PORTS} | sc.wiring.get("estimator", {})
+            extras[-1] = fmu_node("estimator", model, {"i_sma3": port["i_sma3"]}, {"S_b": port["S_b_est"]}, values)
+    except BaseException:
+        _close(extras)
+        raise
+    return extras
+
+
+def _close(extras):
+    for x in extras:
+        (x if isinstance(x, FmuPlant) else x.plant).close()
+
+
+def _loop(sc, c, plant, cal, extras) -> CoSimulation:
+    nodes = [x for x in extras if x.name != "estimator" or needs_estimator(sc, c)]
+    try:
+        return assemble(sc, c, plant, plant_start_values(sc, c, plant), cal, nodes)
+    except WiringError as e:
+        raise ScenarioError(f"{sc.key('wiring')}: {e}") from None
+
+
+def _budget(sc: Scenario, loops: list):
+    signals = [len(cosim.signals) for cosim in loops]
+    values = (sc.steps + 1) * sum(signals)
+    if values > MAX_VALUES:
+        raise ScenarioError(f"{sc.key('duration')}: expected at most {MAX_VALUES:.0e} recorded values, got "
+                            f"{sc.steps + 1} samples x {'+'.join(map(str, signals))} signals = {values:.3g} "
+                            f"(shorten the run or lengthen dt)")
+
+
+def check(sc: Scenario) -> None:
+    """Everything that can be checked before a run (see the module docstring)."""
+    _check_reference(sc)
+    _check_stiffness_reference(sc)
+    _check_wiring_keys(sc)
+    with FmuPlant(fmu_for(sc.plant.fmu, sc.key("plant.fmu"))) as plant:
+        _check_plant(sc, plant)
+        extras = _open_extras(sc, check=True)
+        try:
+            _budget(sc, [_loop(sc, c, plant, None, extras) for c in sc.controllers])
+        finally:
+            _close(extras)
+
+
+# ---- the run ---------------------------------------------------------------------------------
+
+def _formula_key(sc: Scenario, text) -> str:
+    if sc.reference.expr is not None and text == sc.reference.expr:
+        return "reference.expr"
+    for i, row in enumerate(sc.stiffness.segments):
+        if row[2] == text:
+            return f"stiffness.segments[{i}][2]"
+    return "reference"
 
 
 def run_scenario(sc: Scenario, progress: bool = True) -> list:
     """Run every controller of the scenario; return one Run each (write them with cosim.results)."""
-    plant_path = fmu_for(sc.plant_fmu, f"{sc.path}: plant.fmu")
-    needs_model = "estimated_force" in sc.controllers and sc.stiffness["kind"] != "closed_loop"
+    plant_path = fmu_for(sc.plant.fmu, sc.key("plant.fmu"))
     runs = []
     with FmuPlant(plant_path) as plant:
         base = plant_start_values(sc, sc.controllers[0], plant)
         for r in sc.record:
             if r not in plant.vr:
-                raise ScenarioError(f"{sc.path}: record: expected variables of {plant.path.name}, got {r!r}")
+                raise ScenarioError(f"{sc.key('record')}: expected variables of {plant.path.name}, got {r!r}")
         cal = calibration(plant, {k: v for k, v in base.items() if k != "driver.mode"},
-                          sc.stiffness["kind"] == "closed_loop")
-        extras = []
+                          sc.stiffness.kind == "closed_loop")
+        extras = _open_extras(sc, check=False)
         try:
-            for i, f in enumerate(sc.fmus):
-                node_plant = FmuPlant(fmu_for(f.fmu, f"{sc.path}: fmus[{i}].fmu"), instance_name=f.name)
-                try:
-                    extras.append(fmu_node(f.name, node_plant, f.inputs, f.outputs, f.parameters))
-                except KeyError as e:
-                    node_plant.close()
-                    raise ScenarioError(f"{sc.path}: fmus[{i}]: {e.args[0]}") from None
-            estimator = None
-            if needs_model:   # the controller-side SMA-3 model: its own FMU, driven by the commanded current
-                model = FmuPlant(fmu_for("StiffnessModel", f"{sc.path}"), instance_name="estimator")
-                port = {"i_sma3": "i_sma3", "S_b_est": "S_b_est", **sc.wiring.get("estimator", {})}
-                estimator = fmu_node("estimator", model, {"i_sma3": port["i_sma3"]}, {"S_b": port["S_b_est"]},
-                                     sc.controller_parameters.get("estimator"))
-                extras.append(estimator)
             for c in sc.controllers:
-                nodes = [x for x in extras if x is not estimator or c == "estimated_force"]
-                start = plant_start_values(sc, c, plant)
+                cosim = _loop(sc, c, plant, cal, extras)
+                _budget(sc, [cosim])
                 try:
-                    cosim = assemble(sc, c, plant, start, cal, nodes)
-                except WiringError as e:
-                    raise ScenarioError(f"{sc.path}: {e}") from None
-                result = cosim.run(sc.duration, progress=progress)
+                    result = cosim.run(sc.duration, progress=progress)
+                except FmuError as e:
+                    raise FmuError(f"{sc.key(f'the run with {c}')}: {e}") from None
+                except ExpressionError as e:
+                    raise ScenarioError(f"{sc.key(_formula_key(sc, e.text))}: {e}") from None
                 runs.append(Run(c, result, compute_metrics(sc, result, plant), plant_path, plant.md.guid))
         finally:
-            for x in extras:
-                x.plant.close()
+            _close(extras)
     return runs

@@ -1,7 +1,7 @@
 """Scenario files: one TOML file per paper experiment, checked before anything runs.
 
     title = "Fig. 7: square wave without stiffness change"
-    duration = 400.0                  # s
+    duration = 400.0                  # s; dt must divide it
     dt = 0.05                         # s, the controller sample time = communication step
     seed = 1                          # the sensor-noise seed
     controllers = ["estimated_force", "tde", "pi"]
@@ -11,15 +11,16 @@
     parameters = { "flex.adc_bits" = 12 }
 
     [reference]                       # the desired position (controllers/references.py)
-    kind = "square"
-    segments = [[10, 80, 60], [80, 150, 30]]
+    kind = "square"                   # step: at, value, initial; square: segments [start, stop, level];
+    segments = [[10, 80, 60], [80, 150, 30]]   # sine: segments [start, stop, offset, amplitude, Hz],
+                                      # initial; expr: expr (a formula in t), start, initial
 
     [stiffness]                       # optional: "none", "open_loop" (pulses) or "closed_loop" (S_d)
     kind = "open_loop"
-    pulses = [[100, 120, 1.2]]
+    pulses = [[100, 120, 1.2]]        # [start, stop, current A]; closed_loop: segments [start, stop, expr]
 
-    [controller.tde]                  # parameter overrides, per controller
-    B = 0.02
+    [controller.tde]                  # parameter overrides, per controller (also stiffness, reader,
+    B = 0.02                          # estimator: start values of the controller-side SMA-3 model)
 
     [[metrics]]                       # rms_error | max_min_error | settling_time | stiffness_error
     kind = "rms_error"
@@ -34,12 +35,32 @@
     [wiring]                          # optional: "block.port" -> signal
     "reader.V_sensor" = "V_filtered"
 
+Rules (`load` checks the file alone, `cosim.runner.check` what needs the FMUs):
+
+* The file is a regular UTF-8 TOML file of at most MAX_FILE_BYTES (1 MiB).
+* dt divides duration: duration/dt is an integer within 1e-9 relative (DIVIDES_RTOL); the run
+  has duration/dt steps and ends exactly at `duration`.
+* Budget: a run records (duration/dt + 1) samples of every signal for every controller, kept
+  in memory until written; samples x signals x controllers is at most MAX_VALUES (5e7 values,
+  400 MB). `load` counts the signals every loop has (reference and reader); `check` counts
+  the assembled loop's.
+* Numbers are finite; a controller parameter lies within PARAMETER_SCALE (1e6) times its
+  default's magnitude (at least 1): a value beyond that is a typing error, not an experiment.
+* Reference formulas are evaluated on the whole time grid by `check`: a value that is not
+  finite is an error naming the key and the time. The reference lies in the robot's working
+  range, what the flex sensor reading (Eq 34) spans: [0, 70] mm with the sensor's constants.
+* Plant and extra-FMU parameters lie in the ranges their FMU declares; stiffness pulses in
+  the declared range of the current input.
+
 Every error names the file, the key path and what was expected, in one line.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import re
+import stat
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,61 +70,143 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from smarobot.controllers import POSITION_CONTROLLERS
+from smarobot.controllers import POSITION_CONTROLLERS, ControllerError, FlexSensorReader, PositionReference, \
+    StiffnessSmcRbf
 from smarobot.controllers.expressions import ExpressionError, parse
+from smarobot.models.catalog import DEFAULT
 from smarobot.models.errors import SmarobotError
 
-STIFFNESS_KINDS = ("none", "open_loop", "closed_loop")
+MAX_FILE_BYTES = 1 << 20
+MAX_VALUES = 50_000_000
+DIVIDES_RTOL = 1e-9
+PARAMETER_SCALE = 1e6
+
+# The keys each kind takes besides `kind` (the one list of the kinds), and the columns of its rows.
+REFERENCE_KEYS = {"step": ("at", "value", "initial"), "square": ("segments",), "sine": ("segments", "initial"),
+                  "expr": ("expr", "start", "initial")}
+REFERENCE_ROWS = {"square": ("start", "stop", "level"), "sine": ("start", "stop", "offset", "amplitude", "frequency")}
+STIFFNESS_KEYS = {"none": (), "open_loop": ("pulses",), "closed_loop": ("segments", "initial")}
+STIFFNESS_ROWS = {"open_loop": ("start", "stop", "current"), "closed_loop": ("start", "stop", "expr")}
 METRIC_KINDS = ("rms_error", "max_min_error", "settling_time", "stiffness_error")
-REFERENCE_KINDS = ("step", "square", "sine", "expr")
+REFERENCE_KINDS, STIFFNESS_KINDS = tuple(REFERENCE_KEYS), tuple(STIFFNESS_KEYS)
+# [controller.NAME] sections: the block whose parameters they override (None: FMU start values).
+CONTROLLER_SECTIONS = {**POSITION_CONTROLLERS, "stiffness": StiffnessSmcRbf, "reader": FlexSensorReader,
+                       "estimator": None}
 BLOCKS = ("reference", "reader", "estimator", "controller", "schedule", "stiffness_reference",
           "self_sensing", "stiffness_controller")
+TOP_KEYS = ("title", "figure", "duration", "dt", "seed", "controllers", "plant", "reference", "stiffness",
+            "controller", "metrics", "fmus", "wiring", "record")
 
 
 class ScenarioError(SmarobotError, ValueError):
     """A scenario file that cannot run; the message is one line naming the file and the key."""
 
 
-@dataclass
+@dataclass(frozen=True)
+class Plant:
+    fmu: str = DEFAULT                               # catalog diagram or .fmu path
+    parameters: dict = field(default_factory=dict)  # FMU variable -> start value
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The desired position; None leaves PositionReference's default."""
+
+    kind: str
+    at: float | None = None
+    value: float | None = None
+    initial: float | None = None
+    start: float | None = None
+    segments: tuple = ()
+    expr: str | None = None
+
+    def parameters(self) -> dict:
+        """The keyword arguments of PositionReference."""
+        return {k: v for k, v in (("kind", self.kind), ("at", self.at), ("value", self.value),
+                                  ("initial", self.initial), ("start", self.start), ("expr", self.expr))
+                if v is not None} | ({"segments": self.segments} if self.segments else {})
+
+
+@dataclass(frozen=True)
+class Stiffness:
+    kind: str = "none"
+    pulses: tuple = ()            # open_loop: (start, stop, current A)
+    segments: tuple = ()          # closed_loop: (start, stop, formula of S_d in 1e-6 N m2)
+    initial: float | None = None  # closed_loop: S_d outside the segments (None: the block's default)
+
+
+@dataclass(frozen=True)
 class Metric:
     kind: str
     window: tuple
     name: str
     paper: dict = field(default_factory=dict)
-    tolerance: float = 1.0          # settling band [mm]
+    tolerance: float = 1.0        # settling band [mm]
 
 
-@dataclass
+@dataclass(frozen=True)
 class ExtraFmu:
     name: str
     fmu: str
-    inputs: dict
-    outputs: dict
+    inputs: dict                  # FMU variable -> signal
+    outputs: dict                 # FMU variable -> signal
     parameters: dict
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class Scenario:
     path: Path
     title: str
+    figure: str = ""
     duration: float
     dt: float
-    seed: int
-    controllers: list
-    plant_fmu: str
-    plant_parameters: dict
-    reference: dict
-    stiffness: dict
-    controller_parameters: dict
-    metrics: list
-    fmus: list
-    wiring: dict
-    record: list
-    figure: str = ""
+    seed: int = 1
+    controllers: tuple
+    plant: Plant = field(default_factory=Plant)
+    reference: Reference
+    stiffness: Stiffness = field(default_factory=Stiffness)
+    controller_parameters: dict = field(default_factory=dict)   # section -> {parameter: value}
+    metrics: tuple = ()
+    fmus: tuple = ()
+    wiring: dict = field(default_factory=dict)                  # block -> {port: signal}
+    record: tuple = ()
 
     @property
     def name(self) -> str:
         return self.path.stem
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    def times(self):
+        """The communication points the master visits: k dt, k = 0..steps."""
+        import numpy as np
+        return self.dt * np.arange(self.steps + 1)
+
+    def key(self, key: str) -> str:
+        """The prefix of an error message about `key`: the file and the key path."""
+        return f"{_show(self.path)}: {key}"
+
+
+def _show(path) -> str:
+    text = str(path)
+    return text if text.isprintable() else json.dumps(text)
+
+
+def key_part(name) -> str:
+    """A TOML key as it appears in a key path: bare when plain, quoted (escaped, one line) otherwise."""
+    name = str(name)
+    return name if re.fullmatch(r"[A-Za-z0-9_.\-]+", name) else json.dumps(name)
+
+
+def join(key: str, part) -> str:
+    return f"{key}.{key_part(part)}" if key else key_part(part)
+
+
+def _repr(value, limit=60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 class _Checker:
@@ -111,18 +214,20 @@ class _Checker:
         self.path = path
 
     def fail(self, key: str, expected: str, got=None):
-        got_text = "" if got is None else f", got {got!r}"
-        raise ScenarioError(f"{self.path}: {key}: expected {expected}{got_text}")
+        got_text = "" if got is None else f", got {_repr(got)}"
+        raise ScenarioError(f"{_show(self.path)}: {key}: expected {expected}{got_text}")
 
-    def table(self, data, key, allowed: dict, required=()):
+    def table(self, data, key, allowed=None, required=()):
+        """A table whose keys are among `allowed` (None: any) and include `required`."""
         if not isinstance(data, dict):
             self.fail(key, "a table", data)
-        for k in data:
-            if k not in allowed:
-                self.fail(f"{key}.{k}" if key else k, f"one of the keys {', '.join(allowed)} (unknown key)")
+        if allowed is not None:
+            for k in data:
+                if k not in allowed:
+                    self.fail(join(key, k), f"one of the keys {', '.join(allowed)} (unknown key)")
         for k in required:
             if k not in data:
-                self.fail(f"{key}.{k}" if key else k, "a value (missing key)")
+                self.fail(join(key, k), "a value (missing key)")
         return data
 
     def number(self, value, key, positive=False, minimum=None):
@@ -131,40 +236,54 @@ class _Checker:
         if positive and not value > 0:
             self.fail(key, "a positive number", value)
         if minimum is not None and value < minimum:
-            self.fail(key, f"a number >= {minimum}", value)
+            self.fail(key, f"a number >= {minimum:g}", value)
         return float(value)
 
-    def string(self, value, key, choices=None):
+    def string(self, value, key, choices=None, line=False):
         if not isinstance(value, str):
             self.fail(key, "a string", value)
         if choices and value not in choices:
             self.fail(key, f"one of {', '.join(choices)}", value)
+        if line and (not value.isprintable() or len(value) > 200):
+            self.fail(key, "a one-line string of at most 200 printable characters", value)
         return value
 
-    def window(self, value, key, duration):
+    def list(self, value, key, what="a list (an array of tables [[...]])"):
+        if not isinstance(value, list):
+            self.fail(key, what, value)
+        return value
+
+    def numbers(self, table, key) -> dict:
+        return {k: self.number(v, join(key, k)) for k, v in self.table(table, key).items()}
+
+    def signals(self, table, key) -> dict:
+        return {k: self.string(v, join(key, k), line=True) for k, v in self.table(table, key).items()}
+
+    def window(self, value, key, duration, dt):
         if not (isinstance(value, list) and len(value) == 2):
             self.fail(key, "[start, stop] in seconds", value)
         t0, t1 = (self.number(v, f"{key}[{i}]") for i, v in enumerate(value))
         if not 0 <= t0 < t1 <= duration:
             self.fail(key, f"a window inside the run [0, {duration:g}] s with start < stop", value)
+        if math.ceil(t0 / dt - DIVIDES_RTOL) * dt >= t1:
+            self.fail(key, f"a window holding at least one sample (dt = {dt:g} s)", value)
         return (t0, t1)
 
-    def rows(self, value, key, width, kinds):
-        """A list of rows [number, number, ...] (kinds: 'n' number, 's' expression string)."""
+    def rows(self, value, key, columns, kinds=None):
+        """A non-empty list of rows [start, stop, ...] with 0 <= start < stop; kinds[j] 'expr' is a formula."""
+        kinds = kinds or {}
         if not isinstance(value, list) or not value:
-            self.fail(key, f"a non-empty list of [{', '.join(kinds)}] rows", value)
+            self.fail(key, f"a non-empty list of [{', '.join(columns)}] rows", value)
         out = []
         for i, row in enumerate(value):
-            if not (isinstance(row, list) and len(row) == width):
-                self.fail(f"{key}[{i}]", f"a row of {width} values [{', '.join(kinds)}]", row)
-            cells = []
-            for j, (cell, kind) in enumerate(zip(row, kinds)):
-                if kind == "expr":
-                    cells.append(self.expression(cell, f"{key}[{i}][{j}]"))
-                else:
-                    cells.append(self.number(cell, f"{key}[{i}][{j}]"))
+            if not (isinstance(row, list) and len(row) == len(columns)):
+                self.fail(f"{key}[{i}]", f"a row of {len(columns)} values [{', '.join(columns)}]", row)
+            cells = tuple(self.expression(c, f"{key}[{i}][{j}]") if kinds.get(name) == "expr"
+                          else self.number(c, f"{key}[{i}][{j}]") for j, (c, name) in enumerate(zip(row, columns)))
+            if not 0 <= cells[0] < cells[1]:
+                self.fail(f"{key}[{i}]", "0 <= start < stop", row)
             out.append(cells)
-        return out
+        return tuple(out)
 
     def expression(self, value, key):
         if not isinstance(value, str):
@@ -176,121 +295,248 @@ class _Checker:
         return value
 
 
+def read(path: Path) -> dict:
+    """The TOML table of a scenario file; one-line errors for anything that is not a small UTF-8 TOML file."""
+    where = _show(path)
+    try:
+        info = path.stat()
+    except FileNotFoundError:
+        raise ScenarioError(f"{where}: no such scenario file") from None
+    except OSError as e:
+        raise ScenarioError(f"{where}: cannot read the scenario file ({e.strerror or e})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise ScenarioError(f"{where}: is a directory, expected a scenario file (TOML)")
+    if not stat.S_ISREG(info.st_mode):
+        raise ScenarioError(f"{where}: is not a regular file, expected a scenario file (TOML)")
+    too_big = f"{where}: the file is larger than {MAX_FILE_BYTES // 1024} KiB, the limit for a scenario file"
+    if info.st_size > MAX_FILE_BYTES:
+        raise ScenarioError(too_big)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+    except OSError as e:
+        raise ScenarioError(f"{where}: cannot read the scenario file ({e.strerror or e})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioError(too_big)
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ScenarioError(f"{where}: is UTF-16 text, not UTF-8 TOML (save it as UTF-8)")
+    try:
+        text = raw.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{where}: not UTF-8 TOML (byte 0x{raw[e.start]:02x} at offset {e.start} "
+                            f"is not UTF-8; a binary file?)") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{where}: not valid TOML: {' '.join(str(e).split())}") from None
+    except RecursionError:
+        raise ScenarioError(f"{where}: not valid TOML: arrays or tables nested too deeply") from None
+
+
 def load(path: str | Path) -> Scenario:
+    """The scenario of a file, every value checked that needs no FMU (see the module docstring)."""
     path = Path(path)
     ck = _Checker(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
-    ck.table(data, "", {"title": 0, "figure": 0, "duration": 0, "dt": 0, "seed": 0, "controllers": 0, "plant": 0,
-                        "reference": 0, "stiffness": 0, "controller": 0, "metrics": 0, "fmus": 0, "wiring": 0,
-                        "record": 0}, required=("duration", "dt", "controllers", "reference"))
-    duration = ck.number(data["duration"], "duration", positive=True)
-    dt = ck.number(data["dt"], "dt", positive=True)
+    data = ck.table(read(path), "", TOP_KEYS, required=("duration", "dt", "controllers", "reference"))
+    duration, dt = _timing(ck, data["duration"], data["dt"])
+    controllers = _controllers(ck, data["controllers"])
+    record = _record(ck, data.get("record", []))
+    # the budget at its lowest: every loop records the reference and the reader's outputs
+    _budget(ck, duration, dt, len(controllers), len(PositionReference.outputs) + len(FlexSensorReader.outputs)
+            + len(record))
+    stiffness = _stiffness(ck, data.get("stiffness", {"kind": "none"}))
+    return Scenario(
+        path=path, title=ck.string(data.get("title", path.stem), "title", line=True),
+        figure=ck.string(data.get("figure", ""), "figure", line=True), duration=duration, dt=dt,
+        seed=_seed(ck, data.get("seed", 1)), controllers=controllers, plant=_plant(ck, data.get("plant", {})),
+        reference=_reference(ck, data["reference"], duration, dt), stiffness=stiffness,
+        controller_parameters=_controller_parameters(ck, data.get("controller", {})),
+        metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness),
+        fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record)
+
+
+def _timing(ck, duration, dt) -> tuple:
+    duration = ck.number(duration, "duration", positive=True)
+    dt = ck.number(dt, "dt", positive=True)
     if dt > duration:
         ck.fail("dt", f"a step not longer than the duration {duration:g} s", dt)
-    seed = data.get("seed", 1)
+    steps = duration / dt
+    if not math.isfinite(steps) or steps > MAX_VALUES:
+        ck.fail("duration", f"at most {MAX_VALUES:.0e} steps of dt (the budget of recorded values), "
+                            f"got duration/dt = {steps:.3g}")
+    if abs(steps - round(steps)) > DIVIDES_RTOL * steps:
+        ck.fail("dt", f"a step that divides the duration {duration:g} s (duration/dt = {steps:.6g} is not an "
+                      f"integer; the run would not end at {duration:g} s)", dt)
+    return duration, dt
+
+
+def _budget(ck, duration, dt, controllers, signals):
+    values = (round(duration / dt) + 1) * signals * controllers
+    if values > MAX_VALUES:
+        ck.fail("duration", f"samples x signals x controllers = {round(duration / dt) + 1} x {signals} x "
+                            f"{controllers} = {values:.3g} recorded values at most {MAX_VALUES:.0e} "
+                            f"(shorten the run or lengthen dt)")
+
+
+def _seed(ck, seed) -> int:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         ck.fail("seed", "a non-negative integer", seed)
-    controllers = data["controllers"]
+    return seed
+
+
+def _controllers(ck, controllers) -> tuple:
+    names = ", ".join(POSITION_CONTROLLERS)
     if not isinstance(controllers, list) or not controllers:
-        ck.fail("controllers", f"a non-empty list of {', '.join(POSITION_CONTROLLERS)}", controllers)
+        ck.fail("controllers", f"a non-empty list of {names}", controllers)
     for i, c in enumerate(controllers):
         ck.string(c, f"controllers[{i}]", tuple(POSITION_CONTROLLERS))
+        if c in controllers[:i]:
+            ck.fail(f"controllers[{i}]", "each controller once (its results would overwrite each other)", c)
+    return tuple(controllers)
 
-    plant = ck.table(data.get("plant", {}), "plant", {"fmu": 0, "parameters": 0})
-    plant_fmu = ck.string(plant.get("fmu", "SoftRobot"), "plant.fmu")
-    plant_parameters = _numbers(ck, plant.get("parameters", {}), "plant.parameters")
 
-    ref = ck.table(data["reference"], "reference", {"kind": 0, "at": 0, "value": 0, "initial": 0, "start": 0,
-                                                    "segments": 0, "expr": 0}, required=("kind",))
+def _plant(ck, plant) -> Plant:
+    ck.table(plant, "plant", ("fmu", "parameters"))
+    return Plant(ck.string(plant.get("fmu", DEFAULT), "plant.fmu", line=True),
+                 ck.numbers(plant.get("parameters", {}), "plant.parameters"))
+
+
+def _reference(ck, ref, duration, dt) -> Reference:
+    ck.table(ref, "reference", required=("kind",))
     kind = ck.string(ref["kind"], "reference.kind", REFERENCE_KINDS)
-    reference = {"kind": kind}
-    for k in ("at", "value", "initial", "start"):
-        if k in ref:
-            reference[k] = ck.number(ref[k], f"reference.{k}")
-    if kind == "square":
-        reference["segments"] = ck.rows(ref.get("segments"), "reference.segments", 3, ("start", "stop", "level"))
-    elif kind == "sine":
-        reference["segments"] = ck.rows(ref.get("segments"), "reference.segments", 5,
-                                        ("start", "stop", "offset", "amplitude", "frequency"))
-    elif kind == "expr":
-        reference["expr"] = ck.expression(ref.get("expr"), "reference.expr")
-    elif "segments" in ref or "expr" in ref:
-        ck.fail("reference", "only at, value and initial for a step")
+    ck.table(ref, "reference", ("kind",) + REFERENCE_KEYS[kind])
+    values = {k: ck.number(ref[k], f"reference.{k}") for k in ("at", "value", "initial", "start") if k in ref}
+    for k in ("at", "start"):
+        if k in values and not 0 <= values[k] <= duration:
+            ck.fail(f"reference.{k}", f"a time inside the run [0, {duration:g}] s", ref[k])
+    segments = ()
+    if kind in REFERENCE_ROWS:
+        segments = ck.rows(ref.get("segments"), "reference.segments", REFERENCE_ROWS[kind])
+    if kind == "sine":
+        for i, row in enumerate(segments):
+            if not 0 <= row[4] <= 0.5 / dt:
+                ck.fail(f"reference.segments[{i}][4]", f"a frequency in [0, {0.5 / dt:g}] Hz (the Nyquist "
+                                                       f"frequency of dt = {dt:g} s)", row[4])
+    expr = ck.expression(ref.get("expr"), "reference.expr") if kind == "expr" else None
+    return Reference(kind=kind, segments=segments, expr=expr, **values)
 
-    st = ck.table(data.get("stiffness", {"kind": "none"}), "stiffness",
-                  {"kind": 0, "pulses": 0, "segments": 0, "initial": 0}, required=("kind",))
-    skind = ck.string(st["kind"], "stiffness.kind", STIFFNESS_KINDS)
-    stiffness = {"kind": skind}
-    if skind == "open_loop":
-        stiffness["pulses"] = ck.rows(st.get("pulses"), "stiffness.pulses", 3, ("start", "stop", "current"))
-    elif skind == "closed_loop":
-        stiffness["segments"] = ck.rows(st.get("segments"), "stiffness.segments", 3, ("start", "stop", "expr"))
-        if "initial" in st:
-            stiffness["initial"] = ck.number(st["initial"], "stiffness.initial")
 
-    cparams = ck.table(data.get("controller", {}), "controller",
-                       {**{c: 0 for c in POSITION_CONTROLLERS}, "stiffness": 0, "estimator": 0, "reader": 0})
-    controller_parameters = {}
-    for cname, values in cparams.items():
-        ck.table(values, f"controller.{cname}", {k: 0 for k in values})
-        controller_parameters[cname] = dict(values)
+def _stiffness(ck, st) -> Stiffness:
+    ck.table(st, "stiffness", required=("kind",))
+    kind = ck.string(st["kind"], "stiffness.kind", STIFFNESS_KINDS)
+    ck.table(st, "stiffness", ("kind",) + STIFFNESS_KEYS[kind])
+    rows = ()
+    if kind in STIFFNESS_ROWS:
+        part = STIFFNESS_KEYS[kind][0]
+        rows = ck.rows(st.get(part), f"stiffness.{part}", STIFFNESS_ROWS[kind], {"expr": "expr"})
+    initial = ck.number(st["initial"], "stiffness.initial", positive=True) if "initial" in st else None
+    return Stiffness(kind, pulses=rows if kind == "open_loop" else (),
+                     segments=rows if kind == "closed_loop" else (), initial=initial)
 
-    metrics = []
-    for i, m in enumerate(_list(ck, data.get("metrics", []), "metrics")):
+
+def _controller_parameters(ck, sections) -> dict:
+    ck.table(sections, "controller", tuple(CONTROLLER_SECTIONS))
+    out = {}
+    for name, values in sections.items():
+        key = f"controller.{name}"
+        cls = CONTROLLER_SECTIONS[name]
+        ck.table(values, key)
+        if cls is None:                          # FMU start values, checked against the FMU by check()
+            out[name] = ck.numbers(values, key)
+            continue
+        default = cls()
+        for p, v in values.items():
+            if p == "dt":
+                ck.fail(join(key, p), "no dt here: the sample time is the scenario's dt")
+            if p in cls.parameter_names():
+                _parameter_scale(ck, join(key, p), v, getattr(default, p))
+        try:
+            default.with_params(**values)
+        except ControllerError as e:
+            raise ScenarioError(f"{_show(ck.path)}: {key}: {e}") from None
+        out[name] = dict(values)
+    return out
+
+
+def _flat(value):
+    if isinstance(value, (list, tuple)):
+        for v in value:
+            yield from _flat(v)
+    else:
+        yield value
+
+
+def _parameter_scale(ck, key, value, default):
+    """A numeric override within PARAMETER_SCALE times the default's magnitude (at least 1)."""
+    if isinstance(default, bool) or not isinstance(default, (int, float, tuple)):
+        return
+    defaults = [d for d in _flat(default) if isinstance(d, (int, float)) and not isinstance(d, bool)]
+    if not defaults or any(not math.isfinite(d) for d in defaults):
+        return                                   # an unbounded default (a limit of inf): any number
+    bound = PARAMETER_SCALE * max(1.0, *(abs(d) for d in defaults))
+    for v in _flat(value):
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and not (math.isfinite(v) and abs(v) <= bound):
+            ck.fail(key, f"a finite number with magnitude at most {bound:g} ({PARAMETER_SCALE:g} times the "
+                         f"default {_repr(default, 30)})", v)
+
+
+def _metrics(ck, metrics, duration, dt, stiffness) -> tuple:
+    out, names = [], {}
+    for i, m in enumerate(ck.list(metrics, "metrics")):
         key = f"metrics[{i}]"
-        ck.table(m, key, {"kind": 0, "window": 0, "name": 0, "paper": 0, "tolerance": 0}, required=("kind", "window"))
-        mkind = ck.string(m["kind"], f"{key}.kind", METRIC_KINDS)
-        window = ck.window(m["window"], f"{key}.window", duration)
-        paper = ck.table(m.get("paper", {}), f"{key}.paper", {c: 0 for c in POSITION_CONTROLLERS})
+        ck.table(m, key, ("kind", "window", "name", "paper", "tolerance"), required=("kind", "window"))
+        kind = ck.string(m["kind"], f"{key}.kind", METRIC_KINDS)
+        if kind == "stiffness_error" and stiffness.kind != "closed_loop":
+            ck.fail(f"{key}.kind", "stiffness_error only with stiffness.kind = \"closed_loop\" (it compares "
+                                   "S_b with S_d)", kind)
+        window = ck.window(m["window"], f"{key}.window", duration, dt)
+        paper = ck.table(m.get("paper", {}), f"{key}.paper", tuple(POSITION_CONTROLLERS))
         for c, v in paper.items():
-            if mkind == "max_min_error":
+            if kind == "max_min_error":
                 if not (isinstance(v, list) and len(v) == 2):
                     ck.fail(f"{key}.paper.{c}", "[max, min] in mm", v)
-                [ck.number(x, f"{key}.paper.{c}") for x in v]
+                paper[c] = [ck.number(x, f"{key}.paper.{c}[{j}]") for j, x in enumerate(v)]
             else:
-                ck.number(v, f"{key}.paper.{c}")
-        name = m.get("name") or f"{mkind} {window[0]:g}-{window[1]:g} s"
-        tol = ck.number(m.get("tolerance", 1.0), f"{key}.tolerance", positive=True)
-        metrics.append(Metric(mkind, window, ck.string(name, f"{key}.name"), paper, tol))
+                paper[c] = ck.number(v, f"{key}.paper.{c}")
+        name = ck.string(m.get("name") or f"{kind} {window[0]:g}-{window[1]:g} s", f"{key}.name", line=True)
+        if name in names:
+            ck.fail(f"{key}.name", f"a name no other metric has (metrics[{names[name]}] has it)", name)
+        names[name] = i
+        tolerance = ck.number(m.get("tolerance", 1.0), f"{key}.tolerance", positive=True)
+        out.append(Metric(kind, window, name, dict(paper), tolerance))
+    return tuple(out)
 
-    fmus = []
-    for i, f in enumerate(_list(ck, data.get("fmus", []), "fmus")):
+
+def _fmus(ck, fmus) -> tuple:
+    out = []
+    for i, f in enumerate(ck.list(fmus, "fmus")):
         key = f"fmus[{i}]"
-        ck.table(f, key, {"name": 0, "fmu": 0, "inputs": 0, "outputs": 0, "parameters": 0}, required=("name", "fmu"))
-        maps = []
-        for part in ("inputs", "outputs"):
-            table = ck.table(f.get(part, {}), f"{key}.{part}", {k: 0 for k in f.get(part, {})})
-            for var, sig in table.items():
-                ck.string(sig, f"{key}.{part}.{var}")
-            maps.append(dict(table))
-        fmus.append(ExtraFmu(ck.string(f["name"], f"{key}.name"), ck.string(f["fmu"], f"{key}.fmu"), maps[0],
-                             maps[1], _numbers(ck, f.get("parameters", {}), f"{key}.parameters")))
+        ck.table(f, key, ("name", "fmu", "inputs", "outputs", "parameters"), required=("name", "fmu"))
+        name = ck.string(f["name"], f"{key}.name", line=True)
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name) or name in ("plant", "estimator"):
+            ck.fail(f"{key}.name", "an identifier other than plant and estimator", name)
+        if name in [x.name for x in out]:
+            ck.fail(f"{key}.name", "a name no other FMU of the loop has", name)
+        out.append(ExtraFmu(name, ck.string(f["fmu"], f"{key}.fmu", line=True),
+                            ck.signals(f.get("inputs", {}), f"{key}.inputs"),
+                            ck.signals(f.get("outputs", {}), f"{key}.outputs"),
+                            ck.numbers(f.get("parameters", {}), f"{key}.parameters")))
+    return tuple(out)
 
-    wiring = {}
-    for k, sig in ck.table(data.get("wiring", {}), "wiring", {k: 0 for k in data.get("wiring", {})}).items():
+
+def _wiring(ck, wiring) -> dict:
+    out = {}
+    for k, sig in ck.table(wiring, "wiring").items():
         block, _, port = k.partition(".")
         if block not in BLOCKS or not port:
-            ck.fail(f"wiring.{k}", f"a key 'block.port' with block one of {', '.join(BLOCKS)}")
-        wiring.setdefault(block, {})[port] = ck.string(sig, f"wiring.{k}")
-    record = _list(ck, data.get("record", []), "record")
-    for i, r in enumerate(record):
-        ck.string(r, f"record[{i}]")
-    return Scenario(path, ck.string(data.get("title", path.stem), "title"), duration, dt, seed, list(controllers),
-                    plant_fmu, plant_parameters, reference, stiffness, controller_parameters, metrics, fmus, wiring,
-                    list(record), ck.string(data.get("figure", ""), "figure"))
+            ck.fail(join("wiring", k), f"a key 'block.port' with block one of {', '.join(BLOCKS)}")
+        out.setdefault(block, {})[port] = ck.string(sig, join("wiring", k), line=True)
+    return out
 
 
-def _numbers(ck, table, key) -> dict:
-    table = ck.table(table, key, {k: 0 for k in (table if isinstance(table, dict) else {})})
-    return {k: ck.number(v, f"{key}.{k}") for k, v in table.items()}
-
-
-def _list(ck, value, key):
-    if not isinstance(value, list):
-        ck.fail(key, "a list (an array of tables [[...]])", value)
-    return value
+def _record(ck, record) -> tuple:
+    for i, r in enumerate(ck.list(record, "record", "a list of plant variable names")):
+        ck.string(r, f"record[{i}]", line=True)
+        if r in record[:i]:
+            ck.fail(f"record[{i}]", "each variable once", r)
+    return tuple(record)

@@ -15,7 +15,7 @@ def plot_runs(sc, runs: list, path: Path) -> Path:
     panels = ["tracking", "error", "input"]
     if any("F_d_est" in r.result.signals for r in runs):
         panels.append("force")
-    if any("S_d" in r.result.signals for r in runs) or sc.stiffness["kind"] == "open_loop":
+    if any("S_d" in r.result.signals for r in runs) or sc.stiffness.kind == "open_loop":
         panels.append("stiffness")
     fig, axes = plt.subplots(len(panels), 1, sharex=True, figsize=(9, 2.2 * len(panels) + 0.6), squeeze=False)
     ax = dict(zip(panels, axes[:, 0]))

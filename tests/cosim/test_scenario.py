@@ -64,15 +64,15 @@ def test_load_rejects_with_key_path(tmp_path, edit, message):
 
 def test_good_scenario_loads(tmp_path):
     sc = load(write(tmp_path, GOOD))
-    assert (sc.duration, sc.dt, sc.controllers, sc.metrics[0].window) == (20.0, 0.05, ["tde"], (5.0, 20.0))
+    assert (sc.duration, sc.dt, sc.controllers, sc.metrics[0].window) == (20.0, 0.05, ("tde",), (5.0, 20.0))
     assert sc.metrics[0].name == "rms_error 5-20 s"
 
 
 @pytest.mark.parametrize("extra, message", [
-    ('[plant]\nparameters = { "flex.nope" = 1.0 }\n', "plant.parameters: no variable 'flex.nope' in the plant FMU SoftRobot"),
+    ('[plant]\nparameters = { "flex.nope" = 1.0 }\n', "plant.parameters.flex.nope: expected a variable of SoftRobot.fmu (no variable 'flex.nope')"),
     ("[controller.tde]\nBB = 1.0\n", "controller.tde: TimeDelayController has no parameter 'BB'"),
     ('[controller.tde]\nB = "big"\n', "controller.tde: TimeDelayController.B: expected a finite number, got 'big'"),
-    ('record = ["bend.nope"]\n', "record: no variable 'bend.nope' in the plant FMU SoftRobot"),
+    ('record = ["bend.nope"]\n', "record[0]: expected a variable of SoftRobot.fmu (no variable 'bend.nope')"),
 ])
 def test_cli_rejects_in_one_line_before_running(tmp_path, extra, message):
     text = GOOD.replace('title = "t"', 'title = "t"\n' + extra.split("\n")[0]) if extra.startswith("record") \
@@ -101,4 +101,4 @@ def test_run_needs_files_or_all():
 def test_estimator_parameters_are_checked(tmp_path):
     path = write(tmp_path, GOOD.replace('["tde"]', '["estimated_force"]') + '\n[controller.estimator]\n"nope.a1" = 1.0\n')
     code, _, err = cli("run", str(path), "-o", str(tmp_path / "out"))
-    assert code == 1 and "controller.estimator.nope.a1: expected a number for a variable of StiffnessModel" in err
+    assert code == 1 and "controller.estimator.nope.a1: expected a variable of StiffnessModel.fmu" in err
