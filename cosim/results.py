@@ -3,14 +3,15 @@ run leaves nothing that looks like a result.
 
 Every file is written under a temporary name in its own folder and renamed over its final
 name only when complete (os.replace is atomic on one file system and replaces a symlink
-itself, never the file it points to). The output folder is created and checked for writing
+itself, never the file it points to); the files of one result (a scenario's CSVs, JSONs and
+PNG; a simulation's CSV, JSON and PNG) are renamed together, after all of them were written
+(`Batch`). The output folder is created and checked for writing
 before a simulation starts (`prepare_folder`). JSON is strict: a non-finite number is written
 as a string ("never" for a settling time that never comes, "nan"), never as Infinity/NaN.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -44,7 +45,7 @@ def prepare_folder(path: str | Path) -> Path:
     """Create the output folder and prove it takes a file, before any simulation runs."""
     path = Path(path)
     if path.exists() and not path.is_dir():
-        raise ResultsError(f"output folder {str(path)!r}: expected a folder, found a file")
+        raise ResultsError(f"output folder {str(path)!r}: expected a folder, found a file or device")
     try:
         path.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".smarobot-probe-", dir=path)
@@ -55,23 +56,69 @@ def prepare_folder(path: str | Path) -> Path:
     return path
 
 
-def atomic_write(path: Path, write) -> Path:
-    """Call write(file_object) on a temporary file beside `path`, then rename it to `path`."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as e:
-        _discard(tmp)
-        raise ResultsError(f"{path}: could not be written ({_why(e)}); nothing was left there") from None
-    except BaseException:
-        _discard(tmp)
-        raise
-    return path
+class Batch:
+    """Result files that appear together or not at all.
+
+    write() puts each file under a temporary name (".NAME.XXXX.part", created exclusively, so
+    never through a symlink) in its folder; commit() renames them all over their final names;
+    leaving the `with` block by an exception (a full disk, Ctrl-C) deletes them instead.
+    """
+
+    def __init__(self):
+        self.pending: list[tuple[str, Path]] = []
+
+    def write(self, path: Path, write) -> Path:
+        path = Path(path)
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+        except OSError as e:
+            raise ResultsError(f"{path}: could not be written ({_why(e)}); nothing was left there") from None
+        self.pending.append((tmp, path))
+        try:
+            with os.fdopen(fd, "wb") as f:
+                write(f)
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as e:
+            self.discard()
+            raise ResultsError(f"{path}: could not be written ({_why(e)}); none of its result files were "
+                               f"left there") from None
+        return path
+
+    def commit(self) -> list:
+        done = []
+        try:
+            for tmp, path in self.pending:
+                os.replace(tmp, path)          # replaces a symlink itself, never the file it points to
+                done.append(path)
+        except OSError as e:
+            self.discard()
+            raise ResultsError(f"{path}: could not be renamed into place ({_why(e)})") from None
+        self.pending = []
+        return done
+
+    def discard(self):
+        for tmp, _ in self.pending:
+            _discard(tmp)
+        self.pending = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, value, tb):
+        if kind is None:
+            self.commit()
+        else:
+            self.discard()
+
+
+def atomic_write(path: Path, write, batch: Batch | None = None) -> Path:
+    """Call write(file_object) on a temporary file beside `path`, renamed to `path` when complete
+    (with a batch: when the batch commits)."""
+    if batch is not None:
+        return batch.write(path, write)
+    with Batch() as single:
+        return single.write(path, write)
 
 
 def _discard(tmp):
@@ -81,10 +128,10 @@ def _discard(tmp):
         pass
 
 
-def write_csv(path: Path, names: list, columns: list, fmt: str = "%.12g") -> Path:
+def write_csv(path: Path, names: list, columns: list, fmt: str = "%.12g", batch: Batch | None = None) -> Path:
     data = np.column_stack(columns)
     return atomic_write(path, lambda f: np.savetxt(f, data, delimiter=",", header=",".join(names), comments="",
-                                                   fmt=fmt))
+                                                   fmt=fmt), batch)
 
 
 def strict(obj):
@@ -104,13 +151,13 @@ def strict(obj):
     return obj
 
 
-def write_json(path: Path, obj) -> Path:
+def write_json(path: Path, obj, batch: Batch | None = None) -> Path:
     text = json.dumps(strict(obj), indent=2, allow_nan=False) + "\n"
-    return atomic_write(path, lambda f: f.write(text.encode()))
+    return atomic_write(path, lambda f: f.write(text.encode()), batch)
 
 
-def save_figure(fig, path: Path, dpi: int = 110) -> Path:
-    return atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=dpi))
+def save_figure(fig, path: Path, dpi: int = 110, batch: Batch | None = None) -> Path:
+    return atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=dpi), batch)
 
 
 def versions() -> dict:
@@ -118,41 +165,50 @@ def versions() -> dict:
         {"python": platform.python_version()}
 
 
+def run_files(sc) -> list:
+    """The names of the files a scenario's run writes: a CSV and a JSON per controller, one PNG."""
+    return [f"{sc.name}_{c}.{ext}" for c in sc.controllers for ext in ("csv", "json")] + [f"{sc.name}.png"]
+
+
 def output_names(scenarios: list) -> None:
-    """Refuse a run whose scenarios would write the same output files (same file stem)."""
+    """Refuse a run whose scenarios would write the same output file."""
     seen = {}
     for sc in scenarios:
-        if sc.name in seen:
-            raise ResultsError(f"{sc.path} and {seen[sc.name]} would write the same results ({sc.name}_*.csv): "
-                               f"run them into different folders")
-        seen[sc.name] = sc.path
+        for name in run_files(sc):
+            if name in seen:
+                other = "" if seen[name] == sc.path else f" and {seen[name]}"
+                raise ResultsError(f"{sc.path}{other} would both write {name}: run them into different folders "
+                                   f"(-o) or rename one")
+            seen[name] = sc.path
 
 
-def write_runs(sc, runs: list, out_dir: Path) -> list:
-    """One CSV and one JSON sidecar per controller run of a scenario; returns the paths."""
-    text = sc.path.read_bytes()
+def write_runs(sc, runs: list, out_dir: Path, batch: Batch | None = None) -> list:
+    """One CSV and one JSON sidecar per controller run of a scenario, all or none; returns the paths."""
+    if batch is None:
+        with Batch() as own:
+            return write_runs(sc, runs, out_dir, own)
     paths = []
     for r in runs:
         csv = out_dir / f"{sc.name}_{r.controller}.csv"
-        write_csv(csv, ["time", *r.result.signals], [r.result.time, *r.result.signals.values()])
+        write_csv(csv, ["time", *r.result.signals], [r.result.time, *r.result.signals.values()], batch=batch)
         meta = {
-            "scenario": str(sc.path), "scenario_sha256": hashlib.sha256(text).hexdigest(),
+            "scenario": str(sc.path), "scenario_sha256": sc.sha256,
             "title": sc.title, "controller": r.controller, "seed": sc.seed, "dt": sc.dt, "duration": sc.duration,
             "units": {"time": "s", **r.result.units},
             "metrics": {k: "never" if v == math.inf else v for k, v in r.metrics.items()},   # a settling that never comes
             "paper": {m.name: m.paper.get(r.controller) for m in sc.metrics},
             "fmu": {"path": str(r.fmu), "guid": r.guid}, "versions": versions(),
         }
-        paths += [csv, write_json(csv.with_suffix(".json"), meta)]
+        paths += [csv, write_json(csv.with_suffix(".json"), meta, batch)]
     return paths
 
 
-def write_simulation(result, md, out_dir: Path, stem: str, interface: str) -> dict:
+def write_simulation(result, md, out_dir: Path, stem: str, interface: str, batch: Batch) -> dict:
     """`smarobot simulate`: CSV (one column per signal) and JSON sidecar (units, FMU GUID, versions)."""
     units = {v.name: v.unit or (v.declaredType.unit if v.declaredType else "") for v in md.modelVariables}
     units["time"] = "s"
     names = list(result.dtype.names)
-    csv = write_csv(out_dir / f"{stem}.csv", names, [result[n] for n in names], fmt="%.17g")
+    csv = write_csv(out_dir / f"{stem}.csv", names, [result[n] for n in names], fmt="%.17g", batch=batch)
     meta = {"model": md.modelName, "guid": md.guid, "fmi_type": interface, "units": {n: units.get(n) for n in names},
             "versions": versions()}
-    return {"csv": csv, "json": write_json(out_dir / f"{stem}.json", meta), "units": units}
+    return {"csv": csv, "json": write_json(out_dir / f"{stem}.json", meta, batch), "units": units}

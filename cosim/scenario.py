@@ -57,6 +57,7 @@ Every error names the file, the key path and what was expected, in one line.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -170,6 +171,7 @@ class Scenario:
     fmus: tuple = ()
     wiring: dict = field(default_factory=dict)                  # block -> {port: signal}
     record: tuple = ()
+    sha256: str = ""                                            # of the file's bytes as loaded
 
     @property
     def name(self) -> str:
@@ -295,8 +297,9 @@ class _Checker:
         return value
 
 
-def read(path: Path) -> dict:
-    """The TOML table of a scenario file; one-line errors for anything that is not a small UTF-8 TOML file."""
+def read(path: Path) -> tuple:
+    """(the TOML table, the SHA-256 of the bytes) of a scenario file; one-line errors for anything
+    that is not a small UTF-8 TOML file."""
     where = _show(path)
     try:
         info = path.stat()
@@ -326,7 +329,7 @@ def read(path: Path) -> dict:
         raise ScenarioError(f"{where}: not UTF-8 TOML (byte 0x{raw[e.start]:02x} at offset {e.start} "
                             f"is not UTF-8; a binary file?)") from None
     try:
-        return tomllib.loads(text)
+        return tomllib.loads(text), hashlib.sha256(raw).hexdigest()
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{where}: not valid TOML: {' '.join(str(e).split())}") from None
     except RecursionError:
@@ -337,7 +340,8 @@ def load(path: str | Path) -> Scenario:
     """The scenario of a file, every value checked that needs no FMU (see the module docstring)."""
     path = Path(path)
     ck = _Checker(path)
-    data = ck.table(read(path), "", TOP_KEYS, required=("duration", "dt", "controllers", "reference"))
+    data, digest = read(path)
+    ck.table(data, "", TOP_KEYS, required=("duration", "dt", "controllers", "reference"))
     duration, dt = _timing(ck, data["duration"], data["dt"])
     controllers = _controllers(ck, data["controllers"])
     record = _record(ck, data.get("record", []))
@@ -352,7 +356,8 @@ def load(path: str | Path) -> Scenario:
         reference=_reference(ck, data["reference"], duration, dt), stiffness=stiffness,
         controller_parameters=_controller_parameters(ck, data.get("controller", {})),
         metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness),
-        fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record)
+        fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record,
+        sha256=digest)
 
 
 def _timing(ck, duration, dt) -> tuple:

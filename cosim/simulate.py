@@ -4,9 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fmpy import read_model_description, simulate_fmu
+import math
+
+from fmpy import simulate_fmu
 
 from smarobot.models.errors import SmarobotError
+
+from .plant import FmuError, model_description, one_line
+
+MAX_POINTS = 10_000_000     # output points (stop time / step): the result is held in memory
 
 
 class SimulationFailed(SmarobotError, RuntimeError):
@@ -17,13 +23,23 @@ def run(fmu: str | Path, interface: str = "cs", stop_time: float | None = None, 
         start_values: dict | None = None, rtol: float | None = None) -> tuple:
     """Simulate; return (result array, model description)."""
     fmu = Path(fmu)
-    if not fmu.is_file():
-        raise SimulationFailed(f"FMU {str(fmu)!r} does not exist")
-    md = read_model_description(str(fmu))
+    try:
+        md = model_description(fmu)
+    except FmuError as e:
+        raise SimulationFailed(str(e)) from None
     fmi_type = {"cs": "CoSimulation", "me": "ModelExchange"}[interface]
+    if getattr(md, "coSimulation" if interface == "cs" else "modelExchange") is None:
+        raise SimulationFailed(f"{fmu.name} has no {fmi_type} interface (try --interface "
+                               f"{'me' if interface == 'cs' else 'cs'})")
     exp = md.defaultExperiment
-    stop_time = stop_time if stop_time is not None else (exp.stopTime if exp and exp.stopTime else 1.0)
-    step = step if step is not None else (exp.stepSize if exp and exp.stepSize else stop_time / 500)
+    stop_time = float(stop_time if stop_time is not None else (exp.stopTime if exp and exp.stopTime else 1.0))
+    step = float(step if step is not None else (exp.stepSize if exp and exp.stepSize else stop_time / 500))
+    for name, value in (("stop time", stop_time), ("step", step)):
+        if not (math.isfinite(value) and value > 0):
+            raise SimulationFailed(f"{fmu.name}: the {name} must be a positive number, got {value:g}")
+    if stop_time / step > MAX_POINTS:
+        raise SimulationFailed(f"{fmu.name}: --stop-time / --step = {stop_time / step:.3g} output points, at most "
+                               f"{MAX_POINTS:.0e}")
     names = {v.name for v in md.modelVariables}
     for k in start_values or {}:
         if k not in names:
@@ -35,8 +51,8 @@ def run(fmu: str | Path, interface: str = "cs", stop_time: float | None = None, 
         result = simulate_fmu(str(fmu), fmi_type=fmi_type, stop_time=float(stop_time), output_interval=float(step),
                               start_values=dict(start_values or {}), output=outputs, relative_tolerance=rtol,
                               record_events=False,
-                              logger=lambda *a: log.append(a[-1].decode() if isinstance(a[-1], bytes) else str(a[-1])))
+                              logger=lambda *a: log.append(a[-1].decode(errors="replace") if isinstance(a[-1], bytes) else str(a[-1])))
     except Exception as e:
         detail = "; ".join(log[-3:]) if log else str(e)
-        raise SimulationFailed(f"{fmu.name}: {detail}") from None
+        raise SimulationFailed(f"{fmu.name}: {one_line(detail)}") from None
     return result, md

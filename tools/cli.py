@@ -14,6 +14,7 @@ Every error is one line on stderr and a non-zero exit status; never a traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from importlib.metadata import version
 from pathlib import Path
@@ -30,6 +31,24 @@ class _CliError(Exception):
         self.status = status
 
 
+def _positive(text: str) -> float:
+    """An argparse type: a positive finite number (a usage error otherwise)."""
+    value = _finite(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if value != value or value in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
 def _parse_start(items) -> dict:
     values = {}
     for item in items or []:
@@ -37,8 +56,8 @@ def _parse_start(items) -> dict:
         try:
             if not sep:
                 raise ValueError
-            values[name.strip()] = float(value)
-        except ValueError:
+            values[name.strip()] = _finite(value)
+        except (ValueError, argparse.ArgumentTypeError):
             raise _CliError(f"--start {item!r}: expected NAME=NUMBER", 2) from None
     return values
 
@@ -57,7 +76,7 @@ def cmd_export(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    from smarobot.cosim.results import prepare_folder, write_simulation
+    from smarobot.cosim.results import Batch, prepare_folder, write_simulation
     from smarobot.cosim.simulate import run
     from smarobot.tools.plots import plot_simulation
 
@@ -65,8 +84,9 @@ def cmd_simulate(args) -> int:
     out = prepare_folder(args.output)
     result, md = run(args.fmu, args.interface, args.stop_time, args.step, start, args.rtol)
     stem = Path(args.fmu).stem
-    files = write_simulation(result, md, out, stem, args.interface)
-    files["png"] = plot_simulation(result, files["units"], md.modelName, out / f"{stem}.png")
+    with Batch() as batch:                      # CSV, JSON and PNG appear together or not at all
+        files = write_simulation(result, md, out, stem, args.interface, batch)
+        files["png"] = plot_simulation(result, files["units"], md.modelName, out / f"{stem}.png", batch)
     print(f"simulated {md.modelName} ({args.interface}) to t={result['time'][-1]:g} s, {len(result)} points")
     for kind in ("csv", "json", "png"):
         print(files[kind])
@@ -88,7 +108,7 @@ def cmd_figure(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from smarobot.cosim.results import output_names, prepare_folder, write_runs
+    from smarobot.cosim.results import Batch, output_names, prepare_folder, write_runs
     from smarobot.cosim.runner import check, run_scenario
     from smarobot.cosim.scenario import load
     from smarobot.tools.plots import plot_runs
@@ -100,14 +120,15 @@ def cmd_run(args) -> int:
     if not paths:
         raise _CliError(f"smarobot run: no scenario files in {args.scenarios_dir}", 2)
     scenarios = [load(p) for p in paths]          # check every file before anything runs
+    output_names(scenarios)
     for sc in scenarios:
         check(sc)
-    output_names(scenarios)
     out = prepare_folder(args.output)
     for sc in scenarios:
         runs = run_scenario(sc, progress=not args.quiet)
-        write_runs(sc, runs, out)
-        plot_runs(sc, runs, out / f"{sc.name}.png")
+        with Batch() as batch:                  # a scenario's CSVs, JSONs and PNG appear together
+            write_runs(sc, runs, out, batch)
+            plot_runs(sc, runs, out / f"{sc.name}.png", batch)
         print("\n".join(format_table(sc, runs)))
         print()
     print(f"results in {args.output}")
@@ -157,9 +178,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("fmu")
     s.add_argument("-o", "--output", default="out", help="output folder (default: out)")
     s.add_argument("--interface", choices=("cs", "me"), default="cs", help="CoSimulation or ModelExchange")
-    s.add_argument("--stop-time", type=float, help="default: the FMU's DefaultExperiment")
-    s.add_argument("--step", type=float, help="output (communication) interval")
-    s.add_argument("--rtol", type=float, help="relative tolerance")
+    s.add_argument("--stop-time", type=_positive, help="default: the FMU's DefaultExperiment")
+    s.add_argument("--step", type=_positive, help="output (communication) interval")
+    s.add_argument("--rtol", type=_positive, help="relative tolerance")
     s.add_argument("--start", action="append", metavar="NAME=VALUE", help="start or parameter value (repeatable)")
     s.set_defaults(func=cmd_simulate)
     f = sub.add_parser("figure", help="a figure of the plant alone, beside the paper's statements")
@@ -178,8 +199,8 @@ def parser() -> argparse.ArgumentParser:
     a.add_argument("scenario", nargs="?", default="scenarios/fig09_step_stiffness.toml",
                    help="scenario file for dt and controller parameters (default: fig09)")
     a.add_argument("-o", "--output", default="out/analysis", help="output folder (default: out/analysis)")
-    a.add_argument("--x", type=float, default=35.0, help="tip position of the operating points [mm] (default 35)")
-    a.add_argument("--dt", type=float, help="sample time [s] (default: the scenario's)")
+    a.add_argument("--x", type=_finite, default=35.0, help="tip position of the operating points [mm] (default 35)")
+    a.add_argument("--dt", type=_positive, help="sample time [s] (default: the scenario's)")
     a.set_defaults(func=cmd_analyse)
     ls = sub.add_parser("list", help="list the diagrams of the catalog")
     ls.set_defaults(func=cmd_list)
@@ -193,11 +214,14 @@ def main(argv=None) -> int:
         args = parser().parse_args(argv)
         return args.func(args)
     except _CliError as e:
-        print(str(e), file=sys.stderr)
+        print(" ".join(str(e).split()), file=sys.stderr)
         return e.status
     except SmarobotError as e:
-        print(f"smarobot: error: {e}", file=sys.stderr)
+        print(f"smarobot: error: {' '.join(str(e).split())}", file=sys.stderr)     # one line, always
         return 1
+    except BrokenPipeError:             # the reader of stdout went away (smarobot list | head -1)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except KeyboardInterrupt:
         print("smarobot: interrupted", file=sys.stderr)
         return 130

@@ -8,7 +8,7 @@ from smarobot.cosim.metrics import error as tracking_error
 from smarobot.cosim.results import pyplot, save_figure
 
 
-def plot_runs(sc, runs: list, path: Path) -> Path:
+def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
     """The scenario figure: tracking, error, input, force and stiffness panels, one line per controller."""
     plt = pyplot()
 
@@ -47,12 +47,12 @@ def plot_runs(sc, runs: list, path: Path) -> Path:
     axes[0, 0].set_title(f"{sc.title}" + (f" (cf. paper {sc.figure})" if sc.figure else ""), fontsize=10)
     fig.tight_layout()
     try:
-        return save_figure(fig, path)
+        return save_figure(fig, path, batch=batch)
     finally:
         plt.close(fig)
 
 
-def plot_simulation(result, units: dict, title: str, path: Path) -> Path:
+def plot_simulation(result, units: dict, title: str, path: Path, batch=None) -> Path:
     """`smarobot simulate`: one panel per recorded signal."""
     plt = pyplot()
 
@@ -66,6 +66,6 @@ def plot_simulation(result, units: dict, title: str, path: Path) -> Path:
     axes[0, 0].set_title(title)
     fig.tight_layout()
     try:
-        return save_figure(fig, path, dpi=120)
+        return save_figure(fig, path, dpi=120, batch=batch)
     finally:
         plt.close(fig)
