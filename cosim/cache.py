@@ -1,20 +1,72 @@
 """Build products a run reuses: the FMUs of catalog diagrams and the plant's calibrations,
-kept in build/ and rebuilt only when a source is newer."""
+kept in build/ and rebuilt only when a source is newer.
+
+Several `smarobot` processes may share build/: a rebuild holds an exclusive lock on
+`<file>.lock` (fcntl.flock, released when the process ends, however it ends) and looks again
+once it has the lock, so one process builds and the others use its result; a cache file is
+written under a per-process temporary name and renamed into place, so a reader sees the old
+file or the new one, never half of one.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
+import os
+import tempfile
 from pathlib import Path
 
 from smarobot.fmu.build import build_fmu
 from smarobot.models.catalog import CATALOG, resolve
+from smarobot.models.errors import SmarobotError
 
 from .calibration import calibrate_actuator, fit_self_sensing
-from .plant import FmuPlant
+from .plant import FmuPlant, model_description
 from .scenario import ScenarioError
 
 BUILD = Path("build")
+EQ14 = ("n1", "n2", "n3", "m1", "m2", "m3")
+EQ35 = ("z_heating", "z_cooling")
+
+
+class CacheError(SmarobotError):
+    """build/ cannot hold a build product; the message names the path."""
+
+
+@contextlib.contextmanager
+def locked(path: Path):
+    """An exclusive lock on `<path>.lock` for the duration of the block (blocks until free)."""
+    lock = path.with_name(path.name + ".lock")
+    try:
+        lock.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW, 0o644)
+    except OSError as e:
+        raise CacheError(f"{lock}: cannot create the lock file ({e.strerror or e})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)                     # releases the lock
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """`data` into `path` through a per-process temporary file in the same folder and a rename."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    except OSError as e:
+        raise CacheError(f"{path}: cannot be written ({e.strerror or e})") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException as e:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(e, OSError):
+            raise CacheError(f"{path}: cannot be written ({e.strerror or e})") from None
+        raise
 
 
 def _sources_mtime() -> float:
@@ -25,31 +77,56 @@ def _sources_mtime() -> float:
     return max(f.stat().st_mtime for r in roots for f in r.rglob("*") if f.suffix in (".py", ".c", ".h", ".j2"))
 
 
+def _stale(path: Path, sources: float) -> bool:
+    return not path.exists() or path.stat().st_mtime < sources
+
+
 def fmu_for(spec: str, where: str) -> Path:
     """A catalog diagram's FMU (built into build/ unless newer than every model and exporter
-    source) or an .fmu path."""
+    source; one process builds, the others wait for it) or an .fmu path."""
     if spec in CATALOG:
         path = BUILD / f"{spec}.fmu"
-        if not path.exists() or path.stat().st_mtime < _sources_mtime():
-            build_fmu(resolve(spec), path)
+        sources = _sources_mtime()
+        if _stale(path, sources):
+            with locked(path):
+                if _stale(path, sources):           # another process may have built it meanwhile
+                    build_fmu(resolve(spec), path)
         return path
     path = Path(spec)
     if path.suffix != ".fmu" or not path.is_file():
         raise ScenarioError(f"{where}: expected a catalog diagram ({', '.join(CATALOG)}) or an existing .fmu file, "
-                            f"got {spec!r}")
+                            f"got {spec!r}" + (" (a directory)" if path.is_dir() else ""))
+    try:
+        model_description(path)
+    except SmarobotError as e:
+        raise ScenarioError(f"{where}: {e}") from None
     return path
+
+
+def _read_cache(cache: Path, keys) -> dict | None:
+    """A cached calibration, or None if absent or not one (damaged, from an older version)."""
+    try:
+        cal = json.loads(cache.read_text())
+    except (OSError, ValueError):
+        return None
+    return cal if isinstance(cal, dict) and all(k in cal for k in keys) else None
 
 
 def calibration(plant: FmuPlant, parameters: dict, closed_loop: bool) -> dict:
     """The plant's Eq 14 and Eq 35 fits, cached in build/calibration/ by FMU GUID and overrides."""
     key = hashlib.sha256(json.dumps([plant.md.guid, sorted(parameters.items()), closed_loop]).encode()).hexdigest()[:16]
     cache = BUILD / "calibration" / f"{key}.json"
-    if cache.exists():
-        return json.loads(cache.read_text())
-    act = calibrate_actuator(plant, start=parameters)
-    cal = {k: act[k] for k in ("n1", "n2", "n3", "m1", "m2", "m3")}
-    if closed_loop:
-        cal.update({k: list(v) for k, v in fit_self_sensing(plant, start=parameters).items() if k.startswith("z_")})
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    cache.write_text(json.dumps(cal, indent=1))
+    keys = EQ14 + (EQ35 if closed_loop else ())
+    cal = _read_cache(cache, keys)
+    if cal is not None:
+        return cal
+    with locked(cache):                             # one process fits, the others read its result
+        cal = _read_cache(cache, keys)
+        if cal is not None:
+            return cal
+        act = calibrate_actuator(plant, start=parameters)
+        cal = {k: act[k] for k in EQ14}
+        if closed_loop:
+            cal.update({k: list(v) for k, v in fit_self_sensing(plant, start=parameters).items() if k in EQ35})
+        write_atomic(cache, json.dumps(cal, indent=1).encode())
     return cal
