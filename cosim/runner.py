@@ -178,7 +178,7 @@ def working_range(sc: Scenario) -> tuple:
     if not all(math.isfinite(x) for x in ends) or ends[0] == ends[1]:
         raise ScenarioError(f"{sc.key('controller.reader')}: expected Eq 34 constants that map the sensor's "
                             f"voltage span to a range of positions, got {min(ends):g} to {max(ends):g} mm")
-    return min(ends), max(ends)
+    return min(ends) + 0.0, max(ends) + 0.0          # + 0.0: no -0 in messages
 
 
 def _check_reference(sc: Scenario):
@@ -294,7 +294,8 @@ def _loop(sc, c, plant, cal, extras) -> CoSimulation:
     try:
         return assemble(sc, c, plant, plant_start_values(sc, c, plant), cal, nodes)
     except WiringError as e:
-        raise ScenarioError(f"{sc.key('wiring')}: {e}") from None
+        key = next((f"fmus[{i}]" for i, f in enumerate(sc.fmus) if f"FMU {f.name!r}" in str(e)), "wiring")
+        raise ScenarioError(f"{sc.key(key)}: {e}") from None
 
 
 def _budget(sc: Scenario, loops: list):

@@ -452,7 +452,7 @@ def _controller_parameters(ck, sections) -> dict:
         default = cls()
         for p, v in values.items():
             if p == "dt":
-                ck.fail(join(key, p), "no dt here: the sample time is the scenario's dt")
+                ck.fail(join(key, p), "no dt in a controller section (the sample time is the scenario's dt)")
             if p in cls.parameter_names():
                 _parameter_scale(ck, join(key, p), v, getattr(default, p))
         try:
