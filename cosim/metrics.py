@@ -17,6 +17,14 @@ def error(result) -> np.ndarray:
     return result["x_meas"] - result["x_ref"]
 
 
+def stiffness_bounds(plant: FmuPlant) -> tuple:
+    """The reachable S_b [N m2]: Eq 10 with the SMA-3 wires fully martensite (E_M) and fully
+    austenite (E_A), from the plant FMU's own parameters."""
+    e_m, e_a, e1, i1, i3 = plant.get(["stiffness_wires.E_M", "stiffness_wires.E_A", "stiffness.E1",
+                                      "stiffness.I1", "stiffness.I3"])
+    return e1 * i1 + N_WIRES * e_m * i3, e1 * i1 + N_WIRES * e_a * i3
+
+
 def compute_metrics(sc: Scenario, result, plant: FmuPlant) -> dict:
     t = result.time
     out = {}
@@ -35,9 +43,7 @@ def compute_metrics(sc: Scenario, result, plant: FmuPlant) -> dict:
             else:
                 out[m.name] = float(t[inside][outside[-1] + 1] - m.window[0]) if len(outside) else 0.0
         else:  # stiffness_error, where S_d is reachable
-            e_m, e_a, e1, i1, i3 = plant.get(["stiffness_wires.E_M", "stiffness_wires.E_A", "stiffness.E1",
-                                              "stiffness.I1", "stiffness.I3"])
-            lo, hi = e1 * i1 + N_WIRES * e_m * i3, e1 * i1 + N_WIRES * e_a * i3     # Eq 10 at xi = 1, 0
+            lo, hi = stiffness_bounds(plant)
             sd = result["S_d"]
             ok = inside & (sd >= lo) & (sd <= hi)
             out[m.name] = float(np.sqrt(np.mean((result["S_b"][ok] - sd[ok]) ** 2)) * 1e6) if ok.any() else math.nan

@@ -137,6 +137,7 @@ def cmd_run(args) -> int:
 
 def cmd_analyse(args) -> int:
     from smarobot.analysis.report import analyse
+    from smarobot.controllers import TimeDelayController          # its default B is Table 3's
     from smarobot.cosim.results import prepare_folder
     from smarobot.cosim.runner import check
     from smarobot.cosim.scenario import load
@@ -150,7 +151,8 @@ def cmd_analyse(args) -> int:
           f"{', '.join(f'{p.real:g}' for p in r['eq31']['poles'])}")
     for c, x in h.items():
         print(f"  heating branch, {c:20s} {x['status']:9s} spectral radius {x['spectral_radius']:.4f}")
-    print(f"  largest stable TDE B_bar at the heating point: {r['B_max_heating']:.4g} (Table 3: 0.022)")
+    print(f"  largest stable TDE B_bar at the heating point: {r['B_max_heating']:.4g} "
+          f"(Table 3: {TimeDelayController.B:g})")
     for name in ("analysis.md", "analysis.json"):
         print(out / name)
     return 0

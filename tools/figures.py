@@ -14,14 +14,15 @@ import numpy as np
 
 from smarobot.cosim.plant import FmuPlant
 
+from smarobot.controllers import EstimatedForceController, FlexSensorReader
 from smarobot.cosim.calibration import calibrate_actuator, eq14
+from smarobot.cosim.metrics import stiffness_bounds
 from smarobot.cosim.results import prepare_folder, pyplot, save_figure
 
 CURRENTS = (0.4, 0.5, 0.6, 0.7, 0.8, 1.0, 1.2)
 ANGLES_DEG = (30, 60, 90)
 # The paper's statements about Fig. 3 (section 2), printed beside ours.
 PAPER_CLASS = {0.4: "minor", 0.5: "minor", 0.6: "minor", 0.7: "minor", 0.8: "minor", 1.0: "major", 1.2: "major"}
-PAPER_S_B = (662e-6, 895e-6)
 
 
 def on_off_heating(plant: FmuPlant, current: float, on=(10.0, 30.0), stop=115.0, dt=0.05) -> dict:
@@ -75,7 +76,10 @@ def stiffness(plant: FmuPlant, out_dir: Path) -> list[str]:
                            for b in ANGLES_DEG)
         lines.append(f"{i:6.1f} {r['T3'].max():12.2f} {r['xi3'].min():7.3f} {r['S_b'].max() * 1e6:8.1f} "
                      f"{cls:>6} {PAPER_CLASS[i]:>6}  {forces}")
-    lines.append(f"S_b range (paper: {PAPER_S_B[0] * 1e6:.0f}-{PAPER_S_B[1] * 1e6:.0f} e-6 N m2): "
+    # The paper's 662-895 are Eq 10 at xi = 1 and 0 with Table 1's constants, which the plant holds
+    # (docs/model.md): computed from the FMU, truncated as the paper prints them.
+    s_min, s_max = stiffness_bounds(plant)
+    lines.append(f"S_b range (paper: {int(s_min * 1e6)}-{int(s_max * 1e6)} e-6 N m2): "
                  f"{min(r['S_b'].min() for r in runs.values()) * 1e6:.1f}-"
                  f"{max(r['S_b'].max() for r in runs.values()) * 1e6:.1f} e-6 N m2")
     return lines + [str(path)]
@@ -105,12 +109,14 @@ def actuator(plant: FmuPlant, out_dir: Path) -> list[str]:
     fig.tight_layout()
     path = save_figure(fig, prepare_folder(out_dir) / "fig05_actuator.png")
     plt.close(fig)
+    table3 = EstimatedForceController()            # its defaults are Table 3's Eq 14 constants
+    x_max = FlexSensorReader()(FlexSensorReader.V_max)    # the sensor's span (Eq 34): the paper's ~70 mm
     return [f"{'':8s} {'ours':>8s} {'paper':>8s}",
-            f"{'n1 [V]':8s} {c['n1']:8.3f} {4.4:8.3f}", f"{'n2':8s} {c['n2']:8.3f} {5:8.3f}",
+            f"{'n1 [V]':8s} {c['n1']:8.3f} {table3.n1:8.3f}", f"{'n2':8s} {c['n2']:8.3f} {table3.n2:8.3f}",
             f"{'n3 [N]':8s} {c['n3']:8.3f} {'(none)':>8s}",
-            f"{'m1 [V]':8s} {c['m1']:8.3f} {3.7:8.3f}", f"{'m2':8s} {c['m2']:8.3f} {5:8.3f}",
+            f"{'m1 [V]':8s} {c['m1']:8.3f} {table3.m1:8.3f}", f"{'m2':8s} {c['m2']:8.3f} {table3.m2:8.3f}",
             f"{'m3 [N]':8s} {c['m3']:8.3f} {'(none)':>8s}",
-            f"{'x_max':8s} {c['x_max']:8.1f} {'~70 mm':>8s}", str(path)]
+            f"{'x_max':8s} {c['x_max']:8.1f} {f'~{x_max:.0f} mm':>8s}", str(path)]
 
 
 FIGURES = {"stiffness": stiffness, "actuator": actuator}

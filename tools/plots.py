@@ -8,6 +8,23 @@ from smarobot.cosim.metrics import error as tracking_error
 from smarobot.cosim.results import pyplot, save_figure
 
 
+def volts_per_count(sc) -> float:
+    """The SMA-2 voltage per PWM count below saturation, from the model's driver (PwmDriver in
+    PWM mode) with the scenario's driver parameters: the plot shows PWM as volts."""
+    from types import SimpleNamespace
+
+    import sympy as sp
+
+    from smarobot.models.sensors import PwmDriver
+
+    pwm = sp.Symbol("pwm")
+    params = {k: v.value for k, v in PwmDriver.params.items()} | {"mode": 1.0} | \
+        {k.removeprefix("driver."): v for k, v in sc.plant.parameters.items() if k.startswith("driver.")}
+    volts = PwmDriver().output(0.0, SimpleNamespace(), SimpleNamespace(pwm=pwm, V_cmd=0.0),
+                               SimpleNamespace(**params))["V"]
+    return float(sp.diff(volts, pwm).subs(pwm, 1))
+
+
 def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
     """The scenario figure: tracking, error, input, force and stiffness panels, one line per controller."""
     plt = pyplot()
@@ -28,7 +45,9 @@ def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
         if "V_sma2" in res.signals:
             ax["input"].plot(res.time, res["V_sma2"], lw=0.8, label=f"{r.controller} V_SMA-2")
         else:
-            ax["input"].plot(res.time, res["PWM_sma2"] * 6.0 / 255, lw=0.8, label=f"{r.controller} PWM x 6 V/255")
+            volts = volts_per_count(sc)
+            ax["input"].plot(res.time, res["PWM_sma2"] * volts, lw=0.8,
+                             label=f"{r.controller} PWM x {volts * 1e3:.4g} mV")
         if "force" in ax:
             if "F_d_est" in res.signals:
                 ax["force"].plot(res.time, res["F_d_est"], lw=1, label=f"{r.controller} estimated F_d")
