@@ -145,14 +145,15 @@ def test_analysis_predicts_simulation(plant, points):
     assert bad["tail_rms_error"] > 5.0 or bad["tail_voltage_peak_to_peak"] > 1.0
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--dt", "0"], "smarobot: error: the sample time dt must be a positive number of seconds, got 0.0"),
-    (["--x", "90"], "smarobot: error: operating point x = 90 mm is outside the plant's range"),
+@pytest.mark.parametrize("args, status, message", [
+    (["--dt", "0"], 2, "smarobot analyse: argument --dt: expected a positive number, got '0'"),   # a usage error
+    (["--x", "90"], 1, "smarobot: error: operating point x = 90 mm is outside the plant's range"),
 ])
-def test_cli_errors_are_one_line(args, message):
+def test_cli_errors_are_one_line(args, status, message):
     p = subprocess.run([sys.executable, "-m", "smarobot.tools.cli", "analyse", *args], capture_output=True, text=True,
                        cwd=ROOT)
-    assert p.returncode == 1 and p.stderr.startswith(message) and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert p.returncode == status and p.stderr.startswith(message) and len(p.stderr.strip().splitlines()) == 1, \
+        p.stderr
 
 
 def test_analyse_writes_report_plots_and_json(tmp_path):
