@@ -250,7 +250,7 @@ class _Checker:
             self.fail(key, "a one-line string of at most 200 printable characters", value)
         return value
 
-    def list(self, value, key, what="a list (an array of tables [[...]])"):
+    def array(self, value, key, what="a list (an array of tables [[...]])"):
         if not isinstance(value, list):
             self.fail(key, what, value)
         return value
@@ -487,7 +487,7 @@ def _parameter_scale(ck, key, value, default):
 
 def _metrics(ck, metrics, duration, dt, stiffness) -> tuple:
     out, names = [], {}
-    for i, m in enumerate(ck.list(metrics, "metrics")):
+    for i, m in enumerate(ck.array(metrics, "metrics")):
         key = f"metrics[{i}]"
         ck.table(m, key, ("kind", "window", "name", "paper", "tolerance"), required=("kind", "window"))
         kind = ck.string(m["kind"], f"{key}.kind", METRIC_KINDS)
@@ -514,7 +514,7 @@ def _metrics(ck, metrics, duration, dt, stiffness) -> tuple:
 
 def _fmus(ck, fmus) -> tuple:
     out = []
-    for i, f in enumerate(ck.list(fmus, "fmus")):
+    for i, f in enumerate(ck.array(fmus, "fmus")):
         key = f"fmus[{i}]"
         ck.table(f, key, ("name", "fmu", "inputs", "outputs", "parameters"), required=("name", "fmu"))
         name = ck.string(f["name"], f"{key}.name", line=True)
@@ -540,7 +540,7 @@ def _wiring(ck, wiring) -> dict:
 
 
 def _record(ck, record) -> tuple:
-    for i, r in enumerate(ck.list(record, "record", "a list of plant variable names")):
+    for i, r in enumerate(ck.array(record, "record", "a list of plant variable names")):
         ck.string(r, f"record[{i}]", line=True)
         if r in record[:i]:
             ck.fail(f"record[{i}]", "each variable once", r)
