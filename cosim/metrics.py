@@ -17,11 +17,13 @@ def error(result) -> np.ndarray:
     return result["x_meas"] - result["x_ref"]
 
 
+EQ10_VARIABLES = ["stiffness_wires.E_M", "stiffness_wires.E_A", "stiffness.E1", "stiffness.I1", "stiffness.I3"]
+
+
 def stiffness_bounds(plant: FmuPlant) -> tuple:
     """The reachable S_b [N m2]: Eq 10 with the SMA-3 wires fully martensite (E_M) and fully
     austenite (E_A), from the plant FMU's own parameters."""
-    e_m, e_a, e1, i1, i3 = plant.get(["stiffness_wires.E_M", "stiffness_wires.E_A", "stiffness.E1",
-                                      "stiffness.I1", "stiffness.I3"])
+    e_m, e_a, e1, i1, i3 = plant.get(EQ10_VARIABLES)
     return e1 * i1 + N_WIRES * e_m * i3, e1 * i1 + N_WIRES * e_a * i3
 
 

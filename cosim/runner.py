@@ -18,7 +18,7 @@ from smarobot.controllers.expressions import ExpressionError, evaluate
 
 from .cache import calibration, fmu_for
 from .master import CoSimulation, WiringError, block_node, fmu_node
-from .metrics import compute_metrics
+from .metrics import EQ10_VARIABLES, compute_metrics
 from .plant import FmuError, FmuPlant
 from .scenario import MAX_VALUES, Scenario, ScenarioError, join
 
@@ -93,11 +93,18 @@ def assemble(sc: Scenario, controller: str, plant: FmuPlant, plant_start: dict, 
 
 
 def plant_start_values(sc: Scenario, controller: str, plant: FmuPlant) -> dict:
-    start = {"flex.seed": float(sc.seed), **sc.plant.parameters}
+    """The plant's start values: the seed, the modes the loop needs, the scenario's parameters."""
+    needed = {}
     if controller == "pi":
-        start.setdefault("driver.mode", 1.0)
+        needed["driver.mode"] = (1.0, "the pi controller drives SMA-2 by PWM counts")
     if sc.stiffness.kind == "closed_loop":
-        start.setdefault("stiffness_heat.drive", 1.0)
+        needed["stiffness_heat.drive"] = (1.0, "closed-loop stiffness control drives SMA-3 by voltage")
+    for name, (_, why) in needed.items():
+        if name not in plant.vr and name not in sc.plant.parameters:
+            raise ScenarioError(f"{sc.key('plant.fmu')}: expected a plant with the variable {name!r} ({why}); "
+                                f"{plant.path.name} has none")
+    start = {"flex.seed": float(sc.seed)} if "flex.seed" in plant.vr else {}
+    start |= {name: value for name, (value, _) in needed.items()} | sc.plant.parameters
     unknown = [k for k in start if k not in plant.vr]
     if unknown:
         raise ScenarioError(f"{sc.key(join('plant.parameters', unknown[0]))}: expected a variable of "
@@ -155,6 +162,11 @@ def _check_plant(sc: Scenario, plant: FmuPlant):
             raise ScenarioError(f"{sc.key(f'record[{i}]')}: expected a Real output or internal variable of "
                                 f"{plant.path.name}, got the {v.causality} {name!r} (inputs are recorded as "
                                 f"the signals that drive them)")
+    if any(m.kind == "stiffness_error" for m in sc.metrics):
+        missing = [n for n in EQ10_VARIABLES if n not in plant.vr]
+        if missing:
+            raise ScenarioError(f"{sc.key('metrics')}: stiffness_error needs the Eq 10 parameters "
+                                f"{', '.join(EQ10_VARIABLES)}; {plant.path.name} has no {missing[0]}")
     if sc.stiffness.kind == "open_loop":
         signal = sc.wiring.get("schedule", {}).get("i_sma3", "i_sma3")
         if signal in plant.variables:

@@ -102,6 +102,13 @@ CASES = [
      "plant.fmu", "not a zip archive"),
     ("plant-fmu-zip-not-fmu", lambda d: _with_zip(d, add('[plant]\nfmu = "{f}"')), "plant.fmu",
      "not a valid FMI 2.0 FMU"),
+    ("plant-without-the-sensor", lambda d, lag: add(f'[plant]\nfmu = "{lag}"'), "wiring",
+     "reads signal 'V_sensor', which nothing produces"),
+    ("plant-without-the-pwm-driver", lambda d, lag: add(f'[plant]\nfmu = "{lag}"').replace('["tde"]', '["pi"]'),
+     "plant.fmu", "expected a plant with the variable 'driver.mode'"),
+    ("plant-without-eq10", lambda d, lag: add(f'[plant]\nfmu = "{lag}"\n[stiffness]\nkind = "closed_loop"\n'
+                                              f'segments = [[1, 5, "700"]]\n[[metrics]]\nkind = "stiffness_error"\n'
+                                              f'window = [1, 2]'), "metrics", "stiffness_error needs"),
     ("plant-parameter-unknown", add('[plant]\nparameters = { "flex.nope" = 1 }'), "plant.parameters.flex.nope",
      "expected a variable of SoftRobot.fmu"),
     ("plant-parameter-out-of-range", add('[plant]\nparameters = { "flex.adc_bits" = 99 }'),
