@@ -264,13 +264,22 @@ def _check_wiring_keys(sc: Scenario):
                                         f"(ports: {', '.join(cls.inputs + cls.outputs)})")
 
 
+def _open(sc: Scenario, key: str, spec: str, instance: str) -> FmuPlant:
+    """An FMU instance for a scenario key; an FMU that cannot be instantiated names the key."""
+    path = fmu_for(spec, sc.key(key))
+    try:
+        return FmuPlant(path, instance_name=instance)
+    except FmuError as e:
+        raise ScenarioError(f"{sc.key(key)}: {e}") from None
+
+
 def _open_extras(sc: Scenario, check: bool) -> list:
     """The FMU nodes beyond the plant: [[fmus]] and, where a controller needs it, the estimator."""
     extras = []
     try:
         for i, f in enumerate(sc.fmus):
             key = f"fmus[{i}]"
-            node_plant = FmuPlant(fmu_for(f.fmu, sc.key(f"{key}.fmu")), instance_name=f.name)
+            node_plant = _open(sc, f"{key}.fmu", f.fmu, f.name)
             extras.append(node_plant)
             if check:
                 for part, table in (("inputs", f.inputs), ("outputs", f.outputs)):
@@ -283,7 +292,7 @@ def _open_extras(sc: Scenario, check: bool) -> list:
                 _check_start_values(sc, f"{key}.parameters", f.parameters, node_plant)
             extras[-1] = fmu_node(f.name, node_plant, f.inputs, f.outputs, f.parameters)
         if any(needs_estimator(sc, c) for c in sc.controllers):
-            model = FmuPlant(fmu_for(ESTIMATOR_FMU, sc.key("controller.estimator")), instance_name="estimator")
+            model = _open(sc, "controller.estimator", ESTIMATOR_FMU, "estimator")
             extras.append(model)
             values = sc.controller_parameters.get("estimator", {})
             if check:
@@ -324,7 +333,7 @@ def check(sc: Scenario) -> None:
     _check_reference(sc)
     _check_stiffness_reference(sc)
     _check_wiring_keys(sc)
-    with FmuPlant(fmu_for(sc.plant.fmu, sc.key("plant.fmu"))) as plant:
+    with _open(sc, "plant.fmu", sc.plant.fmu, "plant") as plant:
         _check_plant(sc, plant)
         extras = _open_extras(sc, check=True)
         try:
@@ -346,9 +355,9 @@ def _formula_key(sc: Scenario, text) -> str:
 
 def run_scenario(sc: Scenario, progress: bool = True) -> list:
     """Run every controller of the scenario; return one Run each (write them with cosim.results)."""
-    plant_path = fmu_for(sc.plant.fmu, sc.key("plant.fmu"))
     runs = []
-    with FmuPlant(plant_path) as plant:
+    with _open(sc, "plant.fmu", sc.plant.fmu, "plant") as plant:
+        plant_path = plant.path
         base = plant_start_values(sc, sc.controllers[0], plant)
         for r in sc.record:
             if r not in plant.vr:

@@ -211,6 +211,8 @@ CASES = [
     ("fmus-missing-fmu", add('[[fmus]]\nname = "f"'), "fmus[0].fmu", "missing key"),
     ("fmus-name-plant", add('[[fmus]]\nname = "plant"\nfmu = "FirstOrderLag"'), "fmus[0].name", "other than plant"),
     ("fmus-missing-file", add('[[fmus]]\nname = "f"\nfmu = "nope.fmu"'), "fmus[0].fmu", "an existing .fmu file"),
+    ("fmus-no-binary", lambda d, lag: _without_binary(d, lag, add('[[fmus]]\nname = "f"\nfmu = "{f}"')),
+     "fmus[0].fmu", "cannot load its binary"),
     ("fmus-unknown-input", lambda d, lag: add(f'[[fmus]]\nname = "f"\nfmu = "{lag}"\ninputs = {{ nope = "x_meas" }}'),
      "fmus[0].inputs.nope", "a Real input"),
     ("fmus-output-not-an-input", lambda d, lag: add(f'[[fmus]]\nname = "f"\nfmu = "{lag}"\ninputs = {{ y = "x_meas" }}'),
@@ -274,6 +276,14 @@ def _with_zip(d, text):
     p = d / "s.toml"
     p.write_text(text.replace("{f}", str(d / "junk.fmu")))
     return p
+
+
+def _without_binary(d, fmu, text):
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(d / "nobin.fmu", "w") as zout:
+        for item in zin.infolist():
+            if not item.filename.startswith("binaries/"):
+                zout.writestr(item, zin.read(item.filename))
+    return text.replace("{f}", str(d / "nobin.fmu"))
 
 
 def test_the_corpus_has_every_kind_once():
