@@ -152,3 +152,11 @@ def test_a_write_error_is_a_results_error(tmp_path):
     with pytest.raises(ResultsError, match="could not be written"):
         with Batch() as b:
             b.write(tmp_path / "missing-folder" / "a.csv", lambda f: f.write(b""))
+
+
+def test_simulate_checks_its_size_before_allocating(fmu_path, tmp_path, capsys):
+    assert main(["simulate", str(fmu_path("Thermostat")), "-o", str(tmp_path), "--stop-time", "1e9",
+                 "--step", "1e-3"]) == 1
+    err = capsys.readouterr().err
+    assert err == "smarobot: error: Thermostat.fmu: --stop-time / --step = 1e+12 output points, at most 1e+07\n"
+    assert list(tmp_path.iterdir()) == []
