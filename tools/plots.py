@@ -8,14 +8,31 @@ from smarobot.cosim.metrics import error as tracking_error
 from smarobot.cosim.results import pyplot, save_figure
 
 
-def plot_runs(sc, runs: list, path: Path) -> Path:
+def volts_per_count(sc) -> float:
+    """The SMA-2 voltage per PWM count below saturation, from the model's driver (PwmDriver in
+    PWM mode) with the scenario's driver parameters: the plot shows PWM as volts."""
+    from types import SimpleNamespace
+
+    import sympy as sp
+
+    from smarobot.models.sensors import PwmDriver
+
+    pwm = sp.Symbol("pwm")
+    params = {k: v.value for k, v in PwmDriver.params.items()} | {"mode": 1.0} | \
+        {k.removeprefix("driver."): v for k, v in sc.plant.parameters.items() if k.startswith("driver.")}
+    volts = PwmDriver().output(0.0, SimpleNamespace(), SimpleNamespace(pwm=pwm, V_cmd=0.0),
+                               SimpleNamespace(**params))["V"]
+    return float(sp.diff(volts, pwm).subs(pwm, 1))
+
+
+def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
     """The scenario figure: tracking, error, input, force and stiffness panels, one line per controller."""
     plt = pyplot()
 
     panels = ["tracking", "error", "input"]
     if any("F_d_est" in r.result.signals for r in runs):
         panels.append("force")
-    if any("S_d" in r.result.signals for r in runs) or sc.stiffness["kind"] == "open_loop":
+    if any("S_d" in r.result.signals for r in runs) or sc.stiffness.kind == "open_loop":
         panels.append("stiffness")
     fig, axes = plt.subplots(len(panels), 1, sharex=True, figsize=(9, 2.2 * len(panels) + 0.6), squeeze=False)
     ax = dict(zip(panels, axes[:, 0]))
@@ -28,7 +45,9 @@ def plot_runs(sc, runs: list, path: Path) -> Path:
         if "V_sma2" in res.signals:
             ax["input"].plot(res.time, res["V_sma2"], lw=0.8, label=f"{r.controller} V_SMA-2")
         else:
-            ax["input"].plot(res.time, res["PWM_sma2"] * 6.0 / 255, lw=0.8, label=f"{r.controller} PWM x 6 V/255")
+            volts = volts_per_count(sc)
+            ax["input"].plot(res.time, res["PWM_sma2"] * volts, lw=0.8,
+                             label=f"{r.controller} PWM x {volts * 1e3:.4g} mV")
         if "force" in ax:
             if "F_d_est" in res.signals:
                 ax["force"].plot(res.time, res["F_d_est"], lw=1, label=f"{r.controller} estimated F_d")
@@ -47,12 +66,12 @@ def plot_runs(sc, runs: list, path: Path) -> Path:
     axes[0, 0].set_title(f"{sc.title}" + (f" (cf. paper {sc.figure})" if sc.figure else ""), fontsize=10)
     fig.tight_layout()
     try:
-        return save_figure(fig, path)
+        return save_figure(fig, path, batch=batch)
     finally:
         plt.close(fig)
 
 
-def plot_simulation(result, units: dict, title: str, path: Path) -> Path:
+def plot_simulation(result, units: dict, title: str, path: Path, batch=None) -> Path:
     """`smarobot simulate`: one panel per recorded signal."""
     plt = pyplot()
 
@@ -66,6 +85,6 @@ def plot_simulation(result, units: dict, title: str, path: Path) -> Path:
     axes[0, 0].set_title(title)
     fig.tight_layout()
     try:
-        return save_figure(fig, path, dpi=120)
+        return save_figure(fig, path, dpi=120, batch=batch)
     finally:
         plt.close(fig)
