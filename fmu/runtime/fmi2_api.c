@@ -142,13 +142,25 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
          "fmi2SetupExperiment: tolerance %g must lie in (0, 1)", tolerance);
     NEED(!stopTimeDefined || (isfinite(stopTime) && stopTime >= startTime),
          "fmi2SetupExperiment: stopTime %g must be finite and not before startTime %g", stopTime, startTime);
+    fmi2Status status = fmi2OK;
+    if (toleranceDefined) {   /* the integrator's declared range applies to the importer's tolerance too */
+        const VarInfo *v = &MODEL_VARS[VR_RTOL];
+        double used = fmin(fmax(tolerance, v->min), v->max);
+        if (used != tolerance) {
+            log_message(c, fmi2Warning, LOG_WARNING,
+                        "fmi2SetupExperiment: tolerance %g is outside the range [%g, %g] of %s; using %g", tolerance,
+                        v->min, v->max, v->name, used);
+            status = fmi2Warning;
+        }
+        tolerance = used;
+    }
     c->tolerance_defined = toleranceDefined ? 1 : 0;
     c->tolerance = tolerance;
     c->start_time = c->d.time = startTime;
     c->stop_time_defined = stopTimeDefined ? 1 : 0;
     c->stop_time = stopTime;
     c->dirty = 1;
-    return fmi2OK;
+    return status;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
@@ -192,7 +204,14 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         NEED(vr[i] < N_REALS, "fmi2GetReal: unknown value reference %u (this FMU has %d Real variables)",
              vr[i], N_REALS);
     ensure_computed(c);
-    for (size_t i = 0; i < nvr; i++) value[i] = c->d.r[vr[i]];
+    for (size_t i = 0; i < nvr; i++) {
+        const VarInfo *v = &MODEL_VARS[vr[i]];
+        value[i] = c->d.r[vr[i]];
+        /* ME: the importer's integrator may overshoot a bounded state; report it inside its
+         * declared range (CS projects after every step, so there this changes nothing). */
+        if (v->kind == VK_STATE && value[i] < v->min) value[i] = v->min;
+        if (v->kind == VK_STATE && value[i] > v->max) value[i] = v->max;
+    }
     return fmi2OK;
 }
 
@@ -482,6 +501,9 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
          "fmi2DoStep: currentCommunicationPoint %.17g does not match the FMU time %.17g (steps must be contiguous)",
          currentCommunicationPoint, t);
     double t_end = currentCommunicationPoint + communicationStepSize;
+    NEED(t_end > currentCommunicationPoint && isfinite(t_end),
+         "fmi2DoStep: communicationStepSize %g does not advance the time %.17g (below its resolution, or past the "
+         "largest double)", communicationStepSize, currentCommunicationPoint);
     NEED(!c->stop_time_defined || t_end <= c->stop_time + tol,
          "fmi2DoStep: the step to %.17g would pass stopTime %.17g", t_end, c->stop_time);
     ModelData before = c->d;

@@ -12,7 +12,9 @@
 #include "instance.h"
 
 #define MAX_EVENT_ITERATIONS 100
-#define MAX_STEPS_PER_CALL 10000000UL
+/* Internal step attempts allowed in one fmi2DoStep (docs/fmu.md): at a few microseconds
+ * each, about a second of work; a longer communication step must be split by the importer. */
+#define MAX_STEPS_PER_DOSTEP 1000000UL
 
 /* --- lifecycle ------------------------------------------------------------------------ */
 ModelInstance *instance_new(const ModelInstance *probe) {
@@ -137,13 +139,31 @@ int event_iteration(ModelInstance *c) {
 
 /* --- CoSimulation ---------------------------------------------------------------------- */
 int instance_do_step(ModelInstance *c, double t_end) {
-    double *r = c->d.r;
+    double *r = c->d.r, t = c->d.time;
     SolverRun run;
     run.rtol = c->tolerance_defined ? c->tolerance : r[VR_RTOL];
     run.atol = r[VR_ATOL];
     run.hmax = r[VR_MAX_STEP] > 0 ? r[VR_MAX_STEP] : HUGE_VAL;
-    run.budget = MAX_STEPS_PER_CALL;
+    run.t_begin = t;
+    run.t_finish = t_end;
+    run.max_attempts = MAX_STEPS_PER_DOSTEP;
+    run.attempts = 0;
     run.why[0] = '\0';
+    if (N_STATES > 0 && run.hmax < HUGE_VAL) {   /* a step limit that cannot work: say so before any work */
+        double need = (t_end - t) / run.hmax;
+        if (run.hmax <= 1e-14 * fmax(1.0, fabs(t_end))) {
+            log_message(c, fmi2Error, LOG_ERROR,
+                        "fmi2DoStep: solver.max_step = %g s is below the time resolution at t=%.17g", run.hmax, t_end);
+            return -1;
+        }
+        if (need > (double)MAX_STEPS_PER_DOSTEP) {
+            log_message(c, fmi2Error, LOG_ERROR,
+                        "fmi2DoStep: the communication step of %g s needs at least %.3g internal steps of "
+                        "solver.max_step = %g s; at most %lu are allowed in one fmi2DoStep (raise solver.max_step "
+                        "or shorten the communication step)", t_end - t, need, run.hmax, MAX_STEPS_PER_DOSTEP);
+            return -1;
+        }
+    }
     /* Inputs set since the last step may have switched a relation: handle that first. */
     if (event_iteration(c)) return -1;
     while (c->d.time < t_end) {

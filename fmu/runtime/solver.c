@@ -8,6 +8,15 @@
  * seen; one that reverts within a quarter step is not: solver.max_step bounds the step there.
  *
  * Tolerances: rtol and atol in a weighted RMS norm.
+ *
+ * Declared bounds hold exactly: after every accepted step (and at a located event) each
+ * state with a declared min/max is projected into it, so a bounded state never reports a
+ * value outside its range (the integration error itself is not changed by this).
+ *
+ * Work is bounded: a job allows run->max_attempts step attempts; from 1024 attempts on,
+ * at every doubling, the attempts so far are extrapolated over the whole interval and the
+ * job fails at once if that would exceed RATE_MARGIN times the limit (a communication step
+ * of 1e308 s fails after about a thousand steps, not after the whole budget).
  */
 #include <math.h>
 #include <stdio.h>
@@ -18,6 +27,7 @@
 #define NX ALLOC_SIZE(N_STATES)
 #define NZ ALLOC_SIZE(N_EVENTS)
 #define SAMPLES 4   /* relations are checked at the quarter points of every step */
+#define RATE_MARGIN 100.0
 
 /* Dormand-Prince 5(4) */
 static const double C2 = 1.0 / 5, C3 = 3.0 / 10, C4 = 4.0 / 5, C5 = 8.0 / 9;
@@ -44,6 +54,22 @@ static void dense_eval(const Dense *dn, double t, double *y) {
     double th = dn->h > 0 ? (t - dn->t0) / dn->h : 1.0, th1 = 1.0 - th;
     for (int i = 0; i < N_STATES; i++)
         y[i] = dn->c1[i] + th * (dn->c2[i] + th1 * (dn->c3[i] + th * (dn->c4[i] + th1 * dn->c5[i])));
+}
+
+int solver_project(double *x) {
+    int moved = 0;
+    for (int i = 0; i < N_STATES; i++) {
+        const VarInfo *v = &MODEL_VARS[VR_STATE0 + i];
+        if (x[i] < v->min) x[i] = v->min, moved = 1;
+        else if (x[i] > v->max) x[i] = v->max, moved = 1;
+    }
+    return moved;
+}
+
+/* The dense output at t, projected into the declared bounds: what events see. */
+static void dense_state(const Dense *dn, double t, double *y) {
+    dense_eval(dn, t, y);
+    solver_project(y);
 }
 
 static double wrms(const double *v, const double *x0, const double *x1, double rtol, double atol) {
@@ -131,7 +157,7 @@ static double locate_crossing(const Dense *dn, const double *r, int i, int cond,
     for (int it = 0; it < 200 && b - a > tol; it++) {
         double tm = gb != ga ? a - ga * (b - a) / (gb - ga) : 0.5 * (a + b);
         if (!(tm > a && tm < b)) tm = 0.5 * (a + b);
-        dense_eval(dn, tm, y);
+        dense_state(dn, tm, y);
         model_indicators(tm, y, r, z);
         if ((z[i] > 0) != cond) {
             b = tm, gb = z[i];
@@ -159,7 +185,7 @@ static double first_event(const Dense *dn, const double *r, const int *cond, con
         if (j == SAMPLES) {
             memcpy(z1, zend, sizeof z1);
         } else {
-            dense_eval(dn, tb, y);
+            dense_state(dn, tb, y);
             model_indicators(tb, y, r, z1);
         }
         for (int i = 0; i < N_EVENTS; i++) crossed |= (z1[i] > 0) != cond[i];
@@ -176,6 +202,29 @@ static double first_event(const Dense *dn, const double *r, const int *cond, con
             if (ti < te) te = ti;
         }
     return te;
+}
+
+/* Out of budget, or on course to run out: the message says which limit and why. */
+static int over_budget(SolverRun *run, double t) {
+    unsigned long n = run->attempts;
+    if (n >= run->max_attempts) {
+        snprintf(run->why, sizeof run->why,
+                 "%lu internal steps in one fmi2DoStep, the limit (the communication step of %g s from t=%.17g "
+                 "is too long for the dynamics; shorten it)",
+                 n, run->t_finish - run->t_begin, run->t_begin);
+        return 1;
+    }
+    if (n >= 1024 && (n & (n - 1)) == 0) {
+        double done = t - run->t_begin, need = done > 0 ? n * ((run->t_finish - run->t_begin) / done) : HUGE_VAL;
+        if (need > RATE_MARGIN * (double)run->max_attempts) {
+            snprintf(run->why, sizeof run->why,
+                     "after %lu internal steps over %g s, the communication step of %g s would need about %.3g; "
+                     "at most %lu are allowed in one fmi2DoStep (shorten the communication step)",
+                     n, done, run->t_finish - run->t_begin, need, run->max_attempts);
+            return 1;
+        }
+    }
+    return 0;
 }
 
 SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t_end, double *r,
@@ -196,8 +245,8 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
     model_indicators(*t, x, r, z0);
 
     while (*t < t_end) {
-        if (run->budget == 0) return fail(run, "too many internal steps in one communication step");
-        run->budget--;
+        if (over_budget(run, *t)) return SOLVER_FAILED;
+        run->attempts++;
         double h = fmin(m->h, run->hmax);
         int truncated = 0;
         if (N_STATES == 0 || *t + 1.01 * h >= t_end) { /* land exactly on the communication point */
@@ -215,6 +264,7 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
         if (N_STATES == 0 || !truncated) m->h = h * fmin(5.0, fmax(0.2, 0.9 * pow(fmax(err, 1e-10), -0.2)));
         if (N_STATES > 0 && too_small(m->h, *t)) return fail(run, STEP_UNDERFLOW);
 
+        if (solver_project(y1)) model_derivatives(*t + h, y1, r, k7);   /* FSAL held for the unprojected y1 */
         double te = HUGE_VAL;
         if (N_EVENTS > 0) {
             model_indicators(*t + h, y1, r, zend);
@@ -222,7 +272,7 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
         }
         if (te < HUGE_VAL) {
             *t = te > t_end ? t_end : te;
-            dense_eval(&dn, *t, x);
+            dense_state(&dn, *t, x);
             return SOLVER_EVENT;
         }
         *t = *t + h >= t_end ? t_end : *t + h;

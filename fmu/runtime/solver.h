@@ -16,11 +16,13 @@ typedef struct {
     unsigned long n_steps, n_rejected; /* accepted and rejected internal steps */
 } SolverMemory;
 
-/* One integration job (one fmi2DoStep). */
+/* One integration job (one fmi2DoStep), over [t_begin, t_finish]. */
 typedef struct {
     double rtol, atol;
     double hmax;                       /* largest internal step; HUGE_VAL: no limit */
-    unsigned long budget;              /* step attempts left; each attempt takes one */
+    double t_begin, t_finish;
+    unsigned long max_attempts;        /* internal step attempts allowed in the whole job */
+    unsigned long attempts;            /* made so far (accepted and rejected) */
     char why[256];                     /* the reason when solver_advance returns SOLVER_FAILED */
 } SolverRun;
 
@@ -33,5 +35,8 @@ typedef enum { SOLVER_FAILED = -1, SOLVER_DONE = 0, SOLVER_EVENT = 1 } SolverRes
  * SOLVER_FAILED with run->why set (*t is where it failed; the caller rolls back). */
 SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t_end, double *r,
                             const int *cond);
+
+/* Put every continuous state with declared bounds into [min, max]; 1 if one moved. */
+int solver_project(double *x);
 
 #endif
