@@ -107,10 +107,13 @@ int any_relation_changed(ModelInstance *c) {
 }
 
 /* Modelica-style event iteration: relations that changed fire their updates (if in the
- * event's direction), with pre() values, until no relation changes any more. */
+ * event's direction), with pre() values, until no relation changes any more. Within an
+ * instant the relations are the plain indicator > 0 (so a genuinely chattering model is
+ * reported); in CS the indicators that changed get a hysteresis band for the integration
+ * that follows (solver.h). */
 int event_iteration(ModelInstance *c) {
     double z[ALLOC_SIZE(N_EVENTS)];
-    int fired[ALLOC_SIZE(N_EVENTS)];
+    int fired[ALLOC_SIZE(N_EVENTS)], changed[ALLOC_SIZE(N_EVENTS)] = {0}, any_changed = 0;
     for (int iter = 0; iter < MAX_EVENT_ITERATIONS; iter++) {
         int any = 0;
         if (instance_indicators(c, z)) return -1;
@@ -124,9 +127,15 @@ int event_iteration(ModelInstance *c) {
                     log_message(c, fmi2OK, LOG_EVENTS, "event %s at t=%.17g", EVENT_NAMES[i], c->d.time);
                 }
                 c->d.cond[i] = now;
+                changed[i] = any_changed = 1;
             }
         }
-        if (!any) return 0;
+        if (!any) {
+            if (any_changed && c->type == fmi2CoSimulation)
+                solver_set_bands(c->tolerance_defined ? c->tolerance : c->d.r[VR_RTOL], c->d.r[VR_ATOL], c->d.time,
+                                 c->d.r, changed, c->d.band);
+            return 0;
+        }
         c->d.n_events++;
         if (model_event_update(c->d.time, c->d.r + VR_STATE0, c->d.r, fired)) c->states_changed = 1;
         c->dirty = 1;
@@ -167,7 +176,7 @@ int instance_do_step(ModelInstance *c, double t_end) {
     /* Inputs set since the last step may have switched a relation: handle that first. */
     if (event_iteration(c)) return -1;
     while (c->d.time < t_end) {
-        SolverResult res = solver_advance(&run, &c->d.solver, &c->d.time, t_end, r, c->d.cond);
+        SolverResult res = solver_advance(&run, &c->d.solver, &c->d.time, t_end, r, c->d.cond, c->d.band);
         c->dirty = 1;
         if (res == SOLVER_FAILED) {
             log_message(c, fmi2Error, LOG_ERROR, "fmi2DoStep: integration failed at t=%.17g: %s", c->d.time, run.why);

@@ -23,6 +23,7 @@ typedef struct {
     double time;
     double r[N_REALS];
     int cond[ALLOC_SIZE(N_EVENTS)];   /* the relation indicator > 0, changed only at events */
+    double band[ALLOC_SIZE(N_EVENTS)];/* CS: hysteresis after an event (solver.h); 0: none */
     SolverMemory solver;              /* CS: step size and step counts */
     int failed;                       /* a numerical failure: only reset or a restored state helps */
     unsigned long n_events;

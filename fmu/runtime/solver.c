@@ -2,10 +2,17 @@
  * 4th-order continuous extension for event location; see solver.h for the contract.
  *
  * After every accepted step the relations (indicator > 0) are compared with the
- * indicators at the step end. If any changed, the earliest crossing is located on the
- * dense output with the Illinois method. The relations are also checked at the quarter
- * points of each step, so a crossing that reverts within the step (a bounce) is still
- * seen; one that reverts within a quarter step is not: solver.max_step bounds the step there.
+ * indicators at the step end; the dense output inside the step is evaluated only where
+ * the indicators' values and rates at both ends predict a crossing and return (a bounce,
+ * first_event). The earliest crossing is located on the dense output with the Illinois
+ * method. Cost per step: one indicator evaluation at the end and one for the rates.
+ *
+ * No chatter: after an event the indicators whose relation changed get a hysteresis band,
+ * the change of the indicator that a tolerance-sized error of the states can cause
+ * (solver_set_bands). Until the indicator has left the band on its new side, it must
+ * cross the band on the other side, not zero, to change back: an event whose update
+ * leaves its indicator at zero, or integration error near the switching surface, cannot
+ * re-fire it. The band shrinks with the tolerances, so results still converge.
  *
  * Tolerances: rtol and atol in a weighted RMS norm.
  *
@@ -26,7 +33,6 @@
 
 #define NX ALLOC_SIZE(N_STATES)
 #define NZ ALLOC_SIZE(N_EVENTS)
-#define SAMPLES 4   /* relations are checked at the quarter points of every step */
 #define RATE_MARGIN 100.0
 
 /* Dormand-Prince 5(4) */
@@ -148,9 +154,33 @@ static double dopri5_step(double t, double h, const double *x, const double *k1,
     return isfinite(err) && all_finite(k7, N_STATES) ? err : 1e10;
 }
 
-/* Earliest time in (a, b] at which indicator i has left the side recorded in cond. */
-static double locate_crossing(const Dense *dn, const double *r, int i, int cond, double a, double b, double ga,
-                              double gb) {
+/* The level indicator i must cross to change its relation during integration: 0, or
+ * the hysteresis band beyond zero on the other side while the guard is set. */
+static double threshold(int cond, double band) { return band > 0 ? (cond ? -band : band) : 0.0; }
+
+int solver_relation_changed(int cond, double band, double z) { return (z - threshold(cond, band) > 0) != cond; }
+
+void solver_set_bands(double rtol, double atol, double t, const double *r, const int *changed, double *band) {
+    double x[NX], z0[NZ], zp[NZ], zm[NZ], acc[NZ] = {0};
+    memcpy(x, r + VR_STATE0, sizeof(double) * N_STATES);
+    model_indicators(t, x, r, z0);
+    for (int j = 0; j < N_STATES; j++) {
+        double save = x[j], d = atol + rtol * fabs(save);
+        x[j] = save + d;
+        model_indicators(t, x, r, zp);
+        x[j] = save - d;
+        model_indicators(t, x, r, zm);
+        x[j] = save;
+        for (int i = 0; i < N_EVENTS; i++) acc[i] += fmax(fabs(zp[i] - z0[i]), fabs(zm[i] - z0[i]));
+    }
+    for (int i = 0; i < N_EVENTS; i++)
+        if (changed[i]) band[i] = isfinite(acc[i]) ? acc[i] : 0.0;
+}
+
+/* Earliest time in (a, b] at which indicator i has crossed its threshold (Illinois on the
+ * dense output; the right end of the final bracket, so the relation has changed there). */
+static double locate_crossing(const Dense *dn, const double *r, int i, int cond, double thr, double a, double b,
+                              double ga, double gb) {
     double y[NX], z[NZ];
     double tol = 1e-13 * fmax(1.0, fabs(b));
     int side = 0;
@@ -159,12 +189,13 @@ static double locate_crossing(const Dense *dn, const double *r, int i, int cond,
         if (!(tm > a && tm < b)) tm = 0.5 * (a + b);
         dense_state(dn, tm, y);
         model_indicators(tm, y, r, z);
-        if ((z[i] > 0) != cond) {
-            b = tm, gb = z[i];
+        double g = z[i] - thr;
+        if ((g > 0) != cond) {
+            b = tm, gb = g;
             if (side == 1) ga *= 0.5;
             side = 1;
         } else {
-            a = tm, ga = z[i];
+            a = tm, ga = g;
             if (side == -1) gb *= 0.5;
             side = -1;
         }
@@ -172,35 +203,82 @@ static double locate_crossing(const Dense *dn, const double *r, int i, int cond,
     return b;
 }
 
-/* The earliest changed relation within an accepted step, or HUGE_VAL. z0 are the
- * indicators at the step start, zend at its end. */
-static double first_event(const Dense *dn, const double *r, const int *cond, const double *z0in,
-                          const double *zend) {
-    double z0[NZ], z1[NZ], y[NX];
-    double t = dn->t0, h = dn->h, ta = t, tb = t + h, te;
-    int crossed = 0;
-    memcpy(z0, z0in, sizeof z0);
-    for (int j = 1; j <= SAMPLES && !crossed; j++) {
-        tb = j == SAMPLES ? t + h : t + h * j / SAMPLES;
-        if (j == SAMPLES) {
-            memcpy(z1, zend, sizeof z1);
-        } else {
-            dense_state(dn, tb, y);
-            model_indicators(tb, y, r, z1);
-        }
-        for (int i = 0; i < N_EVENTS; i++) crossed |= (z1[i] > 0) != cond[i];
-        if (!crossed) {
-            ta = tb;
-            memcpy(z0, z1, sizeof z0);
-        }
-    }
-    if (!crossed) return HUGE_VAL;
-    te = tb;
+/* Locate every indicator whose relation changed between (ta, za) and (tb, zb); the earliest time. */
+static double earliest(const Dense *dn, const double *r, const int *cond, const double *band, double ta,
+                       const double *za, double tb, const double *zb) {
+    double te = HUGE_VAL;
     for (int i = 0; i < N_EVENTS; i++)
-        if ((z1[i] > 0) != cond[i]) {
-            double ti = locate_crossing(dn, r, i, cond[i], ta, tb, z0[i], z1[i]);
+        if (solver_relation_changed(cond[i], band[i], zb[i])) {
+            double thr = threshold(cond[i], band[i]);
+            double ti = locate_crossing(dn, r, i, cond[i], thr, ta, tb, za[i] - thr, zb[i] - thr);
             if (ti < te) te = ti;
         }
+    return te;
+}
+
+/* d/dt of the indicators along the solution at (t, x) with dx/dt = f: one evaluation at
+ * a point a small way along f (a secant, good enough to predict a bounce). */
+static void indicator_rates(double t, const double *x, const double *f, const double *r, const double *z,
+                            double h, double *zdot) {
+    double y[NX], zd[NZ];
+    double dt = 1e-6 * h;
+    for (int i = 0; i < N_STATES; i++) y[i] = x[i] + dt * f[i];
+    model_indicators(t + dt, y, r, zd);
+    for (int i = 0; i < N_EVENTS; i++) zdot[i] = (zd[i] - z[i]) / dt;
+}
+
+/* Where in (0, 1) the cubic Hermite interpolant of g (values g0, g1, slopes d0, d1 per
+ * unit theta) crosses to the other side of zero and back, at its extremum; or -1. */
+static double hermite_bounce(double g0, double g1, double d0, double d1) {
+    double dg = g1 - g0, b = 3 * dg - 2 * d0 - d1, c = d0 + d1 - 2 * dg, roots[2];
+    int n = 0;
+    if (fabs(c) > 1e-12 * (fabs(b) + fabs(d0))) {         /* p'(th) = d0 + 2 b th + 3 c th^2 */
+        double disc = b * b - 3 * c * d0;
+        if (disc < 0) return -1;
+        double q = -(b + copysign(sqrt(disc), b));
+        roots[n++] = q / (3 * c);
+        if (q != 0) roots[n++] = d0 / q;
+    } else if (b != 0) {
+        roots[n++] = -d0 / (2 * b);
+    }
+    double best = -1;
+    for (int k = 0; k < n; k++) {
+        double th = roots[k];
+        if (!(th > 0 && th < 1)) continue;
+        double p = g0 + th * (d0 + th * (b + th * c));
+        if ((p > 0) != (g0 > 0) && (best < 0 || th < best)) best = th;
+    }
+    return best;
+}
+
+/* The earliest changed relation within an accepted step, or HUGE_VAL. z0/zend are the
+ * indicators at the step start and end, zd0/zd1 their time derivatives. A relation that
+ * changed at the end is located on [t, t + h]. One that did not is checked for a crossing
+ * and return inside the step (a bounce): only if the cubic Hermite interpolant of the
+ * indicator predicts one is the dense output evaluated, at the predicted extremum; if the
+ * relation has changed there, the crossing is located before it. */
+static double first_event(const Dense *dn, const double *r, const int *cond, const double *band, const double *z0,
+                          const double *zend, const double *zd0, const double *zd1) {
+    double t = dn->t0, h = dn->h, th_min = 2;
+    double zb[NZ], y[NX], te;
+    int at_end = 0;
+    for (int i = 0; i < N_EVENTS; i++) {
+        double thr = threshold(cond[i], band[i]);
+        if (solver_relation_changed(cond[i], band[i], zend[i])) {
+            at_end = 1;
+            continue;
+        }
+        double th = hermite_bounce(z0[i] - thr, zend[i] - thr, zd0[i] * h, zd1[i] * h);
+        if (th > 0 && th < th_min) th_min = th;
+    }
+    te = at_end ? earliest(dn, r, cond, band, t, z0, t + h, zend) : HUGE_VAL;
+    if (th_min < 1) {
+        double tb = t + th_min * h;
+        dense_state(dn, tb, y);
+        model_indicators(tb, y, r, zb);
+        double tm = earliest(dn, r, cond, band, t, z0, tb, zb);
+        if (tm < te) te = tm;
+    }
     return te;
 }
 
@@ -228,9 +306,9 @@ static int over_budget(SolverRun *run, double t) {
 }
 
 SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t_end, double *r,
-                            const int *cond) {
+                            const int *cond, double *band) {
     double *x = r + VR_STATE0;
-    double k1[NX], k7[NX], y1[NX], z0[NZ], zend[NZ];
+    double k1[NX], k7[NX], y1[NX], z0[NZ], zend[NZ], zd0[NZ], zd1[NZ];
     Dense dn;
 
     model_derivatives(*t, x, r, k1);
@@ -243,6 +321,7 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
         m->h = N_STATES ? initial_step(*t, x, k1, r, run->rtol, run->atol, fmin(run->hmax, t_end - *t)) : t_end - *t;
     if (too_small(m->h, *t)) return fail(run, "no usable starting step size (derivatives too large)");
     model_indicators(*t, x, r, z0);
+    if (N_EVENTS > 0) indicator_rates(*t, x, k1, r, z0, fmin(m->h, t_end - *t), zd0);
 
     while (*t < t_end) {
         if (over_budget(run, *t)) return SOLVER_FAILED;
@@ -268,7 +347,8 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
         double te = HUGE_VAL;
         if (N_EVENTS > 0) {
             model_indicators(*t + h, y1, r, zend);
-            te = first_event(&dn, r, cond, z0, zend);
+            indicator_rates(*t + h, y1, k7, r, zend, h, zd1);
+            te = first_event(&dn, r, cond, band, z0, zend, zd0, zd1);
         }
         if (te < HUGE_VAL) {
             *t = te > t_end ? t_end : te;
@@ -279,6 +359,9 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
         memcpy(x, y1, sizeof(double) * N_STATES);
         memcpy(k1, k7, sizeof(double) * N_STATES);
         memcpy(z0, zend, sizeof z0);
+        memcpy(zd0, zd1, sizeof zd0);
+        for (int i = 0; i < N_EVENTS; i++)   /* left the band on its own side: plain zero crossings again */
+            if (band[i] > 0 && (cond[i] ? zend[i] > band[i] : zend[i] < -band[i])) band[i] = 0.0;
     }
     return SOLVER_DONE;
 }
