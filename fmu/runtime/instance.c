@@ -92,10 +92,18 @@ int instance_indicators(ModelInstance *c, double *z) {
     return 0;
 }
 
+/* The relations at the start values. In CS every indicator also gets its hysteresis band:
+ * one that starts on its switching surface (a body at rest on a contact, say) then fires
+ * when it has left it by more than the tolerance can resolve, not at the first rounding
+ * wiggle of the integration; one that starts away from it drops the band after one step. */
 void init_relations(ModelInstance *c) {
     double z[ALLOC_SIZE(N_EVENTS)];
+    int all[ALLOC_SIZE(N_EVENTS)];
     model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
-    for (int i = 0; i < N_EVENTS; i++) c->d.cond[i] = z[i] > 0;
+    for (int i = 0; i < N_EVENTS; i++) c->d.cond[i] = z[i] > 0, all[i] = 1;
+    if (c->type == fmi2CoSimulation)
+        solver_set_bands(c->tolerance_defined ? c->tolerance : c->d.r[VR_RTOL], c->d.r[VR_ATOL], c->d.time, c->d.r,
+                         all, c->d.band);
 }
 
 int any_relation_changed(ModelInstance *c) {
@@ -107,10 +115,11 @@ int any_relation_changed(ModelInstance *c) {
 }
 
 /* Modelica-style event iteration: relations that changed fire their updates (if in the
- * event's direction), with pre() values, until no relation changes any more. Within an
- * instant the relations are the plain indicator > 0 (so a genuinely chattering model is
- * reported); in CS the indicators that changed get a hysteresis band for the integration
- * that follows (solver.h). */
+ * event's direction), with pre() values, until no relation changes any more. An indicator
+ * with a hysteresis band from an earlier event (CS, solver.h) changes its relation only
+ * beyond the band; once changed in this instant it is the plain indicator > 0 until the
+ * iteration ends (so a genuinely chattering model is reported). In CS the indicators that
+ * changed get a new band for the integration that follows. */
 int event_iteration(ModelInstance *c) {
     double z[ALLOC_SIZE(N_EVENTS)];
     int fired[ALLOC_SIZE(N_EVENTS)], changed[ALLOC_SIZE(N_EVENTS)] = {0}, any_changed = 0;
@@ -118,10 +127,10 @@ int event_iteration(ModelInstance *c) {
         int any = 0;
         if (instance_indicators(c, z)) return -1;
         for (int i = 0; i < N_EVENTS; i++) {
-            int now = z[i] > 0;
+            double band = changed[i] ? 0.0 : c->d.band[i];
             fired[i] = 0;
-            if (now != c->d.cond[i]) {
-                int dir = now ? 1 : -1;
+            if (solver_relation_changed(c->d.cond[i], band, z[i])) {
+                int now = !c->d.cond[i], dir = now ? 1 : -1;
                 if (EVENT_DIRECTION[i] == 0 || EVENT_DIRECTION[i] == dir) {
                     fired[i] = any = 1;
                     log_message(c, fmi2OK, LOG_EVENTS, "event %s at t=%.17g", EVENT_NAMES[i], c->d.time);

@@ -34,6 +34,10 @@
 #define NX ALLOC_SIZE(N_STATES)
 #define NZ ALLOC_SIZE(N_EVENTS)
 #define RATE_MARGIN 100.0
+/* The hysteresis band in units of the indicator change a tolerance-sized state error
+ * causes: the global error of an unresolved motion (an oscillation below atol that the
+ * integrator keeps alive at its stability limit) reaches a few times the local tolerance. */
+#define BAND_FACTOR 1.0
 
 /* Dormand-Prince 5(4) */
 static const double C2 = 1.0 / 5, C3 = 3.0 / 10, C4 = 4.0 / 5, C5 = 8.0 / 9;
@@ -174,7 +178,7 @@ void solver_set_bands(double rtol, double atol, double t, const double *r, const
         for (int i = 0; i < N_EVENTS; i++) acc[i] += fmax(fabs(zp[i] - z0[i]), fabs(zm[i] - z0[i]));
     }
     for (int i = 0; i < N_EVENTS; i++)
-        if (changed[i]) band[i] = isfinite(acc[i]) ? acc[i] : 0.0;
+        if (changed[i]) band[i] = isfinite(acc[i]) ? BAND_FACTOR * acc[i] : 0.0;
 }
 
 /* Earliest time in (a, b] at which indicator i has crossed its threshold (Illinois on the

@@ -43,8 +43,9 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
  * own side. band[i] = 0: the plain relation indicator > 0. */
 int solver_relation_changed(int cond, double band, double z);
 
-/* After an event at t: band[i] for every changed[i], the largest change of indicator i
- * when the states move by their tolerance (atol + rtol |x|) one at a time, summed. */
+/* After an event at t: band[i] for every changed[i], BAND_FACTOR (10) times the largest
+ * change of indicator i when the states move by their tolerance (atol + rtol |x|) one at
+ * a time, summed. */
 void solver_set_bands(double rtol, double atol, double t, const double *r, const int *changed, double *band);
 
 /* Put every continuous state with declared bounds into [min, max]; 1 if one moved. */
