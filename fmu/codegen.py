@@ -322,13 +322,13 @@ def _dependencies(expr, knowns: dict) -> str:
 
 @dataclass
 class Generated:
-    files: dict          # file name -> text: config.h, model.c, modelDescription.xml
+    files: dict          # file name -> text: config.h, model.c, modelDescription.xml, CMakeLists.txt
     guid: str
     layout: FmuLayout
 
 
 def generate(model: FlatModel) -> Generated:
-    """Render config.h, model.c and modelDescription.xml for a flat model."""
+    """Render config.h, model.c, modelDescription.xml and sources/CMakeLists.txt for a flat model."""
     check_model(model)
     layout = FmuLayout(model)
     names = {model.time: "time"}
@@ -396,6 +396,7 @@ def generate(model: FlatModel) -> Generated:
         "config.h": env.get_template("config.h.j2").render(ctx),
         "model.c": model_c,
         "modelDescription.xml": env.get_template("modelDescription.xml.j2").render(ctx),
+        "CMakeLists.txt": env.get_template("CMakeLists.txt.j2").render(ctx),
     }
     try:
         ET.fromstring(files["modelDescription.xml"].encode("utf-8"))

@@ -45,36 +45,38 @@ typedef struct {
 } ModelInstance;
 
 /* Lifecycle. instance_new copies the callbacks and name of the probe; NULL: out of memory. */
-ModelInstance *instance_new(const ModelInstance *probe);
-void instance_free(ModelInstance *c);
-void instance_reset(ModelInstance *c);            /* start values, time 0 */
+SMAROBOT_INTERNAL ModelInstance *instance_new(const ModelInstance *probe);
+SMAROBOT_INTERNAL void instance_free(ModelInstance *c);
+SMAROBOT_INTERNAL void instance_reset(ModelInstance *c);            /* start values, time 0 */
 
 /* Logging: to the importer's logger if the category is enabled (errors always are). */
-void log_message(ModelInstance *c, fmi2Status status, unsigned category, const char *fmt, ...)
+SMAROBOT_INTERNAL void log_message(ModelInstance *c, fmi2Status status, unsigned category, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 4, 5)))
 #endif
     ;
 
 /* Values. */
-void ensure_computed(ModelInstance *c);           /* derivatives, outputs, locals of the current state */
-int first_non_finite(ModelInstance *c);           /* first computed variable that is not finite, or -1 */
+SMAROBOT_INTERNAL void ensure_computed(ModelInstance *c);   /* derivatives, outputs, locals of the current state */
+SMAROBOT_INTERNAL int first_non_finite(ModelInstance *c);   /* first computed variable that is not finite, or -1 */
 
 /* Events. */
-int instance_indicators(ModelInstance *c, double *z); /* 0, or -1 with a log message if one is not finite */
-void init_relations(ModelInstance *c);
-int any_relation_changed(ModelInstance *c);
-int event_iteration(ModelInstance *c);            /* 0 on success, -1 with a log message */
+/* 0, or -1 with a log message if one is not finite */
+SMAROBOT_INTERNAL int instance_indicators(ModelInstance *c, double *z);
+SMAROBOT_INTERNAL void init_relations(ModelInstance *c);
+SMAROBOT_INTERNAL int any_relation_changed(ModelInstance *c);
+SMAROBOT_INTERNAL int event_iteration(ModelInstance *c);            /* 0 on success, -1 with a log message */
 
 /* CoSimulation: from d.time to t_end; 0 on success, -1 with a log message (values then unspecified). */
-int instance_do_step(ModelInstance *c, double t_end);
+SMAROBOT_INTERNAL int instance_do_step(ModelInstance *c, double t_end);
 
 /* FMU state snapshots: a ModelData in memory, serialised behind a header. */
-void *instance_alloc(ModelInstance *c, size_t size);
-void instance_release(ModelInstance *c, void *p);
-size_t instance_serialized_size(void);
-void instance_serialize(const ModelData *d, fmi2Byte *out);
-int instance_check_serialized(ModelInstance *c, const fmi2Byte *in, size_t size); /* 0, or -1 with a log message */
-void instance_deserialize(const fmi2Byte *in, ModelData *d);
+SMAROBOT_INTERNAL void *instance_alloc(ModelInstance *c, size_t size);
+SMAROBOT_INTERNAL void instance_release(ModelInstance *c, void *p);
+SMAROBOT_INTERNAL size_t instance_serialized_size(void);
+SMAROBOT_INTERNAL void instance_serialize(const ModelData *d, fmi2Byte *out);
+/* 0, or -1 with a log message */
+SMAROBOT_INTERNAL int instance_check_serialized(ModelInstance *c, const fmi2Byte *in, size_t size);
+SMAROBOT_INTERNAL void instance_deserialize(const fmi2Byte *in, ModelData *d);
 
 #endif

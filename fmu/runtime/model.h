@@ -21,6 +21,16 @@
 
 #define ALLOC_SIZE(n) ((n) > 0 ? (n) : 1)
 
+/* Everything of the runtime and the model is internal to the binary: only the fmi2*
+ * functions (declared FMI2_Export by fmi2Functions.h) are exported. Marked here in the
+ * sources, not by a compiler flag, so that any build of sources/ (fmpy compile, CMake, a
+ * plain cc) gives the same 44 exported symbols. */
+#if defined(__GNUC__) && !defined(_WIN32)
+#define SMAROBOT_INTERNAL __attribute__((visibility("hidden")))
+#else
+#define SMAROBOT_INTERNAL
+#endif
+
 /* Strict C99 has no M_PI & co.; SymPy's C printer uses them. */
 #ifndef M_PI
 #define M_E        2.7182818284590452354
@@ -51,17 +61,18 @@ typedef struct {
     double max;   /* +HUGE_VAL when unbounded */
 } VarInfo;
 
-extern const VarInfo MODEL_VARS[N_REALS];
-extern const char *const EVENT_NAMES[ALLOC_SIZE(N_EVENTS)];
-extern const int EVENT_DIRECTION[ALLOC_SIZE(N_EVENTS)];
-extern const int JAC_ROW_VR[ALLOC_SIZE(N_JAC_ROWS)];   /* der(x)..., outputs... */
-extern const int JAC_COL_VR[ALLOC_SIZE(N_JAC_COLS)];   /* x..., inputs... */
+SMAROBOT_INTERNAL extern const VarInfo MODEL_VARS[N_REALS];
+SMAROBOT_INTERNAL extern const char *const EVENT_NAMES[ALLOC_SIZE(N_EVENTS)];
+SMAROBOT_INTERNAL extern const int EVENT_DIRECTION[ALLOC_SIZE(N_EVENTS)];
+SMAROBOT_INTERNAL extern const int JAC_ROW_VR[ALLOC_SIZE(N_JAC_ROWS)];   /* der(x)..., outputs... */
+SMAROBOT_INTERNAL extern const int JAC_COL_VR[ALLOC_SIZE(N_JAC_COLS)];   /* x..., inputs... */
 
 /* x are the continuous states, r all reals by value reference (parameters, inputs, memories). */
-void model_derivatives(double time, const double *x, const double *r, double *dx);
-void model_indicators(double time, const double *x, const double *r, double *z);
-void model_computed(double time, const double *x, double *r);          /* outputs and locals into r */
-int model_event_update(double time, double *x, double *r, const int *fired); /* 1 if a state was re-initialised */
-void model_jacobian(double time, const double *x, const double *r, double *J); /* row-major */
+SMAROBOT_INTERNAL void model_derivatives(double time, const double *x, const double *r, double *dx);
+SMAROBOT_INTERNAL void model_indicators(double time, const double *x, const double *r, double *z);
+SMAROBOT_INTERNAL void model_computed(double time, const double *x, double *r);   /* outputs and locals into r */
+/* 1 if a state was re-initialised */
+SMAROBOT_INTERNAL int model_event_update(double time, double *x, double *r, const int *fired);
+SMAROBOT_INTERNAL void model_jacobian(double time, const double *x, const double *r, double *J); /* row-major */
 
 #endif

@@ -34,21 +34,22 @@ typedef enum { SOLVER_FAILED = -1, SOLVER_DONE = 0, SOLVER_EVENT = 1 } SolverRes
  * from cond[] (see solver_relation_changed; the right end of the final bracket, so the
  * indicator has changed side), or
  * SOLVER_FAILED with run->why set (*t is where it failed; the caller rolls back). */
-SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t_end, double *r,
+SMAROBOT_INTERNAL SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t_end, double *r,
                             const int *cond, double *band);
 
 /* Relations during integration. band[i] > 0 is the hysteresis of indicator i after an
  * event (solver.c): its relation changes back only when it crosses -band (if cond) or
  * +band (if not); solver_advance clears the band once the indicator has left it on its
  * own side. band[i] = 0: the plain relation indicator > 0. */
-int solver_relation_changed(int cond, double band, double z);
+SMAROBOT_INTERNAL int solver_relation_changed(int cond, double band, double z);
 
 /* After an event at t: band[i] for every changed[i], BAND_FACTOR (10) times the largest
  * change of indicator i when the states move by their tolerance (atol + rtol |x|) one at
  * a time, summed. */
-void solver_set_bands(double rtol, double atol, double t, const double *r, const int *changed, double *band);
+SMAROBOT_INTERNAL void solver_set_bands(double rtol, double atol, double t, const double *r, const int *changed,
+                                         double *band);
 
 /* Put every continuous state with declared bounds into [min, max]; 1 if one moved. */
-int solver_project(double *x);
+SMAROBOT_INTERNAL int solver_project(double *x);
 
 #endif
