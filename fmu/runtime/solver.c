@@ -323,7 +323,12 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
         }
     if (m->h <= 0)
         m->h = N_STATES ? initial_step(*t, x, k1, r, run->rtol, run->atol, fmin(run->hmax, t_end - *t)) : t_end - *t;
-    if (too_small(m->h, *t)) return fail(run, "no usable starting step size (derivatives too large)");
+    if (too_small(m->h, *t)) {
+        if (!(m->h > 0)) return fail(run, "no usable starting step size (derivatives too large)");
+        snprintf(run->why, sizeof run->why, "the starting step of %g s is below the time resolution here (1e-14 |t|)",
+                 m->h);
+        return SOLVER_FAILED;
+    }
     model_indicators(*t, x, r, z0);
     if (N_EVENTS > 0) indicator_rates(*t, x, k1, r, z0, fmin(m->h, t_end - *t), zd0);
 
