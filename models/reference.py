@@ -5,10 +5,13 @@ Dormand-Prince 5(4)) and applies the same event semantics as the generated FMU:
 
 * every event indicator z has a stored relation z > 0 that changes only at events;
 * after each accepted step the relations are compared with the indicators at the
-  quarter points and the end of the step; the earliest crossing is located on the
-  dense output, the state is taken just past it,
+  quarter points and the end of the step (the FMU checks the end and, where a bounce is
+  predicted, inside the step; an oracle can afford more checks); the earliest crossing is
+  located on the dense output, the state is taken just past it,
   and the updates of the indicators that crossed in their direction fire with pre()
   values; indicators are evaluated again until no relation changes (event iteration);
+* there is no hysteresis band after an event: the FMU's band is a numerical device of the
+  size of its tolerance (docs/fmu.md), and the oracle runs at tight tolerances;
 * inputs are held constant over a step (zero-order hold), and an input change is
   handled as an event at the start of the next step.
 
@@ -29,7 +32,7 @@ from .functions import python_namespace
 
 MAX_EVENT_ITERATIONS = 100
 MAX_STEPS_PER_CALL = 100_000
-SAMPLES = 4          # relations are checked at the quarter points of every step, as in the FMU
+SAMPLES = 4          # relations are checked at the quarter points of every step
 
 
 class SimulationError(RuntimeError):
@@ -192,7 +195,7 @@ class ReferenceSimulator:
                               f"t={self.t} (a discontinuous right-hand side without an event?)")
 
     def _changed_window(self, t0, t1, x1, solver):
-        """The first quarter of the step in which a relation changed, as the FMU checks it."""
+        """The first quarter of the step in which a relation changed."""
         u, p, m = self.u, self.p, self.m
         dense = solver.dense_output() if solver is not None else (lambda t: self.x)
         ta = t0

@@ -299,10 +299,13 @@ static int over_budget(SolverRun *run, double t) {
     if (n >= 1024 && (n & (n - 1)) == 0) {
         double done = t - run->t_begin, need = done > 0 ? n * ((run->t_finish - run->t_begin) / done) : HUGE_VAL;
         if (need > RATE_MARGIN * (double)run->max_attempts) {
+            char about[32];
+            if (need < 1e300) snprintf(about, sizeof about, "about %.3g", need);
+            else snprintf(about, sizeof about, "more than 1e300");
             snprintf(run->why, sizeof run->why,
-                     "after %lu internal steps over %g s, the communication step of %g s would need about %.3g; "
+                     "after %lu internal steps over %g s, the communication step of %g s would need %s; "
                      "at most %lu are allowed in one fmi2DoStep (shorten the communication step)",
-                     n, done, run->t_finish - run->t_begin, need, run->max_attempts);
+                     n, done, run->t_finish - run->t_begin, about, run->max_attempts);
             return 1;
         }
     }

@@ -55,11 +55,11 @@ def random_run(plant, start, seed, stop, names, logging=False):
 # --- bounded work ---------------------------------------------------------------------------------
 def test_an_absurd_communication_step_fails_after_a_thousand_internal_steps(fmu_path):
     """Van der Pol's limit cycle bounds the internal step (about 0.1 s): 1e308 s cannot be done.
-    (The plant at rest can: its steps grow without bound and it reaches 1e308 s in ~450 steps.)"""
+    (The plant at rest can: its steps grow without bound, and the step succeeds.)"""
     inst = Instance(fmu_path("VanDerPol"), "cs").initialize()
     msg = rejected(inst, inst.fmu.doStep, 0.0, 1e308)
     m = re.fullmatch(r"fmi2DoStep: integration failed at t=\S+: after (\d+) internal steps over \S+ s, the "
-                     r"communication step of 1e\+308 s would need about \S+; at most 1000000 are allowed in one "
+                     r"communication step of 1e\+308 s would need more than 1e300; at most 1000000 are allowed in one "
                      r"fmi2DoStep \(shorten the communication step\)", msg)
     assert m, msg
     assert int(m.group(1)) <= 4096          # extrapolated early, not after the whole budget
