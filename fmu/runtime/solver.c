@@ -34,10 +34,12 @@
 #define NX ALLOC_SIZE(N_STATES)
 #define NZ ALLOC_SIZE(N_EVENTS)
 #define RATE_MARGIN 100.0
-/* The hysteresis band in units of the indicator change a tolerance-sized state error
- * causes: the global error of an unresolved motion (an oscillation below atol that the
- * integrator keeps alive at its stability limit) reaches a few times the local tolerance. */
-#define BAND_FACTOR 1.0
+/* The hysteresis band in units of the indicator change a tolerance-sized error of the
+ * states causes. The actual integration error is mostly well below the tolerance: on the
+ * SoftRobot at its loosest tolerances a tenth still suppresses every re-firing (137 events
+ * in 700 s), a hundredth does not (1321), and the full change (62) costs accuracy at loose
+ * tolerances (a 1.4 MPa hysteresis of the tendon's taut/slack switch at rtol 1e-3). */
+#define BAND_FACTOR 0.1
 
 /* Dormand-Prince 5(4) */
 static const double C2 = 1.0 / 5, C3 = 3.0 / 10, C4 = 4.0 / 5, C5 = 8.0 / 9;

@@ -43,7 +43,7 @@ SMAROBOT_INTERNAL SolverResult solver_advance(SolverRun *run, SolverMemory *m, d
  * own side. band[i] = 0: the plain relation indicator > 0. */
 SMAROBOT_INTERNAL int solver_relation_changed(int cond, double band, double z);
 
-/* After an event at t: band[i] for every changed[i], BAND_FACTOR (10) times the largest
+/* After an event at t: band[i] for every changed[i], BAND_FACTOR (0.1) times the largest
  * change of indicator i when the states move by their tolerance (atol + rtol |x|) one at
  * a time, summed. */
 SMAROBOT_INTERNAL void solver_set_bands(double rtol, double atol, double t, const double *r, const int *changed,

@@ -97,7 +97,7 @@ def test_loosest_tolerances_stay_physical_and_in_bounds(plant):
     """Seed 4 at rtol 1e-2: before the hysteresis of events it chattered on the taut/slack
     surface at rest (500 000 events in one 0.05 s step at t = 577 s); at rtol 0.1, atol 1 the
     plant left physics (T2 down to -21 degC, x to -72 mm). At the declared limits now: measured
-    T2 >= 25.43 degC, -0.046 <= x <= 69.0 mm."""
+    T2 >= 25.43 degC, -0.045 <= x <= 69.0 mm."""
     names = ["T2", "T3", "x", "xi2", "xi3", "tendon_phase.xi"]
     inst, run = random_run(plant, LOOSEST, seed=4, stop=700.0, names=names, logging=True)
     assert inst.errors() == []
@@ -107,7 +107,8 @@ def test_loosest_tolerances_stay_physical_and_in_bounds(plant):
         assert run[name].min() >= 0.0 and run[name].max() <= 1.0, name
     assert run["xi2"].min() < 0.01 and run["x"].max() > 60            # the run went through the transformation
     events = [text for _, _, text in inst.messages if text.startswith("event ")]
-    assert len(events) < 200, len(events)                            # measured 62
+    # measured 137; with the band 10x narrower 1321, without bands 500 000 in one 0.05 s step
+    assert len(events) < 400, len(events)
 
 
 def test_bounded_state_is_exactly_in_range_at_default_tolerances(plant):
