@@ -16,8 +16,8 @@ from __future__ import annotations
 import sympy as sp
 
 from .block import RISING, Block, Memory, Param, Port, State, When
-from .functions import maximum
-from .sma import anchor_cooling, anchor_heating, branch_switch, clip, dxi_cooling, dxi_heating
+from .functions import maximum, minimum
+from .sma import branch_gain, clip, cooling_shape, cooling_slope, heating_shape, heating_slope
 
 
 class TendonHeat(Block):
@@ -58,50 +58,92 @@ class TendonHeat(Block):
         return {"T": x.T, "T_dot": self.rate(x, u, p), "A_c": sp.pi * p.d**2 / 4, "length": p.L}
 
 
+STACK_DEPTH = 4          # reversal points remembered by TendonPhase (structure, not a parameter)
+THETA_NONE = 1000.0      # theta of an empty stack slot: a return point no theta reaches
+STOP_WIDTH = 0.25        # the stop releases over this fraction of reversal_width (smooth, rate-independent)
+
+
 class TendonPhase(Block):
-    """Stress-dependent phase kinetics and constitutive law of SMA-2 (Eqs 4-7 for the tendon).
+    """Rate-independent phase kinetics with return-point memory, and the constitutive law of
+    SMA-2 (Eqs 4-7 for the tendon; docs/reading.md, "SMA-2 tendon and the rig").
 
     theta = T - sigma/C                                       (the b sigma terms of Eqs 4-5)
     sigma = max(0, E(xi)(eps - eps_L xi) + Theta (T - T_amb)),  E(xi) = xi E_M + (1 - xi) E_A
-    xi on the cosine branch through the last reversal (models/sma.py), so with
-    F = d xi/d theta on that branch and s = 1 while the tendon is taut (0 slack):
 
-        d sigma/dt = A_xi dxi/dt + E deps/dt + Theta dT/dt,   A_xi = (E_M - E_A)(eps - eps_L xi) - E eps_L
-        d xi/dt    = F (dT/dt - s (Theta dT/dt + E deps/dt)/C) / (1 + s A_xi F / C)
+    Branches. Eqs 4-5 give the shapes H(theta) = (k_A + 1)/2 (heating, 1 below A_s, 0 above
+    A_f) and K(theta) = (k_M + 1)/2 (cooling, 0 above M_s, 1 below M_f). A branch runs from the
+    last reversal point to the return point it aims at and is the affine image of its shape
+    through both: heating xi = xi_t + g (H(theta) - H(theta_t)), cooling likewise with K; g is
+    a memory set at every event (models/sma.branch_gain). The major loop's return points are
+    the pure phases (xi = 0 beyond A_f, xi = 1 below M_f), so a branch from a reversal on the
+    major loop is the Liang-Rogers/Gilardi anchored branch.
 
-    The denominator is >= 1 (A_xi <= 0, F <= 0). s is a memory switched by an event when
-    the elastic stress crosses zero. As in the paper (Eqs 4-5) the branch is
-    chosen by the sign of dT/dt (heating while dT/dt >= 0), with a band `rate_band`. So at
-    a constant temperature a change of load moves xi along the current branch: the wire
-    acts partly as a force source (READING.md 1.11), and a stiffer backbone lowers x.
-    The anchors are kept in [0, 1], which keeps xi in [0, 1] inside the major loop.
+    Kinetics (a "stop" on theta). xi changes only while theta moves in the direction of its
+    branch, at the slope F = d xi/d theta of the branch:
+
+        q = dT/dt - s (Theta dT/dt + E deps/dt)/C            (d theta/dt with xi frozen; s = taut)
+        d xi/dt = F max(q, 0)/(1 + s A_xi F/C)   heating,   F min(q, 0)/(...)   cooling
+        A_xi = (E_M - E_A)(eps - eps_L xi) - E eps_L <= 0, F <= 0: the denominator is >= 1
+
+    The stress depends on xi and theta on the stress; the denominator resolves that loop
+    exactly (d theta/dt = q/(1 + s A_xi F/C) while xi moves, and has the sign of q). xi
+    depends on the path of theta only, not on its rate: no rate band.
+
+    Reversals. The state w is the retreat of theta against the branch since the last
+    reversal (dw/dt = max(-q, 0) heating, max(q, 0) cooling). When w reaches reversal_width
+    the branch switches (event), however slowly theta moved: the extreme theta +- w and xi
+    are pushed as a return point, and the new branch aims at the previous reversal point.
+    While theta retreats xi is frozen, so a dip and a restore inside the loop leave xi
+    where it was. When theta passes the return point the branch aims at, the minor loop has
+    closed (Madelung's wiping-out): the two points are popped and the branch continues
+    towards the next return point (through the current point, so xi stays continuous).
+
+    Memory: a stack of STACK_DEPTH reversal points, slot 1 the last reversal, slot 2 the
+    current branch's return point, slots 3 and 4 those of the enclosing minor loop; deeper
+    nesting forgets the outermost point (the branch then aims at the major loop). Empty
+    slots hold the pure phases at theta = +-THETA_NONE.
+
+    hold_branch = 1 is an analysis switch, not rig physics: xi then follows its branch both
+    ways (d xi/dt = F q/(...)) and never reverses, the plant whose linearisation on a branch
+    holds globally.
     """
 
     params = {
-        "A_s": Param(68.0, "degC", "SMA-2 austenite start (Flexinol LT)"),
-        "A_f": Param(78.0, "degC", "SMA-2 austenite finish (Flexinol LT)"),
-        "M_s": Param(66.2, "degC", "SMA-2 martensite start (calibrated: Eq 14 cooling inflection m1 = 3.7 V)"),
-        "M_f": Param(56.2, "degC", "SMA-2 martensite finish (calibrated with M_s, Flexinol LT width 10 K)"),
-        "C": Param(10.3e6, "Pa/K", "stress influence coefficient C_A = C_M", min=1.0),
-        "E_M": Param(28e9, "Pa", "SMA-2 Young's modulus in martensite", min=1.0),
-        "E_A": Param(75e9, "Pa", "SMA-2 Young's modulus in austenite", min=1.0),
+        "A_s": Param(68.0, "degC", "SMA-2 austenite start (Flexinol LT)", min=-50.0, max=200.0),
+        "A_f": Param(78.0, "degC", "SMA-2 austenite finish (Flexinol LT)", min=-50.0, max=200.0),
+        "M_s": Param(66.2, "degC", "SMA-2 martensite start (calibrated: Eq 14 cooling inflection m1 = 3.7 V)",
+                     min=-50.0, max=200.0),
+        "M_f": Param(56.2, "degC", "SMA-2 martensite finish (calibrated with M_s, Flexinol LT width 10 K)",
+                     min=-50.0, max=200.0),
+        "C": Param(10.3e6, "Pa/K", "stress influence coefficient C_A = C_M", min=1e5, max=1e8),
+        "E_M": Param(28e9, "Pa", "SMA-2 Young's modulus in martensite", min=1e9, max=2e11),
+        "E_A": Param(75e9, "Pa", "SMA-2 Young's modulus in austenite", min=1e9, max=2e11),
         "eps_L": Param(0.05, "1", "maximum recoverable strain", min=0.0, max=0.2),
-        "Theta": Param(0.0, "Pa/K", "thermal expansion factor of Eq 7"),
+        "Theta": Param(0.0, "Pa/K", "thermal expansion factor of Eq 7", min=0.0, max=1e7),
         "R_M": Param(30.7, "Ohm", "SMA-2 resistance in martensite (Flexinol 0.006 in: 1.3 Ohm/in x 0.6 m)",
-                     min=1e-6),
-        "R_A": Param(27.2, "Ohm", "SMA-2 resistance in austenite", min=1e-6),
-        "rate_band": Param(0.05, "K/s", "dT/dt band of the heating/cooling branch switch", min=0.0),
+                     min=1e-3, max=1e4),
+        "R_A": Param(27.2, "Ohm", "SMA-2 resistance in austenite", min=1e-3, max=1e4),
+        "reversal_width": Param(1e-3, "K", "retreat of theta that reverses the branch", min=1e-9, max=1.0),
+        "hold_branch": Param(0.0, "1", "analysis switch: 1 holds the branch (reversible, no reversals)",
+                             min=0.0, max=1.0),
     }
     inputs = {"T": Port("degC", "SMA-2 temperature"), "T_dot": Port("K/s", "dT/dt of SMA-2"),
               "eps": Port("1", "tendon strain"), "eps_dot": Port("1/s", "tendon strain rate"),
               "T_amb": Port("degC", "ambient (stress-free reference) temperature")}
     outputs = {"xi": Port("1", "martensite fraction of SMA-2"), "sigma": Port("Pa", "tendon stress"),
-               "R": Port("Ohm", "SMA-2 resistance"), "theta": Port("degC", "stress-shifted temperature")}
-    states = {"xi": State(1.0, "1", "martensite fraction of SMA-2", min=0.0, max=1.0)}
+               "R": Port("Ohm", "SMA-2 resistance"), "theta": Port("degC", "stress-shifted temperature"),
+               "theta_rate": Port("K/s", "d theta/dt with xi frozen (q)")}
+    states = {"xi": State(1.0, "1", "martensite fraction of SMA-2", min=0.0, max=1.0),
+              "w": State(0.0, "K", "retreat of theta against the branch since the last reversal", min=0.0)}
     memories = {"branch": Memory(1.0, "1", "1 on a heating branch, 0 on a cooling branch"),
-                "xi_M": Memory(1.0, "1", "heating-branch anchor"),
-                "xi_A": Memory(0.0, "1", "cooling-branch anchor"),
+                "gain": Memory(1.0, "1", "gain g of the current branch through its origin and return point"),
                 "taut": Memory(0.0, "1", "1 while the tendon is taut (switched by an event)")}
+    # the stack of reversal points; empty slots as at rest on the heating branch (odd: xi = 1, even: xi = 0)
+    for _j in range(1, STACK_DEPTH + 1):
+        memories[f"theta_r{_j}"] = Memory(THETA_NONE * (1 if _j % 2 == 0 else -1), "degC",
+                                          f"theta of reversal point {_j} (1: the last)")
+        memories[f"xi_r{_j}"] = Memory(0.0 if _j % 2 == 0 else 1.0, "1", f"xi of reversal point {_j}")
+    del _j
 
     def modulus(self, x, p):
         return x.xi * p.E_M + (1 - x.xi) * p.E_A
@@ -110,36 +152,71 @@ class TendonPhase(Block):
         return self.modulus(x, p) * (u.eps - p.eps_L * x.xi) + p.Theta * (u.T - u.T_amb)
 
     def stress(self, x, u, p):
-        return x.taut * maximum(self.elastic(x, u, p), 0)
+        return maximum(self.elastic(x, u, p), 0)
 
     def theta(self, x, u, p):
         return u.T - self.stress(x, u, p) / p.C
 
+    def theta_rate(self, x, u, p):
+        """q: d theta/dt if xi were frozen."""
+        return u.T_dot - x.taut * (p.Theta * u.T_dot + self.modulus(x, p) * u.eps_dot) / p.C
+
+    @staticmethod
+    def shape(theta, heating, p):
+        return heating * heating_shape(theta, p.A_s, p.A_f) + (1 - heating) * cooling_shape(theta, p.M_s, p.M_f)
+
+    def gain(self, heating, theta_o, xi_o, theta_t, xi_t, p):
+        """g of the branch of kind `heating` from (theta_o, xi_o) to the return point (theta_t, xi_t)."""
+        return branch_gain(xi_o, self.shape(theta_o, heating, p), xi_t, self.shape(theta_t, heating, p))
+
+    @staticmethod
+    def slot(x, j):
+        return getattr(x, f"theta_r{j}"), getattr(x, f"xi_r{j}")
+
     def deriv(self, t, x, u, p):
-        th = self.theta(x, u, p)
-        F = (x.branch * dxi_heating(th, x.xi_M, p.A_s, p.A_f)
-             + (1 - x.branch) * dxi_cooling(th, x.xi_A, p.M_s, p.M_f))
-        s = x.taut
+        th, q, b, hold = self.theta(x, u, p), self.theta_rate(x, u, p), x.branch, p.hold_branch
+        F = x.gain * (b * heating_slope(th, p.A_s, p.A_f) + (1 - b) * cooling_slope(th, p.M_s, p.M_f))
+        # the stop: full slope at the running extreme (w = 0), none once theta is STOP_WIDTH * width behind it
+        behind = clip(x.w / (STOP_WIDTH * p.reversal_width), 0, 1)
+        F = F * (hold + (1 - hold) * (1 - behind))
+        forward = b * maximum(q, 0) + (1 - b) * maximum(-q, 0)          # |d theta/dt| with the branch, xi frozen
+        backward = b * maximum(-q, 0) + (1 - b) * maximum(q, 0)         # ... against it
+        along = hold * q + (1 - hold) * (2 * b - 1) * forward
         a_xi = (p.E_M - p.E_A) * (u.eps - p.eps_L * x.xi) - self.modulus(x, p) * p.eps_L
-        theta_rate = u.T_dot - s * (p.Theta * u.T_dot + self.modulus(x, p) * u.eps_dot) / p.C
-        rate = F * theta_rate / (1 + s * a_xi * F / p.C)
+        den = 1 + x.taut * a_xi * F / p.C
+        rate = F * along / den
+        # w = |theta_extreme - theta|: grows on a retreat, shrinks as the extreme is approached again
+        w_rate = (1 - hold) * (backward - behind * forward / den)
         # xi stays in [0, 1] also between integrator error and the branch's end
-        return {"xi": sp.Piecewise((0, sp.And(x.xi >= 1, rate > 0)), (0, sp.And(x.xi <= 0, rate < 0)), (rate, True))}
+        return {"xi": sp.Piecewise((0, sp.And(x.xi >= 1, rate > 0)), (0, sp.And(x.xi <= 0, rate < 0)), (rate, True)),
+                "w": w_rate}
 
     def output(self, t, x, u, p):
         return {"xi": x.xi, "sigma": self.stress(x, u, p), "R": x.xi * p.R_M + (1 - x.xi) * p.R_A,
-                "theta": self.theta(x, u, p)}
+                "theta": self.theta(x, u, p), "theta_rate": self.theta_rate(x, u, p)}
 
     def events(self, t, x, u, p):
-        th = self.theta(x, u, p)
-        to_heat = 1 - x.branch
-        return [When(branch_switch(x.branch, u.T_dot, p.rate_band), RISING, {
-            "branch": to_heat,
-            "xi_M": to_heat * clip(anchor_heating(th, x.xi, p.A_s, p.A_f), 0, 1) + (1 - to_heat) * x.xi_M,
-            "xi_A": (1 - to_heat) * clip(anchor_cooling(th, x.xi, p.M_s, p.M_f), 0, 1) + to_heat * x.xi_A,
-        }, name="reversal"),
-            # taut <-> slack: the rate law changes form, so the switch is an event (not a kink)
-            When(self.elastic(x, u, p), 0, {"taut": 1 - x.taut}, name="taut")]
+        th, b, n = self.theta(x, u, p), x.branch, STACK_DEPTH
+        nb = 1 - b
+        # reversal: push the extreme (theta_x, xi); the new branch aims at the previous reversal point
+        theta_x = th + (2 * b - 1) * x.w
+        push = {"branch": nb, "w": 0, "theta_r1": theta_x, "xi_r1": x.xi,
+                "gain": self.gain(nb, theta_x, x.xi, x.theta_r1, x.xi_r1, p)}
+        for j in range(2, n + 1):
+            push[f"theta_r{j}"], push[f"xi_r{j}"] = self.slot(x, j - 1)
+        # return point passed: pop it and its origin; aim at the next return point from here
+        target_theta, _ = self.slot(x, 2)
+        pop = {"gain": self.gain(b, th, x.xi, *self.slot(x, 4), p)}
+        for j in range(1, n - 1):
+            pop[f"theta_r{j}"], pop[f"xi_r{j}"] = self.slot(x, j + 2)
+        for j in (n - 1, n):   # empty slots: even ones hold the branch's own pure phase, odd ones the other
+            own = b if j % 2 == 0 else nb          # 1: the empty point is a maximum (xi = 0 at +THETA_NONE)
+            pop[f"theta_r{j}"] = THETA_NONE * (2 * own - 1)
+            pop[f"xi_r{j}"] = 1 - own
+        return [When(x.w - p.reversal_width, RISING, push, name="reversal"),
+                When((2 * b - 1) * (th - target_theta), RISING, pop, name="return_point"),
+                # taut <-> slack: the rate law changes form, so the switch is an event (not a kink)
+                When(self.elastic(x, u, p), 0, {"taut": 1 - x.taut}, name="taut")]
 
 
 class Tendon(Block):

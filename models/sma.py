@@ -22,6 +22,7 @@ import sympy as sp
 from .functions import maximum, minimum
 
 TINY = 1e-12      # guards the anchor formulas where the curve is flat (xi is 0 or 1 there)
+SHAPE_TINY = 1e-9   # two points closer than this in H or K span no transformation
 
 
 def clip(v, lo, hi):
@@ -71,12 +72,33 @@ def anchor_cooling(theta_r, xi_r, M_s, M_f):
     return (2 * xi_r - 1 - k) / maximum(1 - k, TINY)
 
 
-def branch_switch(heating, rate, band):
-    """Indicator of a heating/cooling reversal for a branch flag `heating` (1 or 0).
+def heating_shape(theta, A_s, A_f):
+    """H(theta) = (k_A + 1)/2 of the heating branches: 1 below A_s, 0 above A_f."""
+    return (k_austenite(theta, A_s, A_f) + 1) / 2
 
-    Rising through zero when the rate (dT/dt, or d theta/dt) has turned against the branch
-    by more than `band`: heating and rate < -band, or cooling and rate > band. Fire
-    `heating := 1 - heating`; with RISING direction an update that leaves the new branch
-    also "against" its rate cannot chatter (the relation stays true).
+
+def cooling_shape(theta, M_s, M_f):
+    """K(theta) = (k_M + 1)/2 of the cooling branches: 0 above M_s, 1 below M_f."""
+    return (k_martensite(theta, M_s, M_f) + 1) / 2
+
+
+def heating_slope(theta, A_s, A_f):
+    """dH/d theta (zero outside [A_s, A_f], continuous at its ends)."""
+    return dxi_heating(theta, 1, A_s, A_f)
+
+
+def cooling_slope(theta, M_s, M_f):
+    """dK/d theta (zero outside [M_f, M_s])."""
+    return dxi_cooling(theta, 0, M_s, M_f)
+
+
+def branch_gain(xi_o, shape_o, xi_t, shape_t):
+    """Gain g of the branch xi = xi_t + g (S(theta) - S(theta_t)) through an origin and a target.
+
+    S is H for a heating branch, K for a cooling one; (xi_o, S_o) is where the branch starts,
+    (xi_t, S_t) the return point it aims at. A target the shape cannot reach (S_o = S_t: both
+    points on the same flat part of S) gives a flat branch, g = 0. g >= 0 on both kinds.
     """
-    return (1 - 2 * heating) * rate - band
+    ds = shape_o - shape_t
+    spans = sp.Abs(ds) > SHAPE_TINY
+    return sp.Piecewise((maximum((xi_o - xi_t) / sp.Piecewise((ds, spans), (1, True)), 0), spans), (0, True))

@@ -22,13 +22,14 @@ from smarobot.fmu.build import build_fmu
 from smarobot.models.reference import ReferenceSimulator
 from smarobot.models.soft_robot import SoftRobot
 
-STATES = ["stiffness_heat.T", "tendon_heat.T", "tendon_phase.xi", "bend.beta", "bend.omega", "flex.x_f"]
+STATES = ["stiffness_heat.T", "tendon_heat.T", "tendon_phase.xi", "tendon_phase.w", "bend.beta", "bend.omega",
+          "flex.x_f"]
 DERIVATIVES = [f"der({s})" for s in STATES]
 INPUTS = ["V_sma2", "PWM_sma2", "i_sma3", "V_sma3"]
 OUTPUTS = ["x", "V_sensor", "F_d", "beta", "S_b", "E3", "R3", "T3", "xi3", "T2", "xi2", "sigma2"]
 MEMORIES = ["stiffness_heat.heating", "stiffness_heat.T_max", "stiffness_phase.branch", "stiffness_phase.xi_M",
-            "stiffness_phase.xi_A", "stiffness_phase.xi_r", "tendon_phase.branch", "tendon_phase.xi_M",
-            "tendon_phase.xi_A", "tendon_phase.taut"]
+            "stiffness_phase.xi_A", "stiffness_phase.xi_r", "tendon_phase.branch", "tendon_phase.gain",
+            "tendon_phase.taut"] + [f"tendon_phase.{v}{j}" for j in range(1, 5) for v in ("theta_r", "xi_r")]
 
 T_AMB = 25.0
 S_B_MIN = 56e9 * 6.359e-15 + 4 * 25e9 * 3.066e-15     # E1 I1 + 4 E_M I3 = 662.7e-6 N m^2 (all martensite)
@@ -138,6 +139,9 @@ def test_libcosim_agrees_with_reference(plant, reference):
 def test_result_does_not_depend_on_the_communication_step(plant, tolerances, bound):
     """The agreement run stepped at 0.05 s, 0.5 s and 5 s gives the same states every 5 s:
     max |x_h - x_0.05| / (range of the state over the 0.05 s run) < bound."""
+    # tendon_phase.w is non-zero only while theta retreats by less than reversal_width (1 mK), which
+    # this run never does at a communication point: it has no range to compare against
+    states = [s for s in STATES if s != "tendon_phase.w"]
     runs = {}
     for h in (0.05, 0.5, 5.0):
         inst = Instance(plant, "cs").initialize(tolerances)
@@ -145,7 +149,7 @@ def test_result_does_not_depend_on_the_communication_step(plant, tolerances, bou
         for k in range(int(round(STOP / h))):
             inst.set({name: f(k * h) for name, f in PROFILE.items()})
             inst.fmu.doStep(k * h, h)
-            rows.append(inst.get(*STATES))
+            rows.append(inst.get(*states))
         inst.free()
         rows = np.array(rows)
         runs[h] = (rows[every - 1::every], np.ptp(rows, axis=0))
@@ -153,7 +157,7 @@ def test_result_does_not_depend_on_the_communication_step(plant, tolerances, bou
     assert np.all(span > 0)
     for h in (0.5, 5.0):
         err = np.max(np.abs(runs[h][0] - fine), axis=0) / span
-        assert np.all(err < bound), dict(zip(STATES, err))
+        assert np.all(err < bound), dict(zip(states, err))
 
 
 # --- 4. directional derivatives ---------------------------------------------------------------------------
@@ -177,15 +181,26 @@ OPERATING_POINTS = {
 # * At rest the tendon is exactly taut (eps = eps_L xi): sigma2 = Max(E (eps - eps_L xi), 0) sits on
 #   its kink, so the rows that contain sigma2 (sigma2, F_d = 2 A sigma2, der(bend.omega) = (F_d d - ...)/J)
 #   are non-smooth in the two states that change the strain (tendon_phase.xi, bend.beta). The Jacobian
-#   takes the slack side (xi or beta increasing: sigma2 = 0): the forward difference.
+#   takes the taut side (xi or beta decreasing: sigma2 > 0): the backward difference. (The stress no
+#   longer carries the taut flag, so that it is continuous whenever the taut event is located.)
+# * At rest theta stands still (q = dT2/dt = 0): the retreat rate der(tendon_phase.w) = max(-q, 0) sits on
+#   its kink in T2; the Jacobian takes the side of a retreat (T2 above ambient: q < 0), the forward one.
 # * At rest V_sma2 = 0 is the lower end of the driver's clip; the power is clip(V)^2/R, so the derivative
 #   is 0 on both sides, but the central difference carries the O(h) error c h/2 of the one-sided
 #   parabola: compared with the backward difference (V < 0: exactly flat).
+# * Where SMA-2 transforms, theta is at its running extreme: w = 0, the lower end of the stop
+#   clip(w/(STOP_WIDTH reversal_width), 0, 1) in der(tendon_phase.xi) and der(tendon_phase.w). w >= 0, so
+#   the Jacobian takes the one side there is: the forward difference.
 # Every other entry at every point is smooth: the points sit away from the ends of the transformations
 # (the clip() kinks), from Min(N2 x_f/x_s, 1.5) and from the |beta| < 1e-4 series switch of x (beta is
 # 0.16-0.74 rad at (b)-(e); at rest all differences stay inside the series branch).
-KINKS = {"rest": {("der(tendon_heat.T)", "V_sma2"): "backward"}}
+KINKS = {"rest": {("der(tendon_heat.T)", "V_sma2"): "backward", ("der(tendon_phase.w)", "tendon_heat.T"): "forward",
+                  **{(r, c): "backward" for r in ("sigma2", "F_d", "der(bend.omega)")
+                     for c in ("tendon_phase.xi", "bend.beta")}}}
+AT_EXTREME = {(r, "tendon_phase.w"): "forward" for r in ("der(tendon_phase.xi)", "der(tendon_phase.w)")}
+KINKS.update({name: AT_EXTREME for name in OPERATING_POINTS if name != "rest"})
 FD_STEP = 1e-6
+FD_SCALE = {"tendon_phase.w": 1e-3}   # w lives on the scale of reversal_width (1 mK), not of 1 K
 JAC_RTOL, JAC_FLOOR = 1e-5, 1e-6        # |J - J_fd| <= JAC_RTOL |J_fd| + JAC_FLOOR max_row |J_fd|
 
 
@@ -207,8 +222,10 @@ def jacobian(inst, unknowns, knowns):
 
 def finite_differences(inst, x, u, h=FD_STEP):
     """Central, forward and backward differences of [derivatives, outputs] w.r.t. [states, inputs]
-    (ME, continuous-time mode). An input at the lower end of its declared range (i_sma3 = 0) is
-    never set below it: the 'central' difference there is the second-order forward one."""
+    (ME, continuous-time mode); the one-sided ones are second order, (-3 f0 + 4 f(+e) - f(+2e))/2e,
+    so that a curved side of a kink is not mistaken for a wrong slope. An input at the lower end of
+    its declared range (i_sma3 = 0) is never set below it: the 'central' difference there is the
+    forward one."""
     lower = {v.name: v.min for v in inst.md.modelVariables if v.name in INPUTS}
 
     def f(z):
@@ -222,17 +239,17 @@ def finite_differences(inst, x, u, h=FD_STEP):
     central, forward, backward = [], [], []
     for j, name in enumerate(STATES + INPUTS):
         e = np.zeros(len(z0))
-        e[j] = h * max(1.0, abs(z0[j]))
+        e[j] = h * max(FD_SCALE.get(name, 1.0), abs(z0[j]))
         fp = f(z0 + e)
-        forward.append((fp - f0) / e[j])
+        forward.append((-3 * f0 + 4 * fp - f(z0 + 2 * e)) / (2 * e[j]))
         lo = lower.get(name)
-        if lo is not None and z0[j] - e[j] < float(lo):
-            central.append((-3 * f0 + 4 * fp - f(z0 + 2 * e)) / (2 * e[j]))
+        if lo is not None and z0[j] - 2 * e[j] < float(lo):
+            central.append(forward[-1])
             backward.append(forward[-1])
         else:
             fm = f(z0 - e)
             central.append((fp - fm) / (2 * e[j]))
-            backward.append((f0 - fm) / e[j])
+            backward.append((3 * f0 - 4 * fm + f(z0 - 2 * e)) / (2 * e[j]))
     f(z0)
     return tuple(np.column_stack(a) for a in (central, forward, backward))
 
@@ -282,8 +299,10 @@ def test_directional_derivatives_match_finite_differences(plant, name):
         i, j = rows.index(r), cols.index(c)
         smooth[i, j] = False
         scale = max(abs(forward[i, j]), abs(backward[i, j]))
-        assert abs(forward[i, j] - backward[i, j]) > 0.1 * scale, f"{r}/{c} is not a kink"
         one_sided = (forward if side == "forward" else backward)[i, j]
+        # a kink: the sides differ, or (at the end of a clip) the central difference straddles it
+        assert abs(forward[i, j] - backward[i, j]) > 0.1 * scale or \
+            abs(central[i, j] - one_sided) > 0.1 * abs(central[i, j]) > 0, f"{r}/{c} is not a kink"
         assert abs(J[i, j] - one_sided) <= JAC_RTOL * abs(one_sided) + floor[i, 0], (r, c, J[i, j], one_sided)
     bad = smooth & (np.abs(J - central) > JAC_RTOL * np.abs(central) + floor)
     assert not bad.any(), [(rows[i], cols[j], J[i, j], central[i, j]) for i, j in zip(*np.nonzero(bad))]
