@@ -1,14 +1,14 @@
 """The SMA-2 tendon actuator: the forward model the paper does not give (it only gives
-its inverse, Eq 14). READING.md section 1 proposes it; this is that model.
+its inverse, Eq 14); docs/reading.md, "SMA-2 tendon and the rig", says why it is built so.
 
     V ─► TendonHeat ─► T, dT/dt ─► TendonPhase ─► xi, sigma ─► Tendon ─► moment on the backbone
-                 ▲          R(xi) ◄──┘    ▲  strain, strain rate ◄──┘ ◄── beta, d beta/dt
+       T_sma3 ─┘ ▲          R(xi) ◄──┘    ▲  strain, strain rate ◄──┘ ◄── beta, d beta/dt
 
 The stress and the martensite fraction depend on each other instantaneously (Liang-Rogers:
 xi depends on theta = T - sigma/C, sigma on xi). That is resolved exactly in the rate
 form of Eq 7: xi is a state, sigma is the algebraic constitutive law of xi, strain and T,
-and d xi/dt is solved from the linear relation between the rates (never by lagging sigma,
-whose loop gain of about 2 would make an explicit lag diverge; READING.md 1.5).
+and d xi/dt is solved from the linear relation between the rates (never by lagging sigma:
+the loop gain eps_L a_A E/(2C) is about 35, an explicit lag would diverge).
 """
 
 from __future__ import annotations
@@ -21,27 +21,35 @@ from .sma import branch_gain, clip, cooling_shape, cooling_slope, heating_shape,
 
 
 class TendonHeat(Block):
-    """Lumped temperature of the SMA-2 wire under a voltage (READING.md 1.3).
+    """Lumped temperature of the SMA-2 wire under a voltage (docs/reading.md, "SMA-2 tendon and the rig").
 
-    m c dT/dt = V^2/R(xi) - h A (T - T_amb),  m = rho pi d^2 L/4,  A = pi d L
+    m c dT/dt = V^2/R(xi) - h A (T - T_env),  m = rho pi d^2 L/4,  A = pi d L
+    T_env = T_amb + k_sma3 (T_sma3 - T_amb)
 
-    One convection coefficient h for heating and cooling. (READING.md proposes h_heat and
-    h_cool switched by the sign of dT/dt; that makes the steady temperature at a held
-    voltage depend on the sign of an arbitrarily small dT/dt: the resistance change of a
-    load-driven transformation flips it and the wire jumps by about 18 K. The inflection
-    voltage of the cooling branch is matched with the transformation temperatures instead.)
-    Latent heat is neglected.
+    One convection coefficient h for heating and cooling. (Switching h by the sign of dT/dt
+    makes the steady temperature at a held voltage depend on the sign of an arbitrarily
+    small dT/dt: the resistance change of a load-driven transformation flips it and the wire
+    jumps by about 18 K. The inflection voltage of the cooling branch is matched with the
+    transformation temperatures instead.) Latent heat is neglected.
+
+    T_env: the tendon runs through the same 3D-printed body as the four SMA-3 wires, which
+    shed most of their heat into that structure (their h is several times free convection);
+    k_sma3 is the share of the SMA-3 overtemperature its surroundings take on, averaged over
+    the wire's length.
     """
 
     params = {
-        "d": Param(0.15e-3, "m", "SMA-2 wire diameter d_2 (Table 1)", min=1e-6),
-        "L": Param(0.6, "m", "SMA-2 wire length L_2 (Table 1)", min=1e-4),
-        "rho": Param(6450.0, "kg/m3", "SMA-2 density (Dynalloy Flexinol)", min=1.0),
-        "c": Param(837.0, "J/(kg.K)", "SMA-2 specific heat (Dynalloy: 0.2 cal/(g K))", min=1.0),
-        "h": Param(45.5, "W/(m2.K)", "convection coefficient of the wire in its guides", min=0.0),
+        "d": Param(0.15e-3, "m", "SMA-2 wire diameter d_2 (Table 1)", min=1e-6, max=1e-2),
+        "L": Param(0.6, "m", "SMA-2 wire length L_2 (Table 1)", min=1e-3, max=10.0),
+        "rho": Param(6450.0, "kg/m3", "SMA-2 density (Dynalloy Flexinol)", min=1e3, max=2e4),
+        "c": Param(837.0, "J/(kg.K)", "SMA-2 specific heat (Dynalloy: 0.2 cal/(g K))", min=10.0, max=1e4),
+        "h": Param(45.5, "W/(m2.K)", "convection coefficient of the wire in its guides", min=0.0, max=1e4),
+        "k_sma3": Param(0.01, "1", "share of the SMA-3 overtemperature in the tendon's surroundings",
+                        min=0.0, max=1.0),
     }
     inputs = {"V": Port("V", "voltage across the wire"), "R": Port("Ohm", "wire resistance"),
-              "T_amb": Port("degC", "ambient temperature")}
+              "T_amb": Port("degC", "ambient temperature"),
+              "T_sma3": Port("degC", "temperature of the SMA-3 wires in the same body")}
     outputs = {"T": Port("degC", "SMA-2 temperature"), "T_dot": Port("K/s", "dT/dt of SMA-2"),
                "A_c": Port("m2", "cross-section of the wire"), "length": Port("m", "length of the wire")}
     states = {"T": State(25.0, "degC", "SMA-2 temperature", min=-50.0)}
@@ -49,7 +57,8 @@ class TendonHeat(Block):
     def rate(self, x, u, p):
         mass = p.rho * sp.pi * p.d**2 * p.L / 4
         area = sp.pi * p.d * p.L
-        return (u.V**2 / u.R - p.h * area * (x.T - u.T_amb)) / (mass * p.c)
+        t_env = u.T_amb + p.k_sma3 * (u.T_sma3 - u.T_amb)
+        return (u.V**2 / u.R - p.h * area * (x.T - t_env)) / (mass * p.c)
 
     def deriv(self, t, x, u, p):
         return {"T": self.rate(x, u, p)}
@@ -97,6 +106,10 @@ class TendonPhase(Block):
     where it was. When theta passes the return point the branch aims at, the minor loop has
     closed (Madelung's wiping-out): the two points are popped and the branch continues
     towards the next return point (through the current point, so xi stays continuous).
+
+    Taut and slack: s = taut is a memory switched by an event where the elastic stress
+    crosses zero (the rate law changes form there); the stress itself is max(0, elastic),
+    continuous however the event is located.
 
     Memory: a stack of STACK_DEPTH reversal points, slot 1 the last reversal, slot 2 the
     current branch's return point, slots 3 and 4 those of the enclosing minor loop; deeper
@@ -220,7 +233,7 @@ class TendonPhase(Block):
 
 
 class Tendon(Block):
-    """The U-shaped SMA-2 tendon at lever d (READING.md 1.6).
+    """The U-shaped SMA-2 tendon at lever d (docs/reading.md).
 
     n_legs legs of l_leg = L_2/n_legs in parallel; constant-curvature bending shortens each by d beta:
         eps = eps_pre - d beta / l_leg,   F = n_legs A_c sigma,   moment M = F d
@@ -229,8 +242,8 @@ class Tendon(Block):
     """
 
     params = {
-        "d": Param(8e-3, "m", "lever of the pulling force (Table 1)", min=1e-6),
-        "n_legs": Param(2.0, "1", "legs of the U in parallel", min=1.0),
+        "d": Param(8e-3, "m", "lever of the pulling force (Table 1)", min=1e-4, max=0.1),
+        "n_legs": Param(2.0, "1", "legs of the U in parallel", min=1.0, max=10.0),
         "eps_pre": Param(0.05, "1", "pre-strain of the straight robot (= eps_L: installed just taut)",
                          min=0.0, max=0.2),
     }

@@ -9,16 +9,16 @@ from .block import Block, Param, Port, State
 
 
 class ConstantCurvatureBend(Block):
-    """J beta'' + c beta' + (S_b / L) beta = M   (dynamic form of Eq 10; READING.md 1.7)
+    """J beta'' + c beta' + (S_b / L) beta = M   (dynamic form of Eq 10; docs/reading.md)
 
     The quasi-static limit is Eq 10, F_d d = S_b beta / L. The tip position of the arc is
     x = (L/beta)(1 - cos beta) (Eq 12 without the extraction's 2 pi), in mm.
     """
 
     params = {
-        "L": Param(0.1, "m", "length of the robot (Table 1)", min=1e-4),
-        "J": Param(1.0e-5, "kg.m2", "effective rotational inertia", min=1e-12),
-        "c": Param(2.1e-4, "N.m.s/rad", "effective rotational damping", min=0.0),
+        "L": Param(0.1, "m", "length of the robot (Table 1)", min=1e-3, max=10.0),
+        "J": Param(1.0e-5, "kg.m2", "effective rotational inertia", min=1e-9, max=1.0),
+        "c": Param(2.1e-4, "N.m.s/rad", "effective rotational damping", min=0.0, max=1.0),
     }
     inputs = {"M": Port("N.m", "bending moment of the tendon"), "S_b": Port("N.m2", "bending stiffness")}
     outputs = {"beta": Port("rad", "bending angle"), "omega": Port("rad/s", "bending rate"),

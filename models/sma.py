@@ -4,7 +4,7 @@ The cosine phase kinetics of Liang and Rogers (paper Eqs 4-6) on a temperature-l
 argument theta (the wire temperature for SMA-3, the stress-shifted temperature
 theta = T - sigma/C for SMA-2), with the branch passing through the last reversal
 point so that the martensite fraction is continuous across reversals (the rule of
-Elahinia and Gilardi; READING.md 1.4):
+Elahinia and Gilardi; docs/model.md, readings):
 
     heating:  xi = 1/2 xi_M (k_A(theta) + 1),               k_A = cos(a_A clip(theta - A_s, 0, A_f - A_s))
     cooling:  xi = 1/2 (1 - xi_A) k_M(theta) + 1/2 (1 + xi_A), k_M = cos(a_M clip(theta - M_f, 0, M_s - M_f))

@@ -1,17 +1,18 @@
-"""SoftRobot: the whole plant of the paper, as one diagram (READING.md section 1.1).
+"""SoftRobot: the whole plant of the paper, as one diagram (docs/model.md).
 
  i_SMA-3 / V_SMA-3 ─► stiffness_heat ─► stiffness_phase ─► stiffness_wires ─► stiffness ─► S_b ─┐
                            ▲  R3 ◄───────────────────────────────┘                                 │
  V_SMA-2 / PWM ─► driver ─► tendon_heat ─► tendon_phase ─► sigma ─► tendon ─► moment ─► bend ◄──┘
-                                 ▲ R2 ◄────────┘   ▲ strain ◄────────┘ ◄── beta ──────┘  │
+                     T3 ──────┘  ▲ R2 ◄────────┘   ▲ strain ◄────────┘ ◄── beta ──────┘  │
                                                                                          x ─► flex ─► V_sensor
+ R3 ─► r3_meter ─► R3_meas (the self-sensing's measurement)
 """
 
 from .actuator import Tendon, TendonHeat, TendonPhase
 from .bending import ConstantCurvatureBend
 from .diagram import Diagram
 from .environment import Ambient
-from .sensors import FlexSensor, PwmDriver
+from .sensors import FlexSensor, PwmDriver, ResistanceMeter
 from .stiffness import BendingStiffness, StiffnessHeat, StiffnessPhase, StiffnessWires
 
 
@@ -51,9 +52,11 @@ class SoftRobot(StiffnessModel):
     tendon = Tendon()
     bend = ConstantCurvatureBend()
     flex = FlexSensor()
+    r3_meter = ResistanceMeter()
 
     connections = STIFFNESS_CONNECTIONS + [
         ("ambient.T", "tendon_heat.T_amb"), ("ambient.T", "tendon_phase.T_amb"),
+        ("stiffness_heat.T", "tendon_heat.T_sma3"), ("stiffness_wires.R", "r3_meter.R"),
         ("stiffness.S_b", "bend.S_b"),
         # SMA-2: voltage -> temperature -> phase and stress -> tendon force -> bending
         ("driver.V", "tendon_heat.V"), ("tendon_phase.R", "tendon_heat.R"),
@@ -66,5 +69,6 @@ class SoftRobot(StiffnessModel):
     ]
     inputs = {"V_sma2": "driver.V_cmd", "PWM_sma2": "driver.pwm", **STIFFNESS_INPUTS}
     outputs = {"x": "bend.x", "V_sensor": "flex.V", "F_d": "tendon.F", "beta": "bend.beta", **STIFFNESS_OUTPUTS,
-               "T2": "tendon_heat.T", "xi2": "tendon_phase.xi", "sigma2": "tendon_phase.sigma"}
+               "T2": "tendon_heat.T", "xi2": "tendon_phase.xi", "sigma2": "tendon_phase.sigma",
+               "R3_meas": "r3_meter.R_meas"}
     experiment = {"stop_time": 500.0, "step_size": 0.05}

@@ -1,7 +1,7 @@
 """The SMA-3 stiffness subsystem: four Joule-heated wires whose phase sets the bending
 stiffness (paper Eqs 1-11, Tables 1-2).
 
-Readings of the paper (READING.md section 2): the density is 6.5e-6 kg/mm^3; R3 is the
+Readings of the paper (docs/model.md): the density is 6.5e-6 kg/mm^3; R3 is the
 resistance of the series string of the four wires, so i^2 R3 heats the mass and
 surface of all four; Table 1's transformation temperatures are A_s = 26.7, A_f = 45,
 M_s = 39, M_f = 25.5 degC; a_A, a_M follow from Eq 6; Eq 11 applies to a cooling that
@@ -37,23 +37,23 @@ class StiffnessHeat(Block):
     """
 
     params = {
-        "rho": Param(6500.0, "kg/m3", "density of SMA-3 (Table 1, read as 6.5e-6 kg/mm3)", min=1.0),
-        "d": Param(0.5e-3, "m", "SMA-3 wire diameter d_3 (Table 1)", min=1e-6),
-        "L": Param(0.1, "m", "SMA-3 wire length L_3 (Table 1)", min=1e-4),
-        "a1": Param(280.0, "W/(m2.K)", "h(T) heating: a1 - a2 T (Table 2)"),
-        "a2": Param(0.5, "W/(m2.K2)", "h(T) heating slope (Table 2)"),
-        "a3": Param(250.0, "W/(m2.K)", "h(T) cooling: a3 + a4 erf((T - a5)/a6) (Table 2)"),
-        "a4": Param(260.0, "W/(m2.K)", "h(T) cooling amplitude (Table 2)"),
-        "a5": Param(48.0, "degC", "h(T) cooling centre temperature (Table 2)"),
-        "a6": Param(20.0, "K", "h(T) cooling width (Table 2)", min=1e-6),
-        "b1": Param(2300.0, "J/(kg.K)", "c(T) heating: b1 + b2 erf((T - b3)/b4) (Table 2)"),
-        "b2": Param(100.0, "J/(kg.K)", "c(T) heating amplitude (Table 2)"),
-        "b3": Param(38.0, "degC", "c(T) heating centre temperature (Table 2)"),
-        "b4": Param(5.0, "K", "c(T) heating width (Table 2)", min=1e-6),
-        "b5": Param(30.5, "J/(kg.K2)", "c(T) cooling: b5 T_max - b6 (Table 2)"),
-        "b6": Param(526.0, "J/(kg.K)", "c(T) cooling offset (Table 2)"),
+        "rho": Param(6500.0, "kg/m3", "density of SMA-3 (Table 1, read as 6.5e-6 kg/mm3)", min=1e3, max=2e4),
+        "d": Param(0.5e-3, "m", "SMA-3 wire diameter d_3 (Table 1)", min=1e-5, max=1e-2),
+        "L": Param(0.1, "m", "SMA-3 wire length L_3 (Table 1)", min=1e-3, max=10.0),
+        "a1": Param(280.0, "W/(m2.K)", "h(T) heating: a1 - a2 T (Table 2)", min=0.0, max=1e4),
+        "a2": Param(0.5, "W/(m2.K2)", "h(T) heating slope (Table 2)", min=-10.0, max=10.0),
+        "a3": Param(250.0, "W/(m2.K)", "h(T) cooling: a3 + a4 erf((T - a5)/a6) (Table 2)", min=0.0, max=1e4),
+        "a4": Param(260.0, "W/(m2.K)", "h(T) cooling amplitude (Table 2)", min=0.0, max=1e4),
+        "a5": Param(48.0, "degC", "h(T) cooling centre temperature (Table 2)", min=-50.0, max=200.0),
+        "a6": Param(20.0, "K", "h(T) cooling width (Table 2)", min=1e-3, max=1e3),
+        "b1": Param(2300.0, "J/(kg.K)", "c(T) heating: b1 + b2 erf((T - b3)/b4) (Table 2)", min=10.0, max=1e5),
+        "b2": Param(100.0, "J/(kg.K)", "c(T) heating amplitude (Table 2)", min=-1e4, max=1e4),
+        "b3": Param(38.0, "degC", "c(T) heating centre temperature (Table 2)", min=-50.0, max=200.0),
+        "b4": Param(5.0, "K", "c(T) heating width (Table 2)", min=1e-3, max=1e3),
+        "b5": Param(30.5, "J/(kg.K2)", "c(T) cooling: b5 T_max - b6 (Table 2)", min=0.0, max=1e3),
+        "b6": Param(526.0, "J/(kg.K)", "c(T) cooling offset (Table 2)", min=-1e4, max=1e4),
         "drive": Param(0.0, "1", "0: driven by the current i, 1: by the voltage V", min=0.0, max=1.0),
-        "rate_band": Param(1e-4, "K/s", "dT/dt band of the heating/cooling switch (no chattering)", min=0.0),
+        "rate_band": Param(1e-4, "K/s", "dT/dt band of the heating/cooling switch (no chattering)", min=0.0, max=10.0),
     }
     inputs = {"i": Port("A", "heating current i_SMA-3 (current drive)", min=0.0, max=3.0),
               "V": Port("V", "heating voltage command V_SMA-3 (voltage drive; negative acts as 0)",
@@ -113,15 +113,15 @@ class StiffnessPhase(Block):
     """
 
     params = {
-        "A_s": Param(26.7, "degC", "austenite start (Table 1)"),
-        "A_f": Param(45.0, "degC", "austenite finish (Table 1, printed as a second 'start')"),
-        "M_s": Param(39.0, "degC", "martensite start (Table 1, printed as 'M_f')"),
-        "M_f": Param(25.5, "degC", "martensite finish (Table 1)"),
-        "g4": Param(21.8, "K", "Eq 11 f(xi) coefficient (Table 2)"),
-        "g3": Param(-32.6, "K", "Eq 11 f(xi) coefficient (Table 2)"),
-        "g2": Param(17.2, "K", "Eq 11 f(xi) coefficient (Table 2)"),
-        "g1": Param(2.5, "K", "Eq 11 f(xi) coefficient (Table 2)"),
-        "g0": Param(1.9, "K", "Eq 11 f(xi) coefficient (Table 2)"),
+        "A_s": Param(26.7, "degC", "austenite start (Table 1)", min=-50.0, max=200.0),
+        "A_f": Param(45.0, "degC", "austenite finish (Table 1, printed as a second 'start')", min=-50.0, max=200.0),
+        "M_s": Param(39.0, "degC", "martensite start (Table 1, printed as 'M_f')", min=-50.0, max=200.0),
+        "M_f": Param(25.5, "degC", "martensite finish (Table 1)", min=-50.0, max=200.0),
+        "g4": Param(21.8, "K", "Eq 11 f(xi) coefficient (Table 2)", min=-100.0, max=100.0),
+        "g3": Param(-32.6, "K", "Eq 11 f(xi) coefficient (Table 2)", min=-100.0, max=100.0),
+        "g2": Param(17.2, "K", "Eq 11 f(xi) coefficient (Table 2)", min=-100.0, max=100.0),
+        "g1": Param(2.5, "K", "Eq 11 f(xi) coefficient (Table 2)", min=-100.0, max=100.0),
+        "g0": Param(1.9, "K", "Eq 11 f(xi) coefficient (Table 2)", min=-100.0, max=100.0),
     }
     inputs = {"T": Port("degC", "SMA-3 temperature"), "heating": Port("1", "heating-branch flag")}
     outputs = {"xi": Port("1", "martensite fraction of SMA-3"),
@@ -165,15 +165,15 @@ class StiffnessWires(Block):
     E3 = xi E_M + (1 - xi) E_A
     R3 = (xi R_M + (1 - xi) R_A)(1 + alpha_R (T - T_amb))
     The temperature coefficient alpha_R (not in the paper) gives the R3-E3 hysteresis of
-    Fig. 11; with alpha_R = 0, R3 and E3 are linearly related (READING.md item 14).
+    Fig. 11; with alpha_R = 0, R3 and E3 are linearly related (docs/model.md, readings item 9).
     """
 
     params = {
-        "E_M": Param(25e9, "Pa", "Young's modulus of SMA-3 in martensite (Table 1)", min=0.0),
-        "E_A": Param(44e9, "Pa", "Young's modulus of SMA-3 in austenite (Table 1)", min=0.0),
-        "R_M": Param(4.013, "Ohm", "resistance of the four-wire string in martensite (Table 2)", min=1e-6),
-        "R_A": Param(3.551, "Ohm", "resistance of the four-wire string in austenite (Table 2)", min=1e-6),
-        "alpha_R": Param(2.5e-4, "1/K", "temperature coefficient of the resistance"),
+        "E_M": Param(25e9, "Pa", "Young's modulus of SMA-3 in martensite (Table 1)", min=1e9, max=2e11),
+        "E_A": Param(44e9, "Pa", "Young's modulus of SMA-3 in austenite (Table 1)", min=1e9, max=2e11),
+        "R_M": Param(4.013, "Ohm", "resistance of the four-wire string in martensite (Table 2)", min=1e-3, max=1e3),
+        "R_A": Param(3.551, "Ohm", "resistance of the four-wire string in austenite (Table 2)", min=1e-3, max=1e3),
+        "alpha_R": Param(2.5e-4, "1/K", "temperature coefficient of the resistance", min=-1e-2, max=1e-2),
     }
     inputs = {"xi": Port("1", "martensite fraction"), "T": Port("degC", "SMA-3 temperature"),
               "T_amb": Port("degC", "reference (ambient) temperature")}
@@ -188,9 +188,9 @@ class BendingStiffness(Block):
     """S_b = E1 I1 + 4 E3 I3 (Eq 10): SMA-1 backbone plus the four SMA-3 wires."""
 
     params = {
-        "E1": Param(56e9, "Pa", "Young's modulus of the SMA-1 backbone (Table 1)", min=0.0),
-        "I1": Param(6.359e-15, "m4", "moment of inertia constant of SMA-1 (Table 1: 6.359e-3 mm4)", min=0.0),
-        "I3": Param(3.066e-15, "m4", "moment of inertia constant of SMA-3 (Table 1: 3.066e-3 mm4)", min=0.0),
+        "E1": Param(56e9, "Pa", "Young's modulus of the SMA-1 backbone (Table 1)", min=1e9, max=2e11),
+        "I1": Param(6.359e-15, "m4", "moment of inertia constant of SMA-1 (Table 1: 6.359e-3 mm4)", min=1e-18, max=1e-9),
+        "I3": Param(3.066e-15, "m4", "moment of inertia constant of SMA-3 (Table 1: 3.066e-3 mm4)", min=1e-18, max=1e-9),
     }
     inputs = {"E3": Port("Pa", "Young's modulus of SMA-3")}
     outputs = {"S_b": Port("N.m2", "bending stiffness of the robot")}

@@ -3,7 +3,8 @@
 Table 1 / section 2: S_b spans 662-895e-6 N m^2; Fig. 3: on-off heating 10-30 s at 0.4-0.8 A
 gives minor loops (xi3 never reaches 0), at 1.0 and 1.2 A major loops. Section 2: the working
 space is x <= 70 mm. Fig. 5 / Eq 14: inflection voltages n1 = 4.4 V, m1 = 3.7 V. Section 3.3:
-the stiffness change disturbs the position by the order of the TDE errors of Table 4 (~10 mm).
+a stiffer backbone lowers the tip on a heating path; at a held voltage a stiffness pulse is a
+reversal of the wire's hysteresis and moves the tip by its elastic compliance only (docs/reading.md).
 """
 
 import numpy as np
@@ -96,16 +97,44 @@ def test_hysteresis_heating_above_cooling(actuator):
         assert v_up - v_down > 0.4
 
 
-def test_stiffer_backbone_lowers_the_tip_at_a_fixed_voltage(plant):
-    """From S_b min to max at 4.3 V on the heating branch: x drops by the order of 10 mm."""
-    plant.reset()
-    dt, t = 0.05, 0.0
-    while t < 400.0:
-        plant.set({"V_sma2": min(4.3, 4.3 * t / 200.0), "i_sma3": 1.2 if t >= 300.0 else 0.0})
-        plant.step(dt)
-        t += dt
-        if abs(t - 300.0) < dt / 2:
-            x_soft = plant.get(["x"])[0]
-    x_stiff, s_b = plant.get(["x", "S_b"])
-    assert s_b == pytest.approx(895.7e-6, abs=0.1e-6)
-    assert 4.0 < x_soft - x_stiff < 15.0
+def held_voltage_run(plant, segments, start=None, dt=0.05):
+    """x after each (duration, inputs) segment, from rest; returns the x trace."""
+    plant.reset(start)
+    xs = []
+    for duration, inputs in segments:
+        for _ in range(int(round(duration / dt))):
+            plant.set(inputs)
+            plant.step(dt)
+            xs.append(plant.get(["x"])[0])
+    return np.array(xs)
+
+
+@pytest.mark.parametrize("k_sma3, lower", [(0.0, 6.0), (None, 2.0)])
+def test_stiffer_backbone_lowers_the_tip_on_a_heating_path(plant, k_sma3, lower):
+    """From cold at a held 4.3 V (a monotone heating path), with SMA-3 heated to full austenite first
+    (S_b at its maximum) against not heated (S_b at its minimum). Measured: 37.7 -> 29.6 mm by the
+    stiffness alone (no thermal coupling), 37.7 -> 33.8 mm with the default coupling (the hot SMA-3
+    wires also warm the tendon's surroundings by 0.3 K). The stiffness effect is the stress shift of the
+    transformation: the same temperature is a lower theta under the stiffer backbone's larger stress."""
+    start = {} if k_sma3 is None else {"tendon_heat.k_sma3": k_sma3}
+    soft = held_voltage_run(plant, [(30.0, {"i_sma3": 0.0}), (120.0, {"V_sma2": 4.3})], start)
+    stiff = held_voltage_run(plant, [(30.0, {"i_sma3": 1.2}), (120.0, {"V_sma2": 4.3, "i_sma3": 1.2})], start)
+    assert plant.get(["S_b"])[0] == pytest.approx(895.7e-6, abs=0.1e-6)
+    assert lower < soft[-1] - stiff[-1] < 15.0
+    assert 30.0 < soft[-1] < 45.0
+
+
+@pytest.mark.parametrize("current", [1.2, 0.8, 0.6])
+def test_a_stiffness_pulse_at_a_held_voltage_is_a_reversal(plant, current):
+    """At a held 4.3 V the wire sits at a reversal point of its heating branch. A 20 s SMA-3 pulse
+    raises the tendon stress, which lowers theta: a reversal, so xi2 is frozen and x moves only by the
+    elastic compliance of wire and backbone while the pulse is on (measured -0.21, -0.14, -0.03 mm).
+    When the stiffness falls again theta returns to its extreme, now slightly beyond it because the
+    SMA-3 heat has warmed the tendon by 0.08-0.28 K: x ends 0.15-0.31 mm higher. (The old rule,
+    branch by the sign of dT/dt, moved x by -7.1, -5.2 and -2.0 mm along the heating branch.)"""
+    hold = {"V_sma2": 4.3, "i_sma3": 0.0}
+    x = held_voltage_run(plant, [(150.0, hold), (20.0, {"V_sma2": 4.3, "i_sma3": current}), (100.0, hold)])
+    k0, k1 = int(150.0 / 0.05) - 1, int(170.0 / 0.05)
+    during, after = x[k0 + 1:k1] - x[k0], x[k1:] - x[k0]
+    assert -0.5 < during.min() and during.max() < 0.1
+    assert 0.0 < after[-1] < 0.5

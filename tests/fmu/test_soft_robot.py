@@ -184,7 +184,8 @@ OPERATING_POINTS = {
 #   takes the taut side (xi or beta decreasing: sigma2 > 0): the backward difference. (The stress no
 #   longer carries the taut flag, so that it is continuous whenever the taut event is located.)
 # * At rest theta stands still (q = dT2/dt = 0): the retreat rate der(tendon_phase.w) = max(-q, 0) sits on
-#   its kink in T2; the Jacobian takes the side of a retreat (T2 above ambient: q < 0), the forward one.
+#   its kink in T2 and in T3 (through the tendon's surroundings, T_env = T_amb + k_sma3 (T3 - T_amb));
+#   the Jacobian takes the side of a retreat, q < 0: T2 above ambient (forward), T3 below it (backward).
 # * At rest V_sma2 = 0 is the lower end of the driver's clip; the power is clip(V)^2/R, so the derivative
 #   is 0 on both sides, but the central difference carries the O(h) error c h/2 of the one-sided
 #   parabola: compared with the backward difference (V < 0: exactly flat).
@@ -195,6 +196,7 @@ OPERATING_POINTS = {
 # (the clip() kinks), from Min(N2 x_f/x_s, 1.5) and from the |beta| < 1e-4 series switch of x (beta is
 # 0.16-0.74 rad at (b)-(e); at rest all differences stay inside the series branch).
 KINKS = {"rest": {("der(tendon_heat.T)", "V_sma2"): "backward", ("der(tendon_phase.w)", "tendon_heat.T"): "forward",
+                  ("der(tendon_phase.w)", "stiffness_heat.T"): "backward",
                   **{(r, c): "backward" for r in ("sigma2", "F_d", "der(bend.omega)")
                      for c in ("tendon_phase.xi", "bend.beta")}}}
 AT_EXTREME = {(r, "tendon_phase.w"): "forward" for r in ("der(tendon_phase.xi)", "der(tendon_phase.w)")}
@@ -204,9 +206,15 @@ FD_SCALE = {"tendon_phase.w": 1e-3}   # w lives on the scale of reversal_width (
 JAC_RTOL, JAC_FLOOR = 1e-5, 1e-6        # |J - J_fd| <= JAC_RTOL |J_fd| + JAC_FLOOR max_row |J_fd|
 
 
+# The instruments' quantisers (PWM counts, ADC) are staircases with a zero Jacobian almost everywhere
+# and the sensor noise only moves outputs: the derivatives of the plant's physics are checked with
+# ideal instruments.
+IDEAL = {"driver.pwm_levels": 0.0, "flex.adc_bits": 0.0, "flex.noise_std": 0.0, "r3_meter.noise_std": 0.0}
+
+
 def operating_point(plant, segments):
-    """Run CS to the point; return (time, {state, memory, input: value})."""
-    inst = Instance(plant, "cs").initialize()
+    """Run CS to the point (ideal instruments); return (time, {state, memory, input: value})."""
+    inst = Instance(plant, "cs").initialize(IDEAL)
     t, _ = run_cs(inst, segments)
     names = STATES + MEMORIES + INPUTS
     values = dict(zip(names, inst.get(*names)))
@@ -282,7 +290,7 @@ def test_directional_derivatives_match_finite_differences(plant, name):
     maximum; the floor needed at most 1.6e-7 of the row maximum (entries that are exactly 0 in rows
     with a large offset, V_sensor ~ 2.6 V and the temperatures, where the FD rounding dominates)."""
     t, op = operating_point(plant, OPERATING_POINTS[name])
-    inst = Instance(plant, "me").initialize(start={k: op[k] for k in STATES + MEMORIES + INPUTS}, start_time=t)
+    inst = Instance(plant, "me").initialize(start=IDEAL | {k: op[k] for k in STATES + MEMORIES + INPUTS}, start_time=t)
     inst.fmu.enterContinuousTimeMode()
     # the hand-over is exact: same derivatives and outputs as the CS instance at that point
     assert np.array_equal(np.array(inst.get(*DERIVATIVES, *OUTPUTS)), op["derivatives"])
@@ -448,12 +456,26 @@ def test_voltage_command_beyond_the_driver_range_is_saturated(plant, command, eq
     assert np.array_equal(runs[0], runs[1])
 
 
-# --- 7. seeded sensor noise and ADC --------------------------------------------------------------------------
-def sensor_run(plant, params, seconds=10.0, V=4.3):
-    inst = Instance(plant, "cs").initialize(params)
-    _, rec = run_cs(inst, [(seconds, {"V_sma2": V})], record=["V_sensor", "x"])
+# --- 7. the rig's instruments: seeded sensor noise, drift, ADC, PWM resolution, R3 measurement ----------------
+def sensor_run(plant, params, seconds=10.0, V=4.3, record=("V_sensor", "x")):
+    """Ideal instruments but for `params`; V_sma2 held at V."""
+    inst = Instance(plant, "cs").initialize(IDEAL | params)
+    _, rec = run_cs(inst, [(seconds, {"V_sma2": V})], record=list(record))
     inst.free()
-    return rec[:, 0], rec[:, 1]
+    return rec.T
+
+
+def test_instrument_defaults_are_the_rig(plant):
+    """The defaults are the rig's instruments, not ideal ones (docs/model.md gives the reasons)."""
+    inst = Instance(plant, "cs").initialize()
+    values = dict(zip(["adc", "noise", "pwm", "r3"], inst.get("flex.adc_bits", "flex.noise_std", "driver.pwm_levels",
+                                                               "r3_meter.noise_std")))
+    _, rec = run_cs(inst, [(2.0, {"V_sma2": 4.3})], record=["driver.V", "V_sensor"])
+    inst.free()
+    assert values == {"adc": 12.0, "noise": 0.5e-3, "pwm": 255.0, "r3": 4e-3}
+    assert np.all(rec[:, 0] == 6.0 * 183 / 255)                             # 4.3 V is 182.75 counts: 183
+    lsb = 5.0 / 4096
+    assert np.max(np.abs(rec[:, 1] - lsb * np.round(rec[:, 1] / lsb))) < 1e-12
 
 
 def test_sensor_noise_is_reproducible_per_seed(plant):
@@ -469,6 +491,23 @@ def test_sensor_noise_is_reproducible_per_seed(plant):
     assert 0.008 < np.std(n) < 0.012 and abs(np.mean(n)) < 0.003
 
 
+def test_sensor_drift_is_slow_continuous_and_seeded(plant):
+    """A drift of 10 mV over 5 s: continuous (piecewise linear between samples 5 s apart), reproducible,
+    independent of the white noise of the same seed, and slow (adjacent 50 ms samples differ by far less
+    than the drift's spread)."""
+    drift = {"flex.drift_std": 0.01, "flex.drift_time": 5.0, "flex.seed": 3}
+    a, _ = sensor_run(plant, drift, seconds=200.0)
+    b, _ = sensor_run(plant, drift, seconds=200.0)
+    clean, _ = sensor_run(plant, {}, seconds=200.0)
+    white, _ = sensor_run(plant, {"flex.noise_std": 0.01, "flex.seed": 3}, seconds=200.0)
+    d, n = a - clean, white - clean
+    assert np.array_equal(a, b)
+    assert 0.005 < np.std(d) < 0.015
+    assert np.max(np.abs(np.diff(d))) < 0.1 * np.std(d)           # slow: at most 10 % of its spread per sample
+    assert np.std(np.diff(n)) > np.std(n)                        # (white noise: adjacent samples independent)
+    assert abs(np.corrcoef(d, n)[0, 1]) < 0.1
+
+
 def test_adc_quantises_to_multiples_of_its_lsb(plant):
     lsb = 5.0 / 1024
     v, _ = sensor_run(plant, {"flex.adc_bits": 10, "flex.noise_std": 0.01, "flex.seed": 3}, seconds=40.0)
@@ -477,3 +516,33 @@ def test_adc_quantises_to_multiples_of_its_lsb(plant):
     raw, _ = sensor_run(plant, {"flex.noise_std": 0.01, "flex.seed": 3}, seconds=40.0)
     assert np.max(np.abs(raw - lsb * np.round(raw / lsb))) > 1e-3    # without the ADC: not quantised
     assert np.max(np.abs(v - raw)) <= lsb / 2 + 1e-12                # rounding to the nearest level
+
+
+@pytest.mark.parametrize("mode, command, volts", [
+    (0.0, 4.3, 6.0 * 183 / 255),      # a voltage command: the nearest of 255 PWM steps
+    (0.0, 5.99, 6.0),
+    (1.0, 100.4, 6.0 * 100 / 255),    # a PWM count: whole counts
+    (1.0, 300.0, 6.0),                # saturated
+])
+def test_driver_rounds_to_its_pwm_resolution(plant, mode, command, volts):
+    inst = Instance(plant, "cs").initialize({"driver.mode": mode})
+    inst.set({"V_sma2" if mode == 0 else "PWM_sma2": command})
+    inst.fmu.doStep(0.0, 0.05)
+    assert inst.get("driver.V") == pytest.approx(volts, abs=1e-12)
+    inst.free()
+    ideal = Instance(plant, "cs").initialize({"driver.mode": mode, "driver.pwm_levels": 0.0})
+    ideal.set({"V_sma2" if mode == 0 else "PWM_sma2": command})
+    ideal.fmu.doStep(0.0, 0.05)
+    assert ideal.get("driver.V") == pytest.approx(min(6.0, command if mode == 0 else 6.0 * command / 255), abs=1e-12)
+    ideal.free()
+
+
+def test_r3_measurement_noise(plant):
+    """R3_meas = R3 + seeded white noise of 4 mOhm (the default): reproducible, unbiased, the stiffness unmoved."""
+    m, r, s = sensor_run(plant, {"r3_meter.noise_std": 4e-3}, seconds=20.0, record=("R3_meas", "R3", "S_b"))
+    m2, _, _ = sensor_run(plant, {"r3_meter.noise_std": 4e-3}, seconds=20.0, record=("R3_meas", "R3", "S_b"))
+    m3, r3, s3 = sensor_run(plant, {"r3_meter.noise_std": 4e-3, "r3_meter.seed": 9}, seconds=20.0,
+                            record=("R3_meas", "R3", "S_b"))
+    assert np.array_equal(m, m2) and np.mean(m != m3) > 0.99
+    assert np.array_equal(r, r3) and np.array_equal(s, s3)
+    assert 3.2e-3 < np.std(m - r) < 4.8e-3 and abs(np.mean(m - r)) < 1e-3
