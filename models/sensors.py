@@ -11,7 +11,7 @@ from __future__ import annotations
 import sympy as sp
 
 from .block import Block, Param, Port, State
-from .functions import gauss_noise, minimum
+from .functions import gauss_noise, maximum, minimum
 from .sma import clip
 
 SEED = {"min": 0.0, "max": 4294967295.0}     # a noise seed is a 32-bit unsigned integer
@@ -119,5 +119,5 @@ class PwmDriver(Block):
 
     def output(self, t, x, u, p):
         v = sp.Piecewise((p.V_supply * clip(u.pwm, 0, 255) / 255, p.mode > 0.5), (clip(u.V_cmd, 0, p.V_max), True))
-        lsb = p.V_supply / sp.Piecewise((p.pwm_levels, p.pwm_levels > 0.5), (1, True))
+        lsb = p.V_supply / maximum(p.pwm_levels, 1)          # (unused with pwm_levels = 0)
         return {"V": sp.Piecewise((v, p.pwm_levels < 0.5), (minimum(quantised(v, lsb), p.V_max), True))}
