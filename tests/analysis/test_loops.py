@@ -13,10 +13,10 @@ from scipy.optimize import brentq
 
 from smarobot.controllers import EstimatedForceController, IncrementalPI, TimeDelayController
 from smarobot.fmu.build import build_fmu
-from smarobot.fmu.plant import FmuPlant
+from smarobot.cosim.plant import FmuPlant
 from smarobot.models.soft_robot import SoftRobot
-from smarobot.tools import analysis as an
-from smarobot.tools.linearize import OperatingPointError, linearize, operating_point, second_order
+from smarobot.analysis import loops as an
+from smarobot.analysis.linearize import OperatingPointError, linearize, operating_point, second_order
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -25,8 +25,8 @@ def test_eq31_error_dynamics():
     r = an.error_dynamics(0.5, 0.2)
     assert sorted(p.real for p in r["poles"]) == pytest.approx([-0.5, -0.2])
     assert (r["K_D"], r["K_P"]) == (pytest.approx(0.7), pytest.approx(0.1))
-    assert r["damping_ratio"] == pytest.approx(1.0)             # real poles: overdamped
-    assert r["natural_frequency"] in (pytest.approx(0.5), pytest.approx(0.2))
+    assert r["natural_frequency"] == pytest.approx(math.sqrt(0.1))              # w_n^2 = lambda zeta
+    assert r["damping_ratio"] == pytest.approx(0.7 / (2 * math.sqrt(0.1)))      # 1.107: overdamped
     # step response of 0.1/((s + 0.5)(s + 0.2)): 1 - (5/3) e^-0.2t + (2/3) e^-0.5t
     y = lambda t: 1 - 5 / 3 * math.exp(-0.2 * t) + 2 / 3 * math.exp(-0.5 * t)  # noqa: E731
     for key, band in (("settling_time_2pct", 0.02), ("settling_time_5pct", 0.05)):
@@ -145,6 +145,18 @@ def test_analysis_predicts_simulation(plant, points):
     assert bad["tail_rms_error"] > 5.0 or bad["tail_voltage_peak_to_peak"] > 1.0
 
 
+def test_characteristic_polynomial_verdicts_equal_the_transfer_function_poles(plant, points):
+    """The fast stability verdict (two fixed polynomials) against ct.feedback's poles on 121 gains."""
+    P = linearize(plant, points["heating"])
+    for dt in (0.02, 0.05, 0.2):
+        pd = an.discretize(P, dt)
+        fast = an.tde_loop_stability(pd, dt)
+        for B in np.geomspace(1e-4, 1e-1, 121):
+            loop = an.controller_tf("tde", dt, {"B": B}) * pd
+            slow = np.max(np.abs(ct.poles(ct.feedback(loop, 1)))) < 1.0
+            assert fast(B) == slow, (dt, B)
+
+
 @pytest.mark.parametrize("args, message", [
     (["--dt", "0"], "smarobot: error: the sample time dt must be a positive number of seconds, got 0.0"),
     (["--x", "90"], "smarobot: error: operating point x = 90 mm is outside the plant's range"),
@@ -158,8 +170,8 @@ def test_cli_errors_are_one_line(args, message):
 def test_analyse_writes_report_plots_and_json(tmp_path):
     import json
 
-    from smarobot.tools.analyse import analyse
-    from smarobot.tools.scenario import load
+    from smarobot.analysis.report import analyse
+    from smarobot.cosim.scenario import load
 
     r = analyse(load(ROOT / "scenarios" / "fig09_step_stiffness.toml"), tmp_path)
     for name in ("analysis.md", "analysis.json", "bode.png", "nyquist.png", "stability_map.png", "prediction.png"):
