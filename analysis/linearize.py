@@ -11,6 +11,9 @@ one along that branch:
 * minor:   a heating point, then V lowered by `minor_step`: a reversal inside the loop, where the
            cooling branch is flat and the plant's gain from V to x is close to zero.
 
+Both run with the rig's instruments made ideal (models.soft_robot.IDEAL_INSTRUMENTS): the PWM
+driver's steps have a zero Jacobian and leave no continuous voltage to bisect on.
+
 C and D: outputs that are FMU outputs come from the directional derivatives; a state chosen as an
 output (e.g. flex.x_f, the position seen by the sensor, what the controllers measure) has the row
 e_i of C, which directional derivatives of outputs do not give (Reference-FMUs #657).
@@ -26,6 +29,7 @@ from fmpy.fmi2 import FMU2Model
 
 from smarobot.cosim.plant import FmuError, FmuPlant, callbacks
 from smarobot.models.errors import SmarobotError
+from smarobot.models.soft_robot import IDEAL_INSTRUMENTS
 
 BRANCHES = ("heating", "cooling", "minor")
 
@@ -78,7 +82,7 @@ def operating_point(plant: FmuPlant, x_op: float, branch: str = "heating", start
     """The steady state at tip position x_op [mm] on the given branch (bisection on V)."""
     if branch not in BRANCHES:
         raise OperatingPointError(f"branch {branch!r} is not one of {', '.join(BRANCHES)}")
-    start = dict(start or {})
+    start = {**(start or {}), **IDEAL_INSTRUMENTS}      # a voltage continuous enough to bisect on
     v_max = float(plant.reset(start).get(["driver.V_max"])[0])
     ramp_branch = "cooling" if branch == "cooling" else "heating"
     lo, hi = 0.0, v_max
@@ -156,7 +160,7 @@ def linearize(plant: FmuPlant, point: OperatingPoint, inputs=("V_sma2",), output
     are the FMU's with '.' replaced by '_' (python-control allows no dots)."""
     if not isinstance(outputs, dict):
         outputs = {y: y for y in outputs}
-    me = _ModelExchange(plant, point, dict(start or {}))
+    me = _ModelExchange(plant, point, {**(start or {}), **IDEAL_INSTRUMENTS})
     try:
         states = state_names(plant)
         ders = [f"der({s})" for s in states]

@@ -25,6 +25,7 @@ import numpy as np
 from smarobot.controllers import EstimatedForceController, IncrementalPI, TimeDelayController
 from smarobot.controllers.rbf import RbfNetwork
 from smarobot.models.errors import SmarobotError
+from smarobot.models.soft_robot import IDEAL_INSTRUMENTS
 
 
 MARGINAL = 1e-3       # |spectral radius - 1| below this: poles on the unit circle (uncontrolled integrators;
@@ -228,8 +229,7 @@ def simulate_tde(plant, point, B: float, dt: float, duration: float = 120.0, ste
     x0 = float(point.values["flex.x_f"])
     ref = PositionReference(dt=dt, kind="step", at=2.0, initial=x0, value=x0 + step_mm)
     tde = TimeDelayController(dt=dt, B=B, u_start=point.V)
-    fmus = [fmu_node("plant", plant, start={**(start or {}), **point.values, "flex.adc_bits": 0.0,
-                                            "flex.noise_std": 0.0})]
+    fmus = [fmu_node("plant", plant, start={**(start or {}), **point.values, **IDEAL_INSTRUMENTS})]
     cosim = CoSimulation(dt, fmus, [block_node("reference", ref), block_node("reader", FlexSensorReader(dt=dt)),
                                     block_node("controller", tde)])
     r = cosim.run(duration, progress=False)

@@ -16,6 +16,7 @@ from smarobot.cosim.cache import fmu_for
 from smarobot.cosim.master import Progress
 from smarobot.cosim.results import atomic_write, pyplot, save_figure, write_json
 from smarobot.cosim.scenario import Scenario
+from smarobot.models.soft_robot import HELD_BRANCH, IDEAL_INSTRUMENTS
 
 from . import loops as an
 from .linearize import BRANCHES, linearize, operating_point, second_order
@@ -23,7 +24,7 @@ from .linearize import BRANCHES, linearize, operating_point, second_order
 CONTROLLERS = ("tde", "estimated_force", "estimated_force_smc", "pi")
 DT_GRID = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 L_GRID = (0.001, 0.02, 0.05, 0.1, 0.5, 1.0)
-NO_REVERSALS = {"tendon_phase.rate_band": 1e6}   # keeps SMA-2 on its branch: the linearisation holds globally
+NO_REVERSALS = HELD_BRANCH   # keeps SMA-2 on its branch: the linearisation holds globally
 
 
 STAGES = 9      # progress steps: Eq 31, 3 operating points, closed loops, stable B, map, simulations, files
@@ -56,7 +57,7 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Pr
     bar.update(0, "operating points")
 
     # the plant, linearised from its FMU
-    start = {k: v for k, v in sc.plant_parameters.items() if k not in ("flex.adc_bits", "flex.noise_std")}
+    start = {**sc.plant_parameters, **IDEAL_INSTRUMENTS}      # a continuous driver and sensor: a Jacobian
     plant_path = fmu_for(sc.plant_fmu, f"{sc.path}: plant.fmu")
     points, plants = {}, {}
     with FmuPlant(plant_path) as plant:

@@ -16,6 +16,14 @@ from .sensors import FlexSensor, PwmDriver, ResistanceMeter
 from .stiffness import BendingStiffness, StiffnessHeat, StiffnessPhase, StiffnessWires
 
 
+# The rig's instruments made ideal (continuous, noiseless): for a linearisation (the Jacobian of a
+# quantiser is zero) and for experiments on the physics alone. FMU variable names of SoftRobot.
+IDEAL_INSTRUMENTS = {"flex.adc_bits": 0.0, "flex.noise_std": 0.0, "flex.drift_std": 0.0,
+                     "driver.pwm_levels": 0.0, "r3_meter.noise_std": 0.0}
+# SMA-2 held on its branch, both ways and without reversals: the plant on which a linearisation
+# along a branch holds globally (an analysis device, not the rig).
+HELD_BRANCH = {"tendon_phase.hold_branch": 1.0}
+
 # The SMA-3 stiffness subsystem, wired the same in the plant and in the controller-side model.
 STIFFNESS_CONNECTIONS = [
     ("ambient.T", "stiffness_heat.T_amb"), ("ambient.T", "stiffness_wires.T_amb"),

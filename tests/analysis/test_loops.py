@@ -14,7 +14,7 @@ from scipy.optimize import brentq
 from smarobot.controllers import EstimatedForceController, IncrementalPI, TimeDelayController
 from smarobot.fmu.build import build_fmu
 from smarobot.cosim.plant import FmuPlant
-from smarobot.models.soft_robot import SoftRobot
+from smarobot.models.soft_robot import HELD_BRANCH, SoftRobot
 from smarobot.analysis import loops as an
 from smarobot.analysis.linearize import OperatingPointError, linearize, operating_point, second_order
 
@@ -138,7 +138,7 @@ def test_analysis_predicts_simulation(plant, points):
     pd = an.discretize(P, 0.05)
     assert an.closed_loop(pd, an.controller_tf("tde", 0.05, {"B": 0.5 * b_max}))["stable"]
     assert not an.closed_loop(pd, an.controller_tf("tde", 0.05, {"B": 2.0 * b_max}))["stable"]
-    held = {"tendon_phase.rate_band": 1e6}
+    held = HELD_BRANCH
     good = an.simulate_tde(plant, points["heating"], 0.5 * b_max, 0.05, start=held)
     bad = an.simulate_tde(plant, points["heating"], 2.0 * b_max, 0.05, start=held)
     assert good["tail_rms_error"] < 0.05 and good["tail_voltage_peak_to_peak"] < 0.01
