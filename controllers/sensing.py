@@ -41,9 +41,11 @@ class FlexSensorReader(Controller):
 class SelfSensingStiffness(Controller):
     """S_a = E1 I1 + 4 E3(R3) I3 with E3 = z3 R3^3 + z2 R3^2 + z1 R3 + z0 per branch   (Eqs 35, 10)
 
-    The cubics are fitted to the plant's own R3-E3 data (smarobot.cosim.calibration; the printed
-    coefficients are not consistent with Table 1: READING.md item 14). The branch is heating
-    while R3 falls and cooling while it rises (by more than `band` per sample), held otherwise.
+    The cubics are fitted to the plant's R3-E3 data (smarobot.cosim.calibration, on the measured,
+    noisy R3; the printed coefficients are not consistent with Table 1: docs/reading.md). The
+    branch is heating while R3 falls and cooling while it rises: it switches once R3 has moved
+    back by more than `band` from its extreme since the last switch. With tau > 0 that decision
+    is taken on R3 low-passed over tau (a noisy measurement); E3 is computed from R3 itself.
     E3 is clipped to [E_M, E_A].
     """
 
@@ -56,10 +58,11 @@ class SelfSensingStiffness(Controller):
     E1: float = _BEND["E1"]
     I1: float = _BEND["I1"]
     I3: float = _BEND["I3"]
-    band: float = 1e-6
+    band: float = 1e-6        # Ohm
+    tau: float = 0.0          # s; 0: no filter
 
     def reset(self):
-        self.r_prev = None
+        self.r_f = self.r_ext = None
         self.heating = True
 
     @staticmethod
@@ -68,12 +71,16 @@ class SelfSensingStiffness(Controller):
 
     def step(self, t, u):
         r = u["R3"]
-        if self.r_prev is not None:
-            if r < self.r_prev - self.band:
-                self.heating = True
-            elif r > self.r_prev + self.band:
-                self.heating = False
-        self.r_prev = r
+        if self.r_f is None:
+            self.r_f = self.r_ext = r
+        else:
+            self.r_f += (1.0 - math.exp(-self.dt / self.tau) if self.tau > 0 else 1.0) * (r - self.r_f)
+            back = self.r_f - self.r_ext if self.heating else self.r_ext - self.r_f
+            if back > self.band:
+                self.heating = not self.heating
+                self.r_ext = self.r_f
+            else:
+                self.r_ext = min(self.r_ext, self.r_f) if self.heating else max(self.r_ext, self.r_f)
         e3 = self.cubic(self.z_heating if self.heating else self.z_cooling, r)
         e3 = min(max(e3, self.E_M), self.E_A)
         return {"S_a": self.E1 * self.I1 + N_WIRES * e3 * self.I3, "E3_est": e3}

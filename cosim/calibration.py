@@ -57,10 +57,11 @@ def calibrate_actuator(plant: FmuPlant, **loop_args) -> dict:
 
 def self_sensing_data(plant: FmuPlant, voltages=(2.0, 2.6, 3.0, 3.4, 4.5), on=20.0, off=60.0, dt=0.05,
                       start: dict | None = None) -> dict:
-    """R3, E3 and the heating flag through on-off voltage heating of SMA-3 (the Fig. 11 experiment)."""
+    """R3 as measured (R3_meas, with the rig's noise, where the plant has it), E3 and the heating flag
+    through on-off voltage heating of SMA-3 (the Fig. 11 experiment)."""
     plant.reset({**(start or {}), "stiffness_heat.drive": 1.0})
     rows = []
-    names = ["R3", "E3", "stiffness_heat.heating"]
+    names = ["R3_meas" if "R3_meas" in plant.vr else "R3", "E3", "stiffness_heat.heating"]
     for v in voltages:
         for duration, level in ((on, v), (off, 0.0)):
             for _ in range(int(round(duration / dt))):

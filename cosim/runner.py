@@ -3,11 +3,14 @@ metrics. Writing the results is cosim.results' job; printing and plotting are th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from smarobot.controllers import (POSITION_CONTROLLERS, ControllerError, FlexSensorReader, OnOffStiffness,
                                   PositionReference, SelfSensingStiffness, StiffnessReference, StiffnessSmcRbf)
+
+from smarobot.models.soft_robot import estimator_parameters
 
 from .cache import calibration, fmu_for
 from .master import CoSimulation, WiringError, block_node, fmu_node
@@ -52,8 +55,11 @@ def assemble(sc: Scenario, controller: str, plant: FmuPlant, plant_start: dict, 
         blocks.append(block_node("stiffness_reference", StiffnessReference(
             dt=dt, segments=tuple(map(tuple, sc.stiffness["segments"])),
             **({"initial": sc.stiffness["initial"]} if "initial" in sc.stiffness else {})), w.get("stiffness_reference")))
-        sensing = SelfSensingStiffness(dt=dt, z_heating=tuple(cal["z_heating"]), z_cooling=tuple(cal["z_cooling"]))
-        blocks.append(block_node("self_sensing", sensing, w.get("self_sensing")))
+        sensing = SelfSensingStiffness(dt=dt, z_heating=tuple(cal["z_heating"]), z_cooling=tuple(cal["z_cooling"]),
+                                       **self_sensing_filter(plant, plant_start, dt))
+        # the self-sensing reads the measured R3 (seeded noise, r3_meter), not the plant's own value
+        measured = {"R3": "R3_meas"} if "R3_meas" in plant.vr else {}
+        blocks.append(block_node("self_sensing", sensing, {**measured, **(w.get("self_sensing") or {})}))
         blocks.append(block_node("stiffness_controller", _params(sc, "stiffness", StiffnessSmcRbf(dt=dt)),
                                  w.get("stiffness_controller")))
         if controller == "estimated_force":
@@ -66,6 +72,33 @@ def assemble(sc: Scenario, controller: str, plant: FmuPlant, plant_start: dict, 
     fmus[0].outputs.update({v: v for v in sc.record if v in plant.vr})
     fmus += extras
     return CoSimulation(dt, fmus, blocks)
+
+
+SENSING_TAU = 1.0      # s: the self-sensing's branch detector low-passes R3 over this time
+
+
+def self_sensing_filter(plant: FmuPlant, plant_start: dict, dt: float) -> dict:
+    """Branch detection of the self-sensing matched to the R3 measurement noise of the plant: R3
+    low-passed over SENSING_TAU, and a reversal only once the filtered R3 has moved back 8 standard
+    deviations of its filtered noise from its extreme (a noise-free R3 keeps the 1e-6 Ohm default)."""
+    declared = {v.name: v.start for v in plant.md.modelVariables}
+    noise = float(plant_start.get("r3_meter.noise_std", declared.get("r3_meter.noise_std") or 0.0))
+    if noise <= 0.0 or "R3_meas" not in plant.vr:
+        return {}
+    a = 1.0 - math.exp(-dt / SENSING_TAU)
+    return {"tau": SENSING_TAU, "band": 8.0 * noise * math.sqrt(a / (2.0 - a))}
+
+
+def estimator_start(sc: Scenario) -> dict:
+    """Start values of the controller-side SMA-3 model: the default identification error
+    (models.soft_robot.estimator_parameters) scaled by controller.estimator.mismatch (default 1;
+    0 makes it the plant's twin), then the table's own variables."""
+    table = dict(sc.controller_parameters.get("estimator") or {})
+    mismatch = table.pop("mismatch", 1.0)
+    try:
+        return {**estimator_parameters(mismatch), **table}
+    except ValueError as e:
+        raise ScenarioError(f"{sc.path}: controller.estimator.mismatch: {e}") from None
 
 
 def plant_start_values(sc: Scenario, controller: str, plant: FmuPlant) -> dict:
@@ -103,7 +136,10 @@ def check(sc: Scenario) -> None:
             _params(sc, name, cls())
     if sc.controller_parameters.get("estimator"):       # start values of the controller-side SMA-3 model
         model_names = {v.name for v in read_model_description(str(fmu_for("StiffnessModel", str(sc.path)))).modelVariables}
+        estimator_start(sc)                                # mismatch in range
         for name, value in sc.controller_parameters["estimator"].items():
+            if name == "mismatch":
+                continue
             if name not in model_names or isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ScenarioError(f"{sc.path}: controller.estimator.{name}: expected a number for a variable of "
                                     f"StiffnessModel (e.g. stiffness_heat.a1), got {value!r}")
@@ -143,7 +179,7 @@ def run_scenario(sc: Scenario, progress: bool = True) -> list:
                 model = FmuPlant(fmu_for("StiffnessModel", f"{sc.path}"), instance_name="estimator")
                 port = {"i_sma3": "i_sma3", "S_b_est": "S_b_est", **sc.wiring.get("estimator", {})}
                 estimator = fmu_node("estimator", model, {"i_sma3": port["i_sma3"]}, {"S_b": port["S_b_est"]},
-                                     sc.controller_parameters.get("estimator"))
+                                     estimator_start(sc))
                 extras.append(estimator)
             for c in sc.controllers:
                 nodes = [x for x in extras if x is not estimator or c == "estimated_force"]

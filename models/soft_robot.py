@@ -80,3 +80,22 @@ class SoftRobot(StiffnessModel):
                "T2": "tendon_heat.T", "xi2": "tendon_phase.xi", "sigma2": "tendon_phase.sigma",
                "R3_meas": "r3_meter.R_meas"}
     experiment = {"stop_time": 500.0, "step_size": 0.05}
+
+
+# The controller-side model is a model of the rig, not a copy of the plant: by default its SMA-3
+# parameters are the plant's as an identification from Fig. 3-type data would get them, the
+# convection h(T) of Eq 2 within 5 % and the transformation temperatures within 1 K (the paper's own
+# Eqs 1-11 agree with its experiments "qualitatively"). docs/model.md states the default mismatch.
+ESTIMATOR_MISMATCH = {"h": 0.05, "T": 1.0}      # relative error of h(T), offset of A_s, A_f, M_s, M_f [K]
+
+
+def estimator_parameters(mismatch: float = 1.0) -> dict:
+    """Start values of StiffnessModel for the default identification error scaled by `mismatch`
+    (0: the plant's own parameters; 1: ESTIMATOR_MISMATCH)."""
+    if not (isinstance(mismatch, (int, float)) and not isinstance(mismatch, bool) and 0.0 <= mismatch <= 10.0):
+        raise ValueError(f"estimator mismatch: expected a number in [0, 10], got {mismatch!r}")
+    h, dT = 1.0 + mismatch * ESTIMATOR_MISMATCH["h"], mismatch * ESTIMATOR_MISMATCH["T"]
+    heat, phase = StiffnessHeat.params, StiffnessPhase.params
+    values = {f"stiffness_heat.{k}": heat[k].value * h for k in ("a1", "a2", "a3", "a4")}       # h(T) of Eq 2
+    values.update({f"stiffness_phase.{k}": phase[k].value + dT for k in ("A_s", "A_f", "M_s", "M_f")})
+    return values

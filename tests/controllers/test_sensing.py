@@ -45,7 +45,7 @@ def test_reading_other_calibration():
 
 def plant_voltage(x):
     """The plant's forward model: FlexSensor's SymPy output at steady state x_f = x, no noise, no ADC."""
-    block = FlexSensor()
+    block = FlexSensor(noise_std=0.0, adc_bits=0.0)         # the rig's defaults have both
     p = SimpleNamespace(**{k: block.param_value(k) for k in block.params})
     v = block.output(sp.Float(0.0), SimpleNamespace(x_f=sp.Float(x)), SimpleNamespace(x=sp.Float(x)), p)["V"]
     return float(v)
@@ -128,3 +128,20 @@ def test_reset_restores_heating_branch():
     assert c.step(0.10, {"R3": 3.9})["E3_est"] == pytest.approx(cubic(ZC, 3.9), rel=REL)
     c.reset()
     assert c.step(0.0, {"R3": 3.9})["E3_est"] == pytest.approx(cubic(ZH, 3.9), rel=REL)
+
+
+def test_branch_switch_on_a_noisy_r3_waits_for_a_real_reversal():
+    """With tau = 1 s and a band of 5 mOhm, R3 noise of 4 mOhm per sample never switches the branch
+    while R3 falls steadily; a real rise of 0.05 Ohm switches it to cooling within 2 s."""
+    import numpy as np
+
+    rng = np.random.default_rng(1)
+    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC, tau=1.0, band=5e-3)
+    branch = []
+    r_true = np.concatenate([np.linspace(4.0, 3.6, 400), np.linspace(3.6, 3.65, 40), np.full(200, 3.65)])
+    for k, r in enumerate(r_true + rng.normal(0.0, 4e-3, len(r_true))):
+        out = c.step(0.05 * k, {"R3": r})
+        branch.append(out["E3_est"] == pytest.approx(cubic(ZH, r), rel=REL))
+    branch = np.array(branch)
+    assert branch[:400].all()                     # falling: heating throughout, despite the noise
+    assert not branch[440 + 40:].any()            # 2 s after the rise ended: cooling
