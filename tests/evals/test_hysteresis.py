@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from smarobot.fmu.build import build_fmu
-from smarobot.fmu.plant import FmuPlant
+from smarobot.cosim.plant import FmuPlant
 from smarobot.models.reference import ReferenceSimulator
 from smarobot.models.soft_robot import SoftRobot
 

@@ -28,7 +28,8 @@ def test_export_default_is_the_soft_robot_plant(tmp_path):
     assert code == 0, err
     assert out.strip().splitlines()[-1] == str(Path("build") / "SoftRobot.fmu")
     assert (tmp_path / "build" / "SoftRobot.fmu").is_file()
-    assert out.startswith("compiled SoftRobot: 6 states, 4 inputs, 12 outputs")
+    # 7 states (SMA-2's retreat w since the hysteresis change), 13 outputs (R3_meas)
+    assert out.startswith("compiled SoftRobot: 7 states, 4 inputs, 13 outputs")
 
 
 def test_export_from_a_file_path(tmp_path):
