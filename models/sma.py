@@ -4,7 +4,7 @@ The cosine phase kinetics of Liang and Rogers (paper Eqs 4-6) on a temperature-l
 argument theta (the wire temperature for SMA-3, the stress-shifted temperature
 theta = T - sigma/C for SMA-2), with the branch passing through the last reversal
 point so that the martensite fraction is continuous across reversals (the rule of
-Elahinia and Gilardi; docs/model.md, readings):
+Elahinia and Gilardi; docs/reading.md 1.2):
 
     heating:  xi = 1/2 xi_M (k_A(theta) + 1),               k_A = cos(a_A clip(theta - A_s, 0, A_f - A_s))
     cooling:  xi = 1/2 (1 - xi_A) k_M(theta) + 1/2 (1 + xi_A), k_M = cos(a_M clip(theta - M_f, 0, M_s - M_f))
@@ -12,7 +12,11 @@ Elahinia and Gilardi; docs/model.md, readings):
 
 At a reversal (theta_r, xi_r) the new branch's anchor is chosen so that it passes
 through that point:  xi_M = 2 xi_r/(k_A(theta_r) + 1),
-xi_A = (2 xi_r - 1 - k_M(theta_r))/(1 - k_M(theta_r)).
+xi_A = (2 xi_r - 1 - k_M(theta_r))/(1 - k_M(theta_r)). SMA-3 uses these anchors.
+
+SMA-2 (actuator.TendonPhase) uses the shapes H = (k_A + 1)/2 and K = (k_M + 1)/2 with a branch
+through two points, its origin and the return point it aims at: xi = xi_t + g (S(theta) - S(theta_t)),
+g = branch_gain(...). Through a pure phase as the return point that is the anchored branch above.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""SoftRobot: the whole plant of the paper, as one diagram (docs/model.md).
+"""SoftRobot: the whole plant of the paper, as one diagram (docs/model.md, docs/reading.md 1.1).
 
  i_SMA-3 / V_SMA-3 ─► stiffness_heat ─► stiffness_phase ─► stiffness_wires ─► stiffness ─► S_b ─┐
                            ▲  R3 ◄───────────────────────────────┘                                 │

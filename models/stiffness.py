@@ -1,7 +1,7 @@
 """The SMA-3 stiffness subsystem: four Joule-heated wires whose phase sets the bending
 stiffness (paper Eqs 1-11, Tables 1-2).
 
-Readings of the paper (docs/model.md): the density is 6.5e-6 kg/mm^3; R3 is the
+Readings of the paper (docs/reading.md section 2): the density is 6.5e-6 kg/mm^3; R3 is the
 resistance of the series string of the four wires, so i^2 R3 heats the mass and
 surface of all four; Table 1's transformation temperatures are A_s = 26.7, A_f = 45,
 M_s = 39, M_f = 25.5 degC; a_A, a_M follow from Eq 6; Eq 11 applies to a cooling that
@@ -165,7 +165,7 @@ class StiffnessWires(Block):
     E3 = xi E_M + (1 - xi) E_A
     R3 = (xi R_M + (1 - xi) R_A)(1 + alpha_R (T - T_amb))
     The temperature coefficient alpha_R (not in the paper) gives the R3-E3 hysteresis of
-    Fig. 11; with alpha_R = 0, R3 and E3 are linearly related (docs/model.md, readings item 9).
+    Fig. 11; with alpha_R = 0, R3 and E3 are linearly related (docs/reading.md item 14).
     """
 
     params = {
