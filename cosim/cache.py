@@ -2,7 +2,7 @@
 kept in build/ and rebuilt only when a source is newer.
 
 Several `smarobot` processes may share build/: a rebuild holds an exclusive lock on
-`<file>.lock` (fcntl.flock, released when the process ends, however it ends) and looks again
+`<file>.lock` (fmu.build.locked: fcntl.flock, released when the process ends) and looks again
 once it has the lock, so one process builds and the others use its result; a cache file is
 written under a per-process temporary name and renamed into place, so a reader sees the old
 file or the new one, never half of one.
@@ -10,15 +10,11 @@ file or the new one, never half of one.
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import hashlib
 import json
-import os
-import tempfile
 from pathlib import Path
 
-from smarobot.fmu.build import build_fmu
+from smarobot.fmu.build import atomic_write, build_fmu, locked
 from smarobot.models.catalog import CATALOG, resolve
 from smarobot.models.errors import SmarobotError
 
@@ -35,38 +31,13 @@ class CacheError(SmarobotError):
     """build/ cannot hold a build product; the message names the path."""
 
 
-@contextlib.contextmanager
-def locked(path: Path):
-    """An exclusive lock on `<path>.lock` for the duration of the block (blocks until free)."""
-    lock = path.with_name(path.name + ".lock")
-    try:
-        lock.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW, 0o644)
-    except OSError as e:
-        raise CacheError(f"{lock}: cannot create the lock file ({e.strerror or e})") from None
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
-        yield
-    finally:
-        os.close(fd)                     # releases the lock
-
-
 def write_atomic(path: Path, data: bytes) -> None:
     """`data` into `path` through a per-process temporary file in the same folder and a rename."""
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+        with atomic_write(path, "wb") as f:
+            f.write(data)
     except OSError as e:
         raise CacheError(f"{path}: cannot be written ({e.strerror or e})") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException as e:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        if isinstance(e, OSError):
-            raise CacheError(f"{path}: cannot be written ({e.strerror or e})") from None
-        raise
 
 
 def _sources_mtime() -> float:

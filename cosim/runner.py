@@ -15,6 +15,7 @@ from pathlib import Path
 from smarobot.controllers import (POSITION_CONTROLLERS, ControllerError, FlexSensorReader, OnOffStiffness,
                                   PositionReference, SelfSensingStiffness, StiffnessReference, StiffnessSmcRbf)
 from smarobot.controllers.expressions import ExpressionError, evaluate
+from smarobot.models.soft_robot import estimator_parameters
 
 from .cache import calibration, fmu_for
 from .master import CoSimulation, WiringError, block_node, fmu_node
@@ -78,7 +79,10 @@ def assemble(sc: Scenario, controller: str, plant: FmuPlant, plant_start: dict, 
             dt=dt, segments=st.segments, **({"initial": st.initial} if st.initial is not None else {})),
             w.get("stiffness_reference")))
         fits = {k: tuple(cal[k]) for k in ("z_heating", "z_cooling")} if cal is not None else {}
-        blocks.append(block_node("self_sensing", SelfSensingStiffness(dt=dt, **fits), w.get("self_sensing")))
+        sensing = SelfSensingStiffness(dt=dt, **fits, **self_sensing_filter(plant, plant_start, dt))
+        # the self-sensing reads the measured R3 (seeded noise, r3_meter), not the plant's own value
+        measured = {"R3": "R3_meas"} if "R3_meas" in plant.vr else {}
+        blocks.append(block_node("self_sensing", sensing, {**measured, **(w.get("self_sensing") or {})}))
         blocks.append(block_node("stiffness_controller", _params(sc, "stiffness", StiffnessSmcRbf(dt=dt)),
                                  w.get("stiffness_controller")))
         if controller == "estimated_force":
@@ -90,6 +94,33 @@ def assemble(sc: Scenario, controller: str, plant: FmuPlant, plant_start: dict, 
     fmus[0].outputs.update({v: v for v in sc.record if v in plant.vr})
     fmus += extras
     return CoSimulation(dt, fmus, blocks)
+
+
+SENSING_TAU = 1.0      # s: the self-sensing's branch detector low-passes R3 over this time
+
+
+def self_sensing_filter(plant: FmuPlant, plant_start: dict, dt: float) -> dict:
+    """Branch detection of the self-sensing matched to the R3 measurement noise of the plant: R3
+    low-passed over SENSING_TAU, and a reversal only once the filtered R3 has moved back 8 standard
+    deviations of its filtered noise from its extreme (a noise-free R3 keeps the 1e-6 Ohm default)."""
+    declared = {v.name: v.start for v in plant.md.modelVariables}
+    noise = float(plant_start.get("r3_meter.noise_std", declared.get("r3_meter.noise_std") or 0.0))
+    if noise <= 0.0 or "R3_meas" not in plant.vr:
+        return {}
+    a = 1.0 - math.exp(-dt / SENSING_TAU)
+    return {"tau": SENSING_TAU, "band": 8.0 * noise * math.sqrt(a / (2.0 - a))}
+
+
+def estimator_start(sc: Scenario) -> dict:
+    """Start values of the controller-side SMA-3 model: the default identification error
+    (models.soft_robot.estimator_parameters) scaled by controller.estimator.mismatch (default 1;
+    0 makes it the plant's twin), then the table's own variables."""
+    table = dict(sc.controller_parameters.get("estimator") or {})
+    mismatch = table.pop("mismatch", 1.0)
+    try:
+        return {**estimator_parameters(mismatch), **table}
+    except ValueError as e:
+        raise ScenarioError(f"{sc.key('controller.estimator.mismatch')}: {e}") from None
 
 
 def plant_start_values(sc: Scenario, controller: str, plant: FmuPlant) -> dict:
@@ -294,9 +325,10 @@ def _open_extras(sc: Scenario, check: bool) -> list:
         if any(needs_estimator(sc, c) for c in sc.controllers):
             model = _open(sc, "controller.estimator", ESTIMATOR_FMU, "estimator")
             extras.append(model)
-            values = sc.controller_parameters.get("estimator", {})
+            values = estimator_start(sc)
             if check:
-                _check_start_values(sc, "controller.estimator", values, model)
+                own = {k: v for k, v in sc.controller_parameters.get("estimator", {}).items() if k != "mismatch"}
+                _check_start_values(sc, "controller.estimator", own, model)
             port = {p: p for p in ESTIMATOR_PORTS} | sc.wiring.get("estimator", {})
             extras[-1] = fmu_node("estimator", model, {"i_sma3": port["i_sma3"]}, {"S_b": port["S_b_est"]}, values)
     except BaseException:

@@ -1,19 +1,28 @@
-"""SoftRobot: the whole plant of the paper, as one diagram (READING.md section 1.1).
+"""SoftRobot: the whole plant of the paper, as one diagram (docs/model.md, docs/reading.md 1.1).
 
  i_SMA-3 / V_SMA-3 ─► stiffness_heat ─► stiffness_phase ─► stiffness_wires ─► stiffness ─► S_b ─┐
                            ▲  R3 ◄───────────────────────────────┘                                 │
  V_SMA-2 / PWM ─► driver ─► tendon_heat ─► tendon_phase ─► sigma ─► tendon ─► moment ─► bend ◄──┘
-                                 ▲ R2 ◄────────┘   ▲ strain ◄────────┘ ◄── beta ──────┘  │
+                     T3 ──────┘  ▲ R2 ◄────────┘   ▲ strain ◄────────┘ ◄── beta ──────┘  │
                                                                                          x ─► flex ─► V_sensor
+ R3 ─► r3_meter ─► R3_meas (the self-sensing's measurement)
 """
 
 from .actuator import Tendon, TendonHeat, TendonPhase
 from .bending import ConstantCurvatureBend
 from .diagram import Diagram
 from .environment import Ambient
-from .sensors import FlexSensor, PwmDriver
+from .sensors import FlexSensor, PwmDriver, ResistanceMeter
 from .stiffness import BendingStiffness, StiffnessHeat, StiffnessPhase, StiffnessWires
 
+
+# The rig's instruments made ideal (continuous, noiseless): for a linearisation (the Jacobian of a
+# quantiser is zero) and for experiments on the physics alone. FMU variable names of SoftRobot.
+IDEAL_INSTRUMENTS = {"flex.adc_bits": 0.0, "flex.noise_std": 0.0, "flex.drift_std": 0.0,
+                     "driver.pwm_levels": 0.0, "r3_meter.noise_std": 0.0}
+# SMA-2 held on its branch, both ways and without reversals: the plant on which a linearisation
+# along a branch holds globally (an analysis device, not the rig).
+HELD_BRANCH = {"tendon_phase.hold_branch": 1.0}
 
 # The SMA-3 stiffness subsystem, wired the same in the plant and in the controller-side model.
 STIFFNESS_CONNECTIONS = [
@@ -51,9 +60,11 @@ class SoftRobot(StiffnessModel):
     tendon = Tendon()
     bend = ConstantCurvatureBend()
     flex = FlexSensor()
+    r3_meter = ResistanceMeter()
 
     connections = STIFFNESS_CONNECTIONS + [
         ("ambient.T", "tendon_heat.T_amb"), ("ambient.T", "tendon_phase.T_amb"),
+        ("stiffness_heat.T", "tendon_heat.T_sma3"), ("stiffness_wires.R", "r3_meter.R"),
         ("stiffness.S_b", "bend.S_b"),
         # SMA-2: voltage -> temperature -> phase and stress -> tendon force -> bending
         ("driver.V", "tendon_heat.V"), ("tendon_phase.R", "tendon_heat.R"),
@@ -66,5 +77,25 @@ class SoftRobot(StiffnessModel):
     ]
     inputs = {"V_sma2": "driver.V_cmd", "PWM_sma2": "driver.pwm", **STIFFNESS_INPUTS}
     outputs = {"x": "bend.x", "V_sensor": "flex.V", "F_d": "tendon.F", "beta": "bend.beta", **STIFFNESS_OUTPUTS,
-               "T2": "tendon_heat.T", "xi2": "tendon_phase.xi", "sigma2": "tendon_phase.sigma"}
+               "T2": "tendon_heat.T", "xi2": "tendon_phase.xi", "sigma2": "tendon_phase.sigma",
+               "R3_meas": "r3_meter.R_meas"}
     experiment = {"stop_time": 500.0, "step_size": 0.05}
+
+
+# The controller-side model is a model of the rig, not a copy of the plant: by default its SMA-3
+# parameters are the plant's as an identification from Fig. 3-type data would get them, the
+# convection h(T) of Eq 2 within 5 % and the transformation temperatures within 1 K (the paper's own
+# Eqs 1-11 agree with its experiments "qualitatively"). docs/model.md states the default mismatch.
+ESTIMATOR_MISMATCH = {"h": 0.05, "T": 1.0}      # relative error of h(T), offset of A_s, A_f, M_s, M_f [K]
+
+
+def estimator_parameters(mismatch: float = 1.0) -> dict:
+    """Start values of StiffnessModel for the default identification error scaled by `mismatch`
+    (0: the plant's own parameters; 1: ESTIMATOR_MISMATCH)."""
+    if not (isinstance(mismatch, (int, float)) and not isinstance(mismatch, bool) and 0.0 <= mismatch <= 10.0):
+        raise ValueError(f"estimator mismatch: expected a number in [0, 10], got {mismatch!r}")
+    h, dT = 1.0 + mismatch * ESTIMATOR_MISMATCH["h"], mismatch * ESTIMATOR_MISMATCH["T"]
+    heat, phase = StiffnessHeat.params, StiffnessPhase.params
+    values = {f"stiffness_heat.{k}": heat[k].value * h for k in ("a1", "a2", "a3", "a4")}       # h(T) of Eq 2
+    values.update({f"stiffness_phase.{k}": phase[k].value + dT for k in ("A_s", "A_f", "M_s", "M_f")})
+    return values
