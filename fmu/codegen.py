@@ -40,12 +40,14 @@ TEMPLATES = Path(__file__).parent / "templates"
 # Parameters of the embedded CoSimulation integrator, added to every FMU.
 # Their ranges are what the integrator can honour: at the loosest allowed tolerances a long
 # random SoftRobot run stays physical (tests/fmu/test_runtime_limits.py); at rtol 0.1 and
-# atol 1 it did not (T2 -21 degC, x -72 mm).
+# atol 1 it did not (T2 -21 degC, x -72 mm). atol above 1e-6 lets integration error in the
+# SMA-2 reversal state (w, resolved to its 1 mK reversal width) fire spurious reversals: 3453
+# events in that run at atol 1e-4 against 364 at 1e-6.
 SOLVER_PARAMS = [
     Variable("solver.rtol", "parameter", "1", "relative tolerance of the CoSimulation integrator "
              "(Dormand-Prince 5(4)); fmi2SetupExperiment's tolerance takes precedence", 1e-6, 1e-14, 1e-2),
     Variable("solver.atol", "parameter", "1", "absolute tolerance of the CoSimulation integrator",
-             1e-9, 1e-15, 1e-4),
+             1e-9, 1e-15, 1e-6),
     Variable("solver.max_step", "parameter", "s", "largest internal step of the CoSimulation integrator "
              "(0: no limit)", 0.0, 0.0, None),
 ]

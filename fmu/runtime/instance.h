@@ -71,10 +71,10 @@ SMAROBOT_INTERNAL int event_iteration(ModelInstance *c);            /* 0 on succ
  * the event iteration (pending state events), then every clock whose instant is due takes
  * its sample (all updates from pre() values, at once), then the event iteration again. */
 #define SAMPLE_TOL 1e-9                           /* relative: an instant this close to time is due */
-int samples_start(ModelInstance *c);              /* at initialisation: check periods, first sample at/after d.time */
-double next_sample_time(const ModelInstance *c);  /* earliest next sample instant; HUGE_VAL without clocks */
-int sample_due(const ModelInstance *c);           /* 1 if a sample instant is due at d.time (or was passed) */
-int event_instant(ModelInstance *c);              /* 0 on success, -1 with a log message */
+SMAROBOT_INTERNAL int samples_start(ModelInstance *c);              /* at initialisation: check periods, first sample at/after d.time */
+SMAROBOT_INTERNAL double next_sample_time(const ModelInstance *c);  /* earliest next sample instant; HUGE_VAL without clocks */
+SMAROBOT_INTERNAL int sample_due(const ModelInstance *c);           /* 1 if a sample instant is due at d.time (or was passed) */
+SMAROBOT_INTERNAL int event_instant(ModelInstance *c);              /* 0 on success, -1 with a log message */
 
 /* CoSimulation: from d.time to t_end; 0 on success, -1 with a log message (values then unspecified). */
 SMAROBOT_INTERNAL int instance_do_step(ModelInstance *c, double t_end);

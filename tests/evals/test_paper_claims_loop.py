@@ -4,6 +4,7 @@ The numbers themselves are printed beside the paper's by `smarobot run`; here on
 paper claims is asserted: the orderings, and that closed-loop stiffness control tracks S_d.
 """
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,8 @@ def results():
         key = (name, tuple(sorted((plant or {}).items())))
         if key not in cache:
             sc = load(SCENARIOS / f"{name}.toml")
-            sc.plant_parameters.update(plant or {})
+            sc = dataclasses.replace(sc, plant=dataclasses.replace(
+                sc.plant, parameters={**sc.plant.parameters, **(plant or {})}))
             cache[key] = (sc, {r.controller: r for r in run_scenario(sc, progress=False)})
         return cache[key]
     return get

@@ -237,7 +237,7 @@ def test_set_real_parameter_below_min(vdp, fmu_path):
 @pytest.mark.parametrize("name, value, text", [
     # ranges tightened to what the integrator honours (issue 8 item 6)
     ("solver.rtol", 0.5, "value 0.5 for solver.rtol is outside its range [1e-14, 0.01]"),
-    ("solver.atol", 0.0, "value 0 for solver.atol is outside its range [1e-15, 0.0001]"),
+    ("solver.atol", 0.0, "value 0 for solver.atol is outside its range [1e-15, 1e-06]"),
     ("solver.max_step", -1.0, "value -1 for solver.max_step is outside its range [0, inf]"),
 ])
 def test_set_real_solver_parameter_out_of_range(vdp, name, value, text):

@@ -19,7 +19,7 @@ from smarobot.models.soft_robot import SoftRobot
 
 STEP = 0.05
 T_AMB = 25.0
-LOOSEST = {"solver.rtol": 1e-2, "solver.atol": 1e-4}
+LOOSEST = {"solver.rtol": 1e-2, "solver.atol": 1e-6}
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +107,8 @@ def test_loosest_tolerances_stay_physical_and_in_bounds(plant):
         assert run[name].min() >= 0.0 and run[name].max() <= 1.0, name
     assert run["xi2"].min() < 0.01 and run["x"].max() > 60            # the run went through the transformation
     events = [text for _, _, text in inst.messages if text.startswith("event ")]
-    # measured 137; with the band 10x narrower 1321, without bands 500 000 in one 0.05 s step
+    # measured 364 (215 at rtol 1e-3); 3453 at atol 1e-4 (the SMA-2 reversal state w is then not resolved
+    # to its 1 mK width); without the event bands 500 000 in one 0.05 s step
     assert len(events) < 400, len(events)
 
 

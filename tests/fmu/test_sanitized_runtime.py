@@ -54,7 +54,7 @@ CASES = [  # start values, start time, communication step, steps, does the step 
     ({"n.rate": 1e-3}, -1e308, 1e300, 1, False),         # k = -1e305: the fmod path
     ({}, 0.0, 1e308, 1, False),                          # absurd step: fails fast, no UB in the budget
     ({"solver.max_step": 1e-13}, 0.0, 0.05, 1, False),   # impossible step limit
-    ({"solver.rtol": 1e-2, "solver.atol": 1e-4}, 0.0, 0.05, 20, True),
+    ({"solver.rtol": 1e-2, "solver.atol": 1e-6}, 0.0, 0.05, 20, True),
 ]
 
 CHILD = textwrap.dedent("""
