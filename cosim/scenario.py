@@ -178,13 +178,19 @@ class _Checker:
 
 def load(path: str | Path) -> Scenario:
     path = Path(path)
-    ck = _Checker(path)
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such scenario file") from None
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    return from_data(data, path)
+
+
+def from_data(data: dict, path: str | Path) -> Scenario:
+    """The Scenario of parsed TOML data (a variant built in memory); errors name `path`."""
+    path = Path(path)
+    ck = _Checker(path)
     ck.table(data, "", {"title": 0, "figure": 0, "duration": 0, "dt": 0, "seed": 0, "controllers": 0, "plant": 0,
                         "reference": 0, "stiffness": 0, "controller": 0, "metrics": 0, "fmus": 0, "wiring": 0,
                         "record": 0}, required=("duration", "dt", "controllers", "reference"))
