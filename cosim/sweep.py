@@ -206,7 +206,10 @@ def parse_param(spec: str) -> Param:
     name, value = name.strip(), value.strip()
     if not sep or not name or not value:
         raise SweepError(f"--param {spec!r}: expected {PARAM_GRAMMAR}")
-    override_path(name)                     # an unknown name fails here, with the grammar
+    try:
+        override_path(name)
+    except SweepError:
+        raise SweepError(f"--param {spec!r}: unknown override {name!r}: expected {NAME_GRAMMAR}") from None
     if ":" in value:
         parts = value.split(":")
         if len(parts) not in (2, 3):
@@ -270,6 +273,7 @@ class Task:
     overrides: dict = field(default_factory=dict)
     label: str = ""
     workdir: str = ""
+    summarise: object = None       # overrides run_tasks' summarise for this task (a picklable callable)
 
     def scenario(self):
         return variant(self.data, self.path, self.overrides)
@@ -291,7 +295,7 @@ def run_task(task: Task, summarise=metrics_only, *after) -> dict:
     _enter(task.workdir)
     try:
         sc = task.scenario()
-        return {"runs": summarise(sc, run_scenario(sc, progress=False))}
+        return {"runs": (task.summarise or summarise)(sc, run_scenario(sc, progress=False))}
     except Exception as e:            # noqa: BLE001 - recorded per configuration, reported by the caller
         return {"error": f"{type(e).__name__}: {e}"}
 
@@ -349,7 +353,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
     if n < 1:
         raise SweepError(f"--workers {n}: expected an integer >= 1")
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+                           silence_logs=logging.CRITICAL)
     try:
         client = Client(cluster)
         try:
@@ -411,7 +415,12 @@ def _submit(client, tasks, summarise, first_keys, progress, Progress) -> list:
     for done, f in enumerate(as_completed(futures)):
         bar.update(done, tasks[index[f.key]].label)
     bar.close()
-    results = client.gather(futures)
+    results = []
+    for f in futures:
+        try:
+            results.append(f.result())
+        except Exception as e:        # noqa: BLE001 - a worker that died (KilledWorker) or a lost task
+            results.append({"error": f"{type(e).__name__}: {e}"})
     client.cancel(list(warm.values()) + futures)
     return results
 

@@ -6,6 +6,8 @@
                                                  actuator: Fig. 5), with the paper's statements beside
     smarobot run SCENARIO... | --all [-o DIR]    run paper experiments; metrics beside the paper's
     smarobot analyse [SCENARIO] [-o DIR]         loop analysis with python-control: report, plots, JSON
+    smarobot sweep SCENARIO --param NAME=LO:HI:N  a scenario over many overrides, on Dask
+    smarobot claims [-o DIR] [--samples N]       the paper's claims over a sample of the unknowns, on Dask
     smarobot list                                the diagrams the catalog knows
 
 Every error is one line on stderr and a non-zero exit status; never a traceback.
@@ -135,6 +137,16 @@ def cmd_analyse(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from smarobot.tools.study import cmd_sweep as run
+    return run(args)
+
+
+def cmd_claims(args) -> int:
+    from smarobot.tools.study import cmd_claims as run
+    return run(args)
+
+
 def cmd_list(args) -> int:
     from smarobot.models.catalog import CATALOG, DEFAULT, resolve
 
@@ -182,6 +194,23 @@ def parser() -> argparse.ArgumentParser:
     a.add_argument("--dt", type=float, help="sample time [s] (default: the scenario's)")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     a.set_defaults(func=cmd_analyse)
+    w = sub.add_parser("sweep", help="a scenario over a grid or random sample of overrides, on Dask (docs/claims.md)")
+    w.add_argument("scenario", help="scenario TOML file")
+    w.add_argument("--param", action="append", metavar="NAME=LO:HI:N", help="an override to sweep (repeatable): "
+                   "NAME=LO:HI:N, NAME=LO:HI (with --samples) or NAME=V1,V2,...")
+    c = sub.add_parser("claims", help="the paper's claims over a sample of the unknowns, on Dask (docs/claims.md)")
+    c.add_argument("--scenarios-dir", default="scenarios", help="where the paper's scenarios are (default: scenarios)")
+    for q, samples, out in ((w, None, "out/sweep"), (c, 200, "out/claims")):
+        q.add_argument("--samples", type=int, default=samples, help=f"random configurations (default: "
+                       f"{samples or 'the full grid'})")
+        q.add_argument("--seed", type=int, default=0, help="seed of the sample (default 0)")
+        q.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786 "
+                       "(default: a local cluster on this machine's cores)")
+        q.add_argument("--workers", type=int, help="local cluster size (default: the number of cores)")
+        q.add_argument("-o", "--output", default=out, help=f"output folder (default: {out})")
+        q.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.set_defaults(func=cmd_sweep)
+    c.set_defaults(func=cmd_claims)
     ls = sub.add_parser("list", help="list the diagrams of the catalog")
     ls.set_defaults(func=cmd_list)
     return p
