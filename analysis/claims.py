@@ -12,7 +12,8 @@ where x_ref and S_d are constant, "track" where either moves. Each window of at 
                   a stiffness change (no reference transient there)       (stable)
   settles         hold: |x - x_d| <= band over the whole tail             (settling time finite)
   no_limit_cycle  hold: not (peak-to-peak > 2 band with >= 3 crossings of +-osc_band);
-                  track: crossings of +-osc_band at most twice those of x_ref and S_d, plus 4
+                  track: crossings of +-osc_band by the error minus its `detrend` moving
+                  mean at most twice those of x_ref and S_d, plus 4
   not_pinned      the command at V_min/V_max (PWM 0/255) in at most `pinned` of the tail
 
 A claim is counted as holding in a configuration only where every controller it compares is
@@ -49,6 +50,7 @@ class HealthCriteria:
     osc_band: float = 1.5      # mm: hysteresis of a crossing
     pinned: float = 0.05       # largest fraction of the tail at a command limit
     jump: float = 0.5          # mm: a reference change by more than this in one sample starts a window
+    detrend: float = 10.0      # s: tracking windows count crossings of the error minus its moving mean
     limits: tuple = ()         # (lo, hi) of the command; default V 0-6 or PWM 0-255
 
 
@@ -97,6 +99,12 @@ def _constant(x: np.ndarray) -> bool:
     return bool(np.ptp(x) <= 1e-9 * max(1.0, float(np.max(np.abs(x)))))
 
 
+def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving mean over n samples, averaging only the samples that exist at the ends."""
+    k = np.ones(n)
+    return np.convolve(x, k, mode="same") / np.convolve(np.ones_like(x), k, mode="same")
+
+
 def _cycles(x: np.ndarray) -> int:
     """Crossings of a driving signal (reference, S_d) about its mid-range, with a hysteresis of a
     tenth of its half range."""
@@ -122,6 +130,7 @@ def health(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
     if not (np.all(np.isfinite(result["x_meas"])) and np.all(np.isfinite(u))):
         fail("finite", "x_meas or the command is not finite")
         return {"healthy": False, "checks": checks, "reasons": reasons, "windows": []}
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
     judged = []
     for a, b, kind, cause in windows(result, criteria):
         t0, t1 = float(t[a]), float(t[b]) if b < len(t) else float(t[-1])
@@ -152,12 +161,16 @@ def health(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
                 fail("no_limit_cycle", f"{w}: x - x_d oscillates, {info['peak_to_peak']:.3g} mm peak to peak, "
                                        f"{info['crossings']} crossings in the tail")
         else:       # a moving reference or S_d drives the error: allow twice their crossings
+            n = max(1, int(round(criteria.detrend / dt)))
+            fast = (e[a:b] - _moving_mean(e[a:b], n))[c - a:]
+            info["crossings"] = _crossings(fast, criteria.osc_band)
             driven = sum(_cycles(result[s][c:b]) for s in ("x_ref", "S_d") if s in result.signals)
             allowed = 2 * driven + 4
             info["crossings_allowed"] = allowed
             if info["crossings"] > allowed:
-                fail("no_limit_cycle", f"{w}: x - x_d crosses +-{criteria.osc_band:g} mm {info['crossings']} times "
-                                       f"in the tail (x_ref and S_d allow {allowed})")
+                fail("no_limit_cycle", f"{w}: x - x_d crosses +-{criteria.osc_band:g} mm about its "
+                                       f"{criteria.detrend:g} s mean {info['crossings']} times in the tail "
+                                       f"(x_ref and S_d allow {allowed})")
         if info["at_limit"] > criteria.pinned:
             fail("not_pinned", f"{w}: {name} at a limit ({lo:g} or {hi:g}) {100 * info['at_limit']:.0f}% of the "
                                f"tail (at most {100 * criteria.pinned:g}%)")
