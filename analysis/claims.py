@@ -161,7 +161,7 @@ def health(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
                 fail("no_limit_cycle", f"{w}: x - x_d oscillates, {info['peak_to_peak']:.3g} mm peak to peak, "
                                        f"{info['crossings']} crossings in the tail")
         else:       # a moving reference or S_d drives the error: allow twice their crossings
-            n = max(1, int(round(criteria.detrend / dt)))
+            n = min(b - a, max(1, int(round(criteria.detrend / dt))))
             fast = (e[a:b] - _moving_mean(e[a:b], n))[c - a:]
             info["crossings"] = _crossings(fast, criteria.osc_band)
             driven = sum(_cycles(result[s][c:b]) for s in ("x_ref", "S_d") if s in result.signals)
@@ -758,7 +758,9 @@ def plot_margins(st: ClaimsStudy, summ: dict, path: Path) -> Path:
                    and e["margin"] is not None and math.isfinite(e["margin"])]
         k = c["counts"]
         if margins:
-            ax.hist(margins, bins=min(30, max(5, len(margins) // 4)), color="0.55")
+            bins = np.histogram_bin_edges(margins, bins=min(30, max(5, len(margins) // 4)))
+            ax.hist([[m for m in margins if m > 0], [m for m in margins if m <= 0]], bins=bins, stacked=True,
+                    color=["seagreen", "indianred"], label=["holds", "fails"])
         ax.axvline(0.0, color="crimson", lw=1)
         ax.set_title(f"{cid}: holds {k['holds']}/{c['n']}, unhealthy {k['unhealthy']}", fontsize=9)
         ax.set_xlabel(f"margin [{c['unit']}]", fontsize=8)

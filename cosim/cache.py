@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 
 from smarobot.fmu.build import build_fmu
@@ -51,5 +52,7 @@ def calibration(plant: FmuPlant, parameters: dict, closed_loop: bool) -> dict:
     if closed_loop:
         cal.update({k: list(v) for k, v in fit_self_sensing(plant, start=parameters).items() if k.startswith("z_")})
     cache.parent.mkdir(parents=True, exist_ok=True)
-    cache.write_text(json.dumps(cal, indent=1))
+    tmp = cache.with_name(f".{cache.name}.{os.getpid()}.part")     # sweep workers share the cache: never
+    tmp.write_text(json.dumps(cal, indent=1))                     # let one read a half-written file
+    os.replace(tmp, cache)
     return cal

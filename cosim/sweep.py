@@ -325,10 +325,12 @@ def _enter(workdir: str) -> None:
 
 
 def _plant_key(task: Task) -> str:
-    """What a run's calibration depends on: the plant table, the seed, the stiffness mode."""
+    """What a run's calibration depends on: the plant table, the seed, closed-loop stiffness or not
+    (a guess at the runner's cache key: a wrong guess costs a calibration computed twice, not a
+    wrong result, as the cache is written atomically)."""
     data = apply_overrides(task.data, task.overrides, task.path)
-    return json.dumps([task.workdir, data.get("plant"), data.get("seed"), (data.get("stiffness") or {}).get("kind"),
-                       data.get("controllers")], sort_keys=True, default=str)
+    closed = (data.get("stiffness") or {}).get("kind") == "closed_loop"
+    return json.dumps([task.workdir, data.get("plant"), data.get("seed", 1), closed], sort_keys=True, default=str)
 
 
 @contextmanager
