@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -294,7 +295,6 @@ def _ordering(metric, lesser, greater, part=None, label=""):
 
     def compare(s):
         return [(label or f"{greater} - {lesser}", value(s, greater) - value(s, lesser))]
-    compare.values = lambda s: (value(s, lesser), value(s, greater))
     return compare
 
 
@@ -484,7 +484,7 @@ def nominal_values(unknowns: tuple = UNKNOWNS) -> dict:
     return out
 
 
-_SINE_EXPR = __import__("re").compile(r"^\s*[-+0-9.eE]+\s*\+\s*[-+0-9.eE]+\s*\*\s*(sin\(.*\))\s*$")
+_SINE_EXPR = re.compile(r"^\s*[-+0-9.eE]+\s*\+\s*[-+0-9.eE]+\s*\*\s*(sin\(.*\))\s*$")
 
 
 def _reference_overrides(ref: dict, config: dict) -> dict:

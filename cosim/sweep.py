@@ -185,10 +185,6 @@ class Param:
     lo: float | None = None
     hi: float | None = None
 
-    @property
-    def label(self) -> str:
-        return self.name
-
 
 def _number(text: str, spec: str) -> float:
     try:
