@@ -13,7 +13,7 @@ import os
 import time
 from pathlib import Path
 
-from smarobot.cosim.sweep import Task, dask_client, parse_param, read_data, run_tasks, configurations
+from smarobot.cosim.sweep import Task, configurations, dask_client, parse_param, read_data, run_task, run_tasks
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,10 +22,17 @@ def load() -> str:
     return "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
 
 
+def _imports():
+    import smarobot.analysis.claims  # noqa: F401
+    import smarobot.cosim.runner  # noqa: F401
+
+
 def timed_sweep(tasks, workers: int) -> tuple:
-    """(seconds, results) of the tasks on a fresh local cluster of `workers`, cluster start-up excluded."""
+    """(seconds, results) of the tasks on a fresh local cluster of `workers`, its start-up and the
+    workers' imports excluded."""
     with dask_client(workers=workers) as client:
         client.wait_for_workers(workers)
+        client.run(_imports)                        # every worker imports smarobot before the clock starts
         t0 = time.perf_counter()
         results = run_tasks(tasks, progress=False, client=client)
         return time.perf_counter() - t0, results
@@ -47,6 +54,11 @@ def main(argv=None):
     tasks = lambda: [Task(str(path), data, c, label=str(c)) for c in configs]   # noqa: E731
     timed_sweep(tasks(), 2)                         # fills build/calibration: the timed runs compute none
     print(f"fig09 (460 s, estimated force + TDE), {len(configs)} configurations, 2 controller runs each")
+    t0 = time.perf_counter()
+    for t in tasks():
+        run_task(t)
+    serial = time.perf_counter() - t0
+    print(f"  in this process, no Dask: {serial:6.2f} s   [{load()}]")
     times = {}
     for workers in (1, 2):
         seconds, results = timed_sweep(tasks(), workers)
@@ -59,6 +71,7 @@ def main(argv=None):
             reference = results
         elif results != reference:
             print("  RESULTS DIFFER between 1 and 2 workers")
+    print(f"  Dask overhead on 1 worker: {times[1] / serial:5.2f}x the in-process time")
     speedup = times[1] / times[2]
     print(f"  speed-up 1 -> 2 workers: {speedup:5.2f}x   target >= 1.7x on an idle 2-core machine: "
           f"{'met' if speedup >= 1.7 else 'NOT met'} ({os.cpu_count()} cores, {load()})")
