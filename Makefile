@@ -27,6 +27,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_step.py
 	$(BIN)/python bench/bench_cosim.py
+	$(BIN)/python bench/bench_sweep.py
 
 clean:
 	rm -rf build $(OUT) .pytest_cache
