@@ -91,9 +91,11 @@ def plot_sweep(result, path: Path) -> Path:
 
 
 def cmd_claims(args) -> int:
-    from smarobot.analysis.claims import run_claims, summary, write_report
+    from smarobot.analysis.claims import ClaimsError, run_claims, summary, write_report
     from smarobot.cosim.results import prepare_folder
 
+    if args.samples < 1:
+        raise ClaimsError(f"--samples {args.samples}: expected an integer >= 1")
     out = prepare_folder(args.output)
     st = run_claims(samples=args.samples, seed=args.seed, scenarios_dir=args.scenarios_dir,
                     scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
