@@ -339,8 +339,15 @@ def read(path: Path) -> tuple:
 def load(path: str | Path) -> Scenario:
     """The scenario of a file, every value checked that needs no FMU (see the module docstring)."""
     path = Path(path)
-    ck = _Checker(path)
     data, digest = read(path)
+    return from_data(data, path, digest)
+
+
+def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
+    """The Scenario of parsed TOML data (a variant built in memory, e.g. by a sweep); errors name
+    `path`; `sha256` is the digest of the file's bytes when the data came from one."""
+    path = Path(path)
+    ck = _Checker(path)
     ck.table(data, "", TOP_KEYS, required=("duration", "dt", "controllers", "reference"))
     duration, dt = _timing(ck, data["duration"], data["dt"])
     controllers = _controllers(ck, data["controllers"])
@@ -357,7 +364,7 @@ def load(path: str | Path) -> Scenario:
         controller_parameters=_controller_parameters(ck, data.get("controller", {})),
         metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness),
         fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record,
-        sha256=digest)
+        sha256=sha256)
 
 
 def _timing(ck, duration, dt) -> tuple:
