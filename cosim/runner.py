@@ -385,17 +385,28 @@ def _formula_key(sc: Scenario, text) -> str:
     return "reference"
 
 
+def _calibration(sc: Scenario, plant: FmuPlant) -> dict:
+    base = plant_start_values(sc, sc.controllers[0], plant)
+    return calibration(plant, {k: v for k, v in base.items() if k != "driver.mode"}, sc.stiffness.kind == "closed_loop")
+
+
+def prepare(sc: Scenario) -> None:
+    """Build (or find in build/) everything the scenario's runs share: its FMUs and the plant's
+    calibration; a sweep does this once per plant configuration before its runs."""
+    with _open(sc, "plant.fmu", sc.plant.fmu, "plant") as plant:
+        _calibration(sc, plant)
+    _close(_open_extras(sc, check=False))
+
+
 def run_scenario(sc: Scenario, progress: bool = True) -> list:
     """Run every controller of the scenario; return one Run each (write them with cosim.results)."""
     runs = []
     with _open(sc, "plant.fmu", sc.plant.fmu, "plant") as plant:
         plant_path = plant.path
-        base = plant_start_values(sc, sc.controllers[0], plant)
         for r in sc.record:
             if r not in plant.vr:
                 raise ScenarioError(f"{sc.key('record')}: expected variables of {plant.path.name}, got {r!r}")
-        cal = calibration(plant, {k: v for k, v in base.items() if k != "driver.mode"},
-                          sc.stiffness.kind == "closed_loop")
+        cal = _calibration(sc, plant)
         extras = _open_extras(sc, check=False)
         try:
             for c in sc.controllers:

@@ -297,17 +297,13 @@ def run_task(task: Task, summarise=metrics_only, *after) -> dict:
 
 
 def warm_task(task: Task) -> str:
-    """Compute and cache what the runs of a plant configuration share (its FMUs and calibration),
-    by running the scenario for one step without metrics."""
-    from smarobot.cosim.runner import run_scenario
+    """Compute and cache what the runs of a plant configuration share (its FMUs and calibration)."""
+    from smarobot.cosim.runner import prepare
+    from smarobot.cosim.scenario import from_data
 
     _enter(task.workdir)
     try:
-        data = apply_overrides(task.data, task.overrides, task.path)
-        data["duration"] = data["dt"] = data.get("dt", 0.05)
-        data["metrics"] = []
-        from smarobot.cosim.scenario import from_data
-        run_scenario(from_data(data, task.path), progress=False)
+        prepare(from_data(apply_overrides(task.data, task.overrides, task.path), task.path))
     except Exception as e:            # noqa: BLE001 - the runs themselves will report it
         return f"{type(e).__name__}: {e}"
     return ""

@@ -159,7 +159,7 @@ def test_variants_are_checked_like_scenario_files(tiny):
     with pytest.raises(ScenarioError, match=r"tiny.toml: reference"):          # the scenario loader's own check
         Task(str(tiny), data, {"reference.segments": 3.0}).scenario()
     sc = Task(str(tiny), data, {"reference.value": 30.0, "controller.tde.B": 0.01}).scenario()
-    assert sc.reference["value"] == 30.0 and sc.controller_parameters == {"tde": {"B": 0.01}}
+    assert sc.reference.value == 30.0 and sc.controller_parameters == {"tde": {"B": 0.01}}
 
 
 def test_a_failing_configuration_is_recorded_not_raised(tiny):
