@@ -1,22 +1,29 @@
-"""Python controller blocks: the paper's position and stiffness controllers, the references,
-and what the controllers know of the plant (sensor reading, self-sensing). The controller-side
-SMA-3 model is an FMU of its own (models.soft_robot.StiffnessModel) in the loop."""
+"""The paper's loop as blocks of the block language: the position and stiffness controllers
+(sampled blocks), the references, the sensor reader and self-sensing. The open-loop stiffness
+estimator is the plant's own SMA-3 blocks (models/soft_robot.py StiffnessModel), an FMU node of
+the loop. Nothing here imports fmpy or the co-simulation: cosim/blocks.py compiles these blocks
+for the Python master.
+
+REGISTRY names the position controllers a scenario can list; adding one is one file and one line
+here (docs/develop.md, "Adding a controller"). A scenario may also name `path/to/file.py:Class`.
+"""
 
 from .base import Controller, ControllerError
 from .estimated_force import EstimatedForceController
 from .pi import IncrementalPI
-from .references import OnOffStiffness, PositionReference, StiffnessReference
+from .references import on_off_stiffness, position_reference, stiffness_reference
 from .sensing import FlexSensorReader, SelfSensingStiffness
 from .stiffness import StiffnessSmcRbf
 from .tde import TimeDelayController
 
 # The position controllers by the names scenarios use.
-POSITION_CONTROLLERS = {
+REGISTRY = {
     "estimated_force": EstimatedForceController,
     "tde": TimeDelayController,
     "pi": IncrementalPI,
 }
+POSITION_CONTROLLERS = REGISTRY        # the former name
 
 __all__ = ["Controller", "ControllerError", "EstimatedForceController", "FlexSensorReader", "IncrementalPI",
-           "OnOffStiffness", "POSITION_CONTROLLERS", "PositionReference", "SelfSensingStiffness",
-           "StiffnessReference", "StiffnessSmcRbf", "TimeDelayController"]
+           "POSITION_CONTROLLERS", "REGISTRY", "SelfSensingStiffness", "StiffnessSmcRbf", "TimeDelayController",
+           "on_off_stiffness", "position_reference", "stiffness_reference"]

@@ -1,17 +1,19 @@
 """The paper's proposed position controller: feed-forward from the estimated bending force,
-plus RBF and sliding-mode compensation (Eqs 12-24)."""
+plus RBF and sliding-mode compensation (Eqs 12-24), as a sampled block."""
 
 from __future__ import annotations
 
-import dataclasses
-import math
+import sympy as sp
 
-from .base import Controller, sat, saturate
-from .rbf import CENTRES, RbfNetwork
+from smarobot.models import Memory, Param, Port, SampledBlock, assign, clip, elements, sat
+from smarobot.models.sensors import PwmDriver
+
+from . import rbf
+
+_V_MAX = PwmDriver.params["V_max"].value
 
 
-@dataclasses.dataclass
-class EstimatedForceController(Controller):
+class EstimatedForceController(SampledBlock):
     """V_SMA-2 = f2(x, i_SMA-3, F_d) + psi (u_RBF + u_SMC)                         (Eqs 20, 23)
 
     beta_d  = p3 x_d^3 + p2 x_d^2 + p1 x_d + p0        [deg, x_d in mm]           (Eq 13)
@@ -20,79 +22,93 @@ class EstimatedForceController(Controller):
     u_SMC   = q s + eps sat(s / delta),  s = c e + de/dt                           (Eqs 21-22)
     u_RBF   = W^T H(e, de/dt), W <- W + alpha s H                                  (Eqs 16-19, 24)
 
-    Signs: e = x_d - x (READING.md item 16; the printed e = x - x_d with positive gains
-    would be positive feedback). de/dt = dx_d/dt - (x(k) - x(k-1))/dt, so a reference step
-    injects no derivative impulse. The feed-forward branch is heating while the estimated
-    force rises, cooling while it falls (by more than `branch_band` per sample), held
-    otherwise. The output is clipped to [V_min, V_max], the driver's range; the RBF does not
-    learn while the output is saturated in the direction of s (anti-windup).
+    Signs: e = x_d - x (docs/reading.md; the printed e = x - x_d with positive gains would be
+    positive feedback). de/dt = dx_d/dt - (x(k) - x(k-1))/period (the measured part is 0 at the
+    first sample), so a reference step injects no derivative impulse. The feed-forward branch is
+    heating while the estimated force rises, cooling while it falls (by more than `branch_band`
+    per sample), held otherwise; heating at the first sample. The output is clipped to
+    [V_min, V_max], the driver's range; the RBF learns after the output of the sample is formed,
+    and not while the output is saturated in the direction of s (anti-windup, `anti_windup` = 1).
+    The Eq 14 constants come from the runner's calibration of the plant (`calibrated`).
     """
 
-    inputs = ("x_ref", "x_ref_dot", "x_meas", "S_b_est")
-    outputs = ("V_sma2", "F_d_est", "V_ff")
-    # Table 3
-    p3: float = 0.1e-3
-    p2: float = -0.70e-2
-    p1: float = 1.277
-    p0: float = -0.533
-    n1: float = 4.4
-    n2: float = 5.0
-    n3: float = 0.806      # not in the paper: the plant's own Eq 14 fit (docs/model.md)
-    m1: float = 3.7
-    m2: float = 5.0
-    m3: float = 0.768      # not in the paper: the plant's own Eq 14 fit
-    psi: float = 1.458e-2
-    delta: float = 4.0
-    q: float = 3.7
-    eps: float = 0.01
-    c: float = 5.0
-    alpha: float = 0.01
-    sigma: float = 35.0
-    centres: tuple = CENTRES
-    rbf_update: str = "per_sample"
-    rbf_limit: float = math.inf
-    # geometry of Eq 10 (Table 1) and the driver
-    L: float = 0.1
-    d: float = 8e-3
-    V_min: float = 0.0
-    V_max: float = 6.0
-    branch_band: float = 1e-4
-    anti_windup: bool = True
+    params = {
+        "period": Param(0.05, "s", "sample period (the scenario's dt)", min=1e-6),
+        "p3": Param(0.1e-3, "deg/mm3", "Eq 13 coefficient p3 (Table 3)"),
+        "p2": Param(-0.70e-2, "deg/mm2", "Eq 13 coefficient p2 (Table 3)"),
+        "p1": Param(1.277, "deg/mm", "Eq 13 coefficient p1 (Table 3)"),
+        "p0": Param(-0.533, "deg", "Eq 13 coefficient p0 (Table 3)"),
+        "n1": Param(4.4, "V", "Eq 14 heating branch n1 (Table 3; calibrated on the plant)"),
+        "n2": Param(5.0, "V/N3", "Eq 14 heating branch n2 (Table 3; calibrated on the plant)"),
+        "n3": Param(0.806, "N", "Eq 14 heating branch n3 (not in the paper; calibrated on the plant)"),
+        "m1": Param(3.7, "V", "Eq 14 cooling branch m1 (Table 3; calibrated on the plant)"),
+        "m2": Param(5.0, "V/N3", "Eq 14 cooling branch m2 (Table 3; calibrated on the plant)"),
+        "m3": Param(0.768, "N", "Eq 14 cooling branch m3 (not in the paper; calibrated on the plant)"),
+        "psi": Param(1.458e-2, "V.s/mm", "compensation gain psi, Eq 23 (Table 3)"),
+        "delta": Param(4.0, "mm/s", "boundary layer delta, Eq 21 (Table 3)", min=1e-12),
+        "q": Param(3.7, "1", "sliding-mode gain q, Eq 21 (Table 3)"),
+        "eps": Param(0.01, "mm/s", "sliding-mode gain epsilon, Eq 21 (Table 3)"),
+        "c": Param(5.0, "1/s", "sliding-surface slope c, Eq 22 (Table 3)"),
+        "alpha": Param(0.01, "1", "RBF learning rate alpha, Eq 24 (Table 3)"),
+        **rbf.rbf_params("mm", "mm/s"),
+        "L": Param(0.1, "m", "backbone length L, Eq 10 (Table 1)", min=1e-9),
+        "d": Param(8e-3, "m", "tendon offset d, Eq 10 (Table 1)", min=1e-9),
+        "V_min": Param(0.0, "V", "lowest voltage command (the driver's)"),
+        "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)"),
+        "branch_band": Param(1e-4, "N", "change of F_d per sample that switches the Eq 14 branch", min=0.0),
+        "anti_windup": Param(1.0, "1", "1: no RBF learning while saturated in the direction of s",
+                             min=0.0, max=1.0),
+    }
+    inputs = {"x_ref": Port("mm", "desired position x_d"),
+              "x_ref_dot": Port("mm/s", "dx_d/dt"),
+              "x_meas": Port("mm", "measured position x (Eq 34)"),
+              "S_b_est": Port("N.m2", "estimated bending stiffness S_b")}
+    outputs = {"V_sma2": Port("V", "SMA-2 voltage command, Eq 23"),
+               "F_d_est": Port("N", "estimated bending force F_d, Eq 10"),
+               "V_ff": Port("V", "feed-forward f2, Eq 14")}
+    memories = {"x_prev": Memory(0.0, "mm", "x at the last sample"),
+                "F_prev": Memory(0.0, "N", "F_d at the last sample (the output F_d_est)"),
+                "heating": Memory(1.0, "1", "Eq 14 branch: 1 heating, 0 cooling"),
+                **rbf.rbf_memories(),
+                "V": Memory(0.0, "V", "voltage command of the last sample (the output V_sma2)"),
+                "V_ff": Memory(0.0, "V", "feed-forward of the last sample (the output V_ff)")}
 
-    def reset(self):
-        self.rbf = RbfNetwork(self.centres, self.sigma, self.alpha, self.rbf_update, self.rbf_limit)
-        self.x_prev = None
-        self.F_prev = None
-        self.heating = True
+    # what the runner provides (docs/develop.md, "Adding a controller")
+    calibrated = ("n1", "n2", "n3", "m1", "m2", "m3")
+    plant_settings: dict = {}
+    plots = {"input": ("V_sma2", 1.0, "V_SMA-2"), "force": ("F_d_est", 1.0, "estimated F_d")}
 
-    def bending_angle(self, x_d: float) -> float:
+    @staticmethod
+    def bending_angle(x_d, p):
         """Eq 13, in rad."""
-        return math.radians(((self.p3 * x_d + self.p2) * x_d + self.p1) * x_d + self.p0)
+        return (((p.p3 * x_d + p.p2) * x_d + p.p1) * x_d + p.p0) * sp.pi / 180
 
-    def feed_forward(self, force: float, heating: bool) -> float:
-        """Eq 14."""
-        if heating:
-            return self.n1 + self.n2 * (force - self.n3) ** 3
-        return self.m1 + self.m2 * (force - self.m3) ** 3
+    @staticmethod
+    def feed_forward(force, p) -> tuple:
+        """Eq 14: (heating branch, cooling branch)."""
+        return p.n1 + p.n2 * (force - p.n3) ** 3, p.m1 + p.m2 * (force - p.m3) ** 3
 
-    def step(self, t, u):
-        x_d, x = u["x_ref"], u["x_meas"]
-        force = self.bending_angle(x_d) * u["S_b_est"] / (self.L * self.d)
-        if self.F_prev is not None:
-            if force > self.F_prev + self.branch_band:
-                self.heating = True
-            elif force < self.F_prev - self.branch_band:
-                self.heating = False
-        self.F_prev = force
-        v_ff = self.feed_forward(force, self.heating)
-        e = x_d - x
-        de = u["x_ref_dot"] - ((x - self.x_prev) / self.dt if self.x_prev is not None else 0.0)
-        self.x_prev = x
-        s = self.c * e + de
-        H = self.rbf.hidden(e, de)
-        u_rbf = self.rbf.output(H)
-        u_smc = self.q * s + self.eps * sat(s / self.delta)
-        v = v_ff + self.psi * (u_rbf + u_smc)
-        if not (self.anti_windup and ((v >= self.V_max and s > 0) or (v <= self.V_min and s < 0))):
-            self.rbf.learn(s, H, self.dt)
-        return {"V_sma2": saturate(v, self.V_min, self.V_max), "F_d_est": force, "V_ff": v_ff}
+    def update(self, k, x, u, p):
+        first = sp.Eq(k, 0)
+        force = self.bending_angle(u.x_ref, p) * u.S_b_est / (p.L * p.d)                  # Eqs 13, 10
+        ff_heat, ff_cool = self.feed_forward(force, p)
+        held = sp.Piecewise((ff_heat, x.heating > sp.Rational(1, 2)), (ff_cool, True))
+        rises, falls = force > x.F_prev + p.branch_band, force < x.F_prev - p.branch_band
+        heating = sp.Piecewise((x.heating, first), (1, rises), (0, falls), (x.heating, True))
+        v_ff = sp.Piecewise((held, first), (ff_heat, rises), (ff_cool, falls), (held, True))
+        e = u.x_ref - u.x_meas
+        x_prev = sp.Piecewise((u.x_meas, first), (x.x_prev, True))      # no past sample: de = dx_d/dt
+        de = u.x_ref_dot - (u.x_meas - x_prev) / p.period
+        s = p.c * e + de                                                                   # Eq 22
+        W = elements(x, "w")
+        H = rbf.hidden(e, de, elements(p, "D_e"), elements(p, "D_de"), p.sigma)
+        u_smc = p.q * s + p.eps * sat(s / p.delta)                                         # Eq 21
+        v = v_ff + p.psi * (rbf.output(W, H) + u_smc)                                      # Eq 23
+        saturated = rbf.at_least(v, p.V_max) * rbf.is_positive(s) + rbf.at_least(p.V_min, v) * rbf.is_positive(-s)
+        learning = 1 - p.anti_windup * saturated
+        W = rbf.learn(W, H, s, p.alpha, p.period, p.rbf_continuous, p.rbf_limit, learning)  # Eq 24
+        return {"x_prev": u.x_meas, "F_prev": force, "heating": heating, **assign("w", W),
+                "V": clip(v, p.V_min, p.V_max), "V_ff": v_ff}
+
+    def output(self, t, x, u, p):
+        return {"V_sma2": x.V, "F_d_est": x.F_prev, "V_ff": x.V_ff}

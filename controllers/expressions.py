@@ -66,12 +66,17 @@ def _convert(node, text):
                           f"{', '.join(_FUNCS)})")
 
 
-def compile_expr(text: str, derivatives: int = 0):
-    """A list of float functions of t: the expression and its first `derivatives` derivatives."""
-    expr = parse(text)
-    exprs = [expr]
+def with_derivatives(text: str, derivatives: int = 0) -> list:
+    """SymPy expressions in T: the formula and its first `derivatives` derivatives (validated by parse)."""
+    exprs = [parse(text)]
     for _ in range(derivatives):
         # derivatives of abs/min/max: Heaviside and DiracDelta, which math cannot evaluate
         d = sp.diff(exprs[-1], T).replace(sp.DiracDelta, lambda *a: sp.S.Zero)
         exprs.append(d.replace(sp.Heaviside, lambda x, *rest: sp.Piecewise((1, x > 0), (0, True))))
-    return [sp.lambdify(T, e, modules=["math", {"sign": lambda x: (x > 0) - (x < 0)}]) for e in exprs]
+    return exprs
+
+
+def compile_expr(text: str, derivatives: int = 0):
+    """A list of float functions of t: the expression and its first `derivatives` derivatives."""
+    return [sp.lambdify(T, e, modules=["math", {"sign": lambda x: (x > 0) - (x < 0)}])
+            for e in with_derivatives(text, derivatives)]

@@ -1,37 +1,52 @@
-"""The incremental PI(D) controller on PWM counts (Eq 33)."""
+"""The incremental PI(D) controller on PWM counts (Eq 33), as a sampled block."""
 
 from __future__ import annotations
 
-import dataclasses
+import sympy as sp
 
-from .base import Controller, saturate
+from smarobot.models import Memory, Param, Port, SampledBlock, clip
+from smarobot.models.sensors import PWM_FULL_SCALE, PwmDriver
+
+_V_SUPPLY = PwmDriver.params["V_supply"].value
 
 
-@dataclasses.dataclass
-class IncrementalPI(Controller):
+class IncrementalPI(SampledBlock):
     """PWM(k) = PWM(k-1) + k_p e + k_i int(e dt) + k_d de/dt, clamped to [0, 255]      (Eq 33)
 
-    Implemented as printed (READING.md item 19): the form is incremental, so k_p acts as an
-    integral gain k_p/dt. e = x_d - x in mm. The plant's driver must be in PWM mode
-    (driver.mode = 1).
+    Implemented as printed (docs/reading.md): the form is incremental, so k_p acts as an
+    integral gain k_p/period. e = x_d - x in mm; int(e dt) is the sum of e period;
+    de/dt = dx_d/dt - (x(k) - x(k-1))/period (the measured part is 0 at the first sample).
+    The plant's driver must be in PWM mode (`plant_settings`: driver.mode = 1).
     """
 
-    inputs = ("x_ref", "x_ref_dot", "x_meas")
-    outputs = ("PWM_sma2",)
-    kp: float = 0.16           # Table 3
-    ki: float = 0.01
-    kd: float = 0.0
+    params = {
+        "period": Param(0.05, "s", "sample period (the scenario's dt)", min=1e-6),
+        "kp": Param(0.16, "1/mm", "proportional gain k_p in PWM counts per mm, Eq 33 (Table 3)"),
+        "ki": Param(0.01, "1/(mm.s)", "integral gain k_i, Eq 33 (Table 3)"),
+        "kd": Param(0.0, "s/mm", "derivative gain k_d, Eq 33 (Table 3)"),
+        "pwm_max": Param(float(PWM_FULL_SCALE), "1", "largest PWM count (the driver's full scale)", min=1.0),
+    }
+    inputs = {"x_ref": Port("mm", "desired position x_d"),
+              "x_ref_dot": Port("mm/s", "dx_d/dt"),
+              "x_meas": Port("mm", "measured position x (Eq 34)")}
+    outputs = {"PWM_sma2": Port("1", "SMA-2 PWM count, Eq 33")}
+    memories = {"pwm": Memory(0.0, "1", "PWM(k-1) (the output PWM_sma2)"),
+                "integral": Memory(0.0, "mm.s", "int(e dt)"),
+                "x_prev": Memory(0.0, "mm", "x at the last sample")}
 
-    def reset(self):
-        self.pwm = 0.0
-        self.integral = 0.0
-        self.x_prev = None
+    calibrated = ()
+    plant_settings = {"driver.mode": 1.0}
+    # PWM counts shown as the voltage they give: V_supply/255 per count (models/sensors.py PwmDriver)
+    plots = {"input": ("PWM_sma2", _V_SUPPLY / PWM_FULL_SCALE, f"PWM x {_V_SUPPLY:g} V/{PWM_FULL_SCALE}")}
 
-    def step(self, t, u):
-        x = u["x_meas"]
-        e = u["x_ref"] - x
-        de = u["x_ref_dot"] - ((x - self.x_prev) / self.dt if self.x_prev is not None else 0.0)
-        self.x_prev = x
-        self.integral += e * self.dt
-        self.pwm = saturate(self.pwm + self.kp * e + self.ki * self.integral + self.kd * de, 0.0, 255.0)
-        return {"PWM_sma2": self.pwm}
+    def update(self, k, x, u, p):
+        first = sp.Eq(k, 0)
+        e = u.x_ref - u.x_meas
+        x_prev = sp.Piecewise((u.x_meas, first), (x.x_prev, True))      # no past sample: de = dx_d/dt
+        de = u.x_ref_dot - (u.x_meas - x_prev) / p.period
+        integral = x.integral + e * p.period
+        pwm = clip(x.pwm + p.kp * e + p.ki * integral + p.kd * de, 0, p.pwm_max)
+        return {"pwm": pwm, "integral": integral, "x_prev": u.x_meas}
+
+    def output(self, t, x, u, p):
+        return {"PWM_sma2": x.pwm}

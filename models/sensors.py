@@ -50,6 +50,9 @@ class FlexSensor(Block):
         return {"V": sp.Piecewise((v, p.adc_bits < 0.5), (lsb * sp.floor(v / lsb + sp.Rational(1, 2)), True))}
 
 
+PWM_FULL_SCALE = 255       # the driver's largest PWM count: V = V_supply at 255
+
+
 class PwmDriver(Block):
     """The SMA-2 voltage driver with saturation.
 
@@ -68,5 +71,5 @@ class PwmDriver(Block):
     outputs = {"V": Port("V", "voltage across the SMA-2 wire")}
 
     def output(self, t, x, u, p):
-        return {"V": sp.Piecewise((p.V_supply * clip(u.pwm, 0, 255) / 255, p.mode > 0.5),
+        return {"V": sp.Piecewise((p.V_supply * clip(u.pwm, 0, PWM_FULL_SCALE) / PWM_FULL_SCALE, p.mode > 0.5),
                                   (clip(u.V_cmd, 0, p.V_max), True))}
