@@ -108,21 +108,21 @@ def sine_reference_class(n: int) -> type:
 
 @lru_cache(maxsize=None)
 def expr_reference_class(formula: str) -> type:
-    """x_d = the formula in t from `start` on, `initial` before; derivatives by SymPy."""
+    """x_d = the formula in t from `start_time` on, `initial` before; derivatives by SymPy."""
     try:
         exprs = with_derivatives(formula, 2)
     except ExpressionError as e:
         raise ControllerError(f"reference expr: {e}") from None
 
     class ExprReference(Block):
-        __doc__ = f"x_d = {formula} from `start` on, `initial` before; derivatives by SymPy."
-        params = {"start": Param(0.0, "s", "time from which the formula applies"),
+        __doc__ = f"x_d = {formula} from `start_time` on, `initial` before; derivatives by SymPy."
+        params = {"start_time": Param(0.0, "s", "time from which the formula applies (the scenario's start)"),
                   "initial": Param(0.0, "mm", "x_d before start")}
         outputs = POSITION_OUTPUTS
 
         def output(self, t, x, u, p):
             values = [e.xreplace({T: t}) for e in exprs]
-            return {name: sp.Piecewise((p.initial if j == 0 else 0, t < p.start), (values[j], True))
+            return {name: sp.Piecewise((p.initial if j == 0 else 0, t < p.start_time), (values[j], True))
                     for j, name in enumerate(POSITION_OUTPUTS)}
 
     ExprReference.formula = formula
@@ -149,6 +149,8 @@ def position_reference(kind: str = "step", *, at=None, value=None, initial=None,
     if kind == "step":
         return _make(StepReference, given)
     if kind == "expr":
+        if "start" in given:
+            given["start_time"] = given.pop("start")
         return _make(expr_reference_class(expr), given)
     width, cls, columns = ((3, square_reference_class, ("start", "stop", "level")) if kind == "square" else
                            (5, sine_reference_class, ("start", "stop", "offset", "amplitude", "frequency")))

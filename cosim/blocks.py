@@ -33,8 +33,8 @@ import math
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from smarobot.models.block import Block
-from smarobot.models.diagram import Diagram
+from smarobot.models.block import TIME, Block, symbol
+from smarobot.models.diagram import Diagram, _Compiler
 from smarobot.models.errors import SmarobotError
 from smarobot.models.functions import CUSTOM_FUNCTIONS
 from smarobot.models.sampled import COUNTER, OFFSET, PERIOD, SampledBlock
@@ -90,50 +90,48 @@ class Compiled:
             raise BlockError(f"{cls!r} is not a block class (a subclass of smarobot.models Block)")
         kind = cls.__name__
         blk = cls()
-        ins, outs = list(cls.inputs), list(cls.outputs)
-        diagram = Diagram(name="NativeBlock", blocks={_NODE: blk},
-                          inputs={f"u{i}": f"{_NODE}.{n}" for i, n in enumerate(ins)},
-                          outputs={f"y{i}": f"{_NODE}.{n}" for i, n in enumerate(outs)})
-        model = diagram.compile()
-        if model.states or model.events:
-            what = "continuous states" if model.states else "state events"
+        # The block's own equations, checked as Diagram.compile checks them, in its own symbols
+        # (no flattening: substituting through the shared subexpressions of a controller's
+        # update costs seconds).
+        raw = _Compiler(Diagram(name="NativeBlock", blocks={_NODE: blk}))._block_equations(_NODE, blk)
+        if blk.states or raw["events"]:
+            what = "continuous states" if blk.states else "state events"
             raise BlockError(f"{kind}: a block with {what} cannot run as a Python block of the master; "
                              f"put it in a diagram, export it as an FMU and add it to the loop as an FMU node")
-        local = lambda name: name.split(".", 1)[1]          # "b.x_prev" -> "x_prev"
-        self.inputs, self.outputs = tuple(ins), tuple(outs)
-        self.params = [local(v.name) for v in model.params]
-        self.memories = [local(v.name) for v in model.memories]
-        self.sampled = bool(model.clocks)
-        names = {v.name: f"P{i}" for i, v in enumerate(model.params)}
-        names.update({v.name: f"M{i}" for i, v in enumerate(model.memories)})
-        names.update({f"u{i}": f"U{i}" for i in range(len(ins))})
-        names["time"] = "time"
+        self.sampled = raw["sample"] is not None
+        self.inputs, self.outputs = tuple(cls.inputs), tuple(cls.outputs)
+        self.params = list(cls.params)
+        self.memories = list(cls.memories) + ([COUNTER] if self.sampled else [])
+        counter = symbol(f"{_NODE}.{COUNTER}")
+        names = {raw["p"][n].name: f"P{i}" for i, n in enumerate(self.params)}
+        names.update({raw["x"][n].name: f"M{i}" for i, n in enumerate(cls.memories)})
+        names.update({raw["u"][n].name: f"U{i}" for i, n in enumerate(self.inputs)})
+        names[TIME.name] = "time"
+        mem = [f"M{i}" for i in range(len(self.memories))]
+        if self.sampled:
+            names[counter.name] = mem[-1]
         printer = _Printer(names)
-        mem = [f"M{i}" for i in range(len(model.memories))]
-        lines = [f"def make({', '.join(['P%d' % i for i in range(len(model.params))] + mem + ['TN'])}):",
+        lines = [f"def make({', '.join(['P%d' % i for i in range(len(self.params))] + mem + ['TN'])}):",
                  "    def step(time, u):"]
         if mem or self.sampled:
             lines.append(f"        nonlocal {', '.join(mem + (['TN'] if self.sampled else []))}")
-        lines += [f"        U{i} = u[{n!r}]" for i, n in enumerate(ins)]
+        lines += [f"        U{i} = u[{n!r}]" for i, n in enumerate(self.inputs)]
         if self.sampled:
-            clock = model.clocks[0]
-            order = [v.name for v in model.memories]
-            targets = [n for n in order if n in clock.updates]
+            updates = {raw["x"][n]: e for n, e in raw["sample"].items()}
+            updates[counter] = counter + 1
+            symbols = [raw["x"][n] for n in cls.memories] + [counter]
+            targets = [s for s in symbols if s in updates]
+            period, offset = raw["p"][PERIOD], raw["p"].get(OFFSET, sp.S.Zero)
             lines.append("        if time >= TN:")
-            lines += ["            " + ln for ln in _assignments(printer, [clock.updates[n] for n in targets],
-                                                                 [names[n] for n in targets], "S")]
-            counter = names[clock.counter]
-            period = printer.doprint(clock.period)
-            offset = printer.doprint(clock.offset)
-            lines.append(f"            TN = ({offset}) + {counter}*({period})")
+            lines += ["            " + ln for ln in _assignments(printer, [updates[s] for s in targets],
+                                                                 [names[s.name] for s in targets], "S")]
+            lines.append(f"            TN = ({printer.doprint(offset)}) + {mem[-1]}*({printer.doprint(period)})")
             lines.append(f"            TN -= {SAMPLE_TOL!r}*max(1.0, abs(TN))")
-            self.counter = self.memories.index(local(clock.counter))
-            self._timing = sp.lambdify([v.symbol for v in model.params], [clock.period, clock.offset], "math")
-        by_name = {v.name: v for v in model.outputs}
-        out_exprs = [by_name[f"y{i}"].expr for i in range(len(outs))]
-        temps = [f"Y{i}" for i in range(len(outs))]
+            self._timing = sp.lambdify([raw["p"][n] for n in self.params], [period, offset], "math")
+        out_exprs = [raw["out"][n] for n in self.outputs]
+        temps = [f"Y{i}" for i in range(len(self.outputs))]
         lines += ["        " + ln for ln in _assignments(printer, out_exprs, temps, "C")]
-        lines.append("        return {" + ", ".join(f"{n!r}: Y{i}" for i, n in enumerate(outs)) + "}")
+        lines.append("        return {" + ", ".join(f"{n!r}: Y{i}" for i, n in enumerate(self.outputs)) + "}")
         lines.append("    def memories():")
         lines.append("        return [" + ", ".join(mem) + "]")
         lines.append("    return step, memories")
@@ -153,12 +151,12 @@ def _assignments(printer, exprs, targets, prefix) -> list:
     if not exprs:
         return []
     temps = sp.numbered_symbols(f"_{prefix}")
-    subs, reduced = sp.cse(exprs, symbols=temps, optimizations="basic")
+    subs, reduced = sp.cse(exprs, symbols=temps)
     lines = []
     for sym, e in subs:
         printer._names[sym.name] = sym.name
         lines.append(f"{sym.name} = {printer.doprint(e)}")
-    values = [printer.doprint(e) for e in reduced]
+    values = [repr(float(e)) if e.is_Number else printer.doprint(e) for e in reduced]
     if len(targets) == 1:
         lines.append(f"{targets[0]} = {values[0]}")
     else:
