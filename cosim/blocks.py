@@ -35,7 +35,7 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from smarobot.models.block import TIME, Block, symbol
 from smarobot.models.diagram import Diagram, _Compiler
-from smarobot.models.errors import SmarobotError
+from smarobot.models.errors import ModelError, SmarobotError
 from smarobot.models.functions import CUSTOM_FUNCTIONS
 from smarobot.models.sampled import COUNTER, OFFSET, PERIOD, SampledBlock
 
@@ -236,6 +236,61 @@ class NativeBlock:
         return f"native({self.kind})"
 
 
+def with_params(block, values: dict, where: str = ""):
+    """A copy of `block` (an instance or a class) with parameters overridden, each value checked:
+    a finite number; true/false for a 0/1 flag (a Param with min 0 and max 1); a list of numbers
+    for a vector parameter (name_0, name_1, ... declared with vector()). Errors name the block,
+    the parameter and what was expected."""
+    cls = block if isinstance(block, type) else type(block)
+    kind = where or cls.__name__
+    merged = {} if isinstance(block, type) else dict(block.param_values)
+    for name, value in values.items():
+        decl = cls.params.get(name)
+        if decl is None and isinstance(value, (list, tuple)) and f"{name}_0" in cls.params:
+            size = 0
+            while f"{name}_{size}" in cls.params:
+                size += 1
+            if len(value) != size:
+                raise BlockError(f"{kind}.{name}: expected a list of {size} numbers, got {value!r}")
+            for i, v in enumerate(value):
+                merged[f"{name}_{i}"] = _number(kind, f"{name}[{i}]", v, cls.params[f"{name}_{i}"])
+            continue
+        if decl is None:
+            raise BlockError(f"{kind} has no parameter {name!r} (parameters: {_listing(cls.params)})")
+        merged[name] = _number(kind, name, value, decl)
+    start = {} if isinstance(block, type) else dict(block.start_values)
+    try:
+        return cls(start=start, **merged)
+    except ModelError as e:                 # a bound of the declaration
+        raise BlockError(str(e)) from None
+
+
+def _number(kind, name, value, decl) -> float:
+    flag = decl.min == 0 and decl.max == 1
+    if isinstance(value, bool):
+        if flag:
+            return float(value)
+        raise BlockError(f"{kind}.{name}: expected a finite number, got {value!r}")
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        expected = "true, false, 0 or 1" if flag else "a finite number"
+        raise BlockError(f"{kind}.{name}: expected {expected}, got {value!r}")
+    return float(value)
+
+
+def _listing(params) -> str:
+    """Parameter names with vectors shown once: period, D_e[9], sigma, ..."""
+    out, seen = [], set()
+    for name in params:
+        base, _, index = name.rpartition("_")
+        if base and index.isdigit() and f"{base}_0" in params:
+            if base not in seen:
+                seen.add(base)
+                out.append(f"{base}[{sum(1 for n in params if n.rpartition('_')[0] == base)}]")
+            continue
+        out.append(name)
+    return ", ".join(out)
+
+
 def native(block, dt: float | None = None, **params) -> NativeBlock:
     """`block` (an instance or a class) compiled for the master; `params` override its parameters.
     With dt given, a sampled block's period is set to dt unless `period` is among `params`."""
@@ -250,4 +305,4 @@ def native(block, dt: float | None = None, **params) -> NativeBlock:
     return NativeBlock(cls(start=start, **values), dt)
 
 
-__all__ = ["BlockError", "Compiled", "NativeBlock", "compiled", "native"]
+__all__ = ["BlockError", "Compiled", "NativeBlock", "compiled", "native", "with_params"]

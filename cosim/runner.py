@@ -6,11 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from smarobot.controllers import (POSITION_CONTROLLERS, ControllerError, FlexSensorReader, OnOffStiffness,
-                                  PositionReference, SelfSensingStiffness, StiffnessReference, StiffnessSmcRbf)
-
+from . import loop
 from .cache import calibration, fmu_for
-from .master import CoSimulation, WiringError, block_node, fmu_node
+from .master import CoSimulation, WiringError, fmu_node
 from .metrics import compute_metrics
 from .plant import FmuPlant
 from .scenario import Scenario, ScenarioError
@@ -20,60 +18,29 @@ from .scenario import Scenario, ScenarioError
 class Run:
     """One controller's run of a scenario."""
 
-    controller: str
+    controller: str             # its name: the registry name or the class of 'file.py:Class'
     result: object              # cosim.master.Result
     metrics: dict
     fmu: Path                   # the plant FMU it ran
     guid: str
-
-
-def _params(sc: Scenario, name: str, block, extra: dict | None = None):
-    values = {**(extra or {}), **sc.controller_parameters.get(name, {})}
-    try:
-        return block.with_params(**values)
-    except (ControllerError, TypeError) as e:
-        raise ScenarioError(f"{sc.path}: controller.{name}: {e}") from None
+    plots: dict = None          # what the controller declares to plot (cosim/loop.py plots)
 
 
 def assemble(sc: Scenario, controller: str, plant: FmuPlant, plant_start: dict, cal: dict,
              extras: list) -> CoSimulation:
-    dt, w = sc.dt, sc.wiring
-    ref = {k: (tuple(map(tuple, v)) if k == "segments" else v) for k, v in sc.reference.items()}
-    blocks = [block_node("reference", PositionReference(dt=dt, **ref), w.get("reference")),
-              block_node("reader", _params(sc, "reader", FlexSensorReader(dt=dt)), w.get("reader"))]
-    ctrl = POSITION_CONTROLLERS[controller](dt=dt)
-    auto = {}
-    if controller == "estimated_force":
-        auto = {k: cal[k] for k in ("n1", "n2", "n3", "m1", "m2", "m3")}
-    ctrl = _params(sc, controller, ctrl, auto)
-    wiring = dict(w.get("controller", {}))
-    kind = sc.stiffness["kind"]
-    if kind == "closed_loop":
-        blocks.append(block_node("stiffness_reference", StiffnessReference(
-            dt=dt, segments=tuple(map(tuple, sc.stiffness["segments"])),
-            **({"initial": sc.stiffness["initial"]} if "initial" in sc.stiffness else {})), w.get("stiffness_reference")))
-        sensing = SelfSensingStiffness(dt=dt, z_heating=tuple(cal["z_heating"]), z_cooling=tuple(cal["z_cooling"]))
-        blocks.append(block_node("self_sensing", sensing, w.get("self_sensing")))
-        blocks.append(block_node("stiffness_controller", _params(sc, "stiffness", StiffnessSmcRbf(dt=dt)),
-                                 w.get("stiffness_controller")))
-        if controller == "estimated_force":
-            wiring.setdefault("S_b_est", "S_a")
-    else:
-        pulses = tuple(map(tuple, sc.stiffness.get("pulses", ())))
-        blocks.append(block_node("schedule", OnOffStiffness(dt=dt, pulses=pulses), w.get("schedule")))
-    blocks.append(block_node("controller", ctrl, wiring))
+    """The loop around `controller` (a registry name or 'file.py:Class'): its Python blocks
+    (cosim/loop.py) and the FMUs."""
+    blocks = loop.blocks(sc, controller, cal)
     fmus = [fmu_node("plant", plant, start=plant_start)]
     fmus[0].outputs.update({v: v for v in sc.record if v in plant.vr})
     fmus += extras
-    return CoSimulation(dt, fmus, blocks)
+    return CoSimulation(sc.dt, fmus, blocks)
 
 
 def plant_start_values(sc: Scenario, controller: str, plant: FmuPlant) -> dict:
     start = {"flex.seed": float(sc.seed), **sc.plant_parameters}
-    if controller == "pi":
-        start.setdefault("driver.mode", 1.0)
-    if sc.stiffness["kind"] == "closed_loop":
-        start.setdefault("stiffness_heat.drive", 1.0)
+    for name, value in loop.plant_settings_for(sc, controller).items():    # what the controllers declare
+        start.setdefault(name, float(value))
     unknown = [k for k in start if k not in plant.vr]
     if unknown:
         raise ScenarioError(f"{sc.path}: plant.parameters.{unknown[0]}: expected a variable of "
@@ -96,31 +63,19 @@ def check(sc: Scenario) -> None:
             for var in table:
                 if var not in fmu_names:
                     raise ScenarioError(f"{sc.path}: fmus[{i}].{part}.{var}: no variable {var!r} in {f.fmu}")
-    for c in sc.controllers:
-        _params(sc, c, POSITION_CONTROLLERS[c]())
-    for name, cls in (("stiffness", StiffnessSmcRbf), ("reader", FlexSensorReader)):
-        if name in sc.controller_parameters:
-            _params(sc, name, cls())
+    loop.check(sc)
     if sc.controller_parameters.get("estimator"):       # start values of the controller-side SMA-3 model
         model_names = {v.name for v in read_model_description(str(fmu_for("StiffnessModel", str(sc.path)))).modelVariables}
         for name, value in sc.controller_parameters["estimator"].items():
             if name not in model_names or isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ScenarioError(f"{sc.path}: controller.estimator.{name}: expected a number for a variable of "
                                     f"StiffnessModel (e.g. stiffness_heat.a1), got {value!r}")
-    for block, ports in sc.wiring.items():
-        if block == "controller":
-            for c in sc.controllers:
-                ctrl = POSITION_CONTROLLERS[c]
-                bad = set(ports) - set(ctrl.inputs) - set(ctrl.outputs)
-                if bad:
-                    raise ScenarioError(f"{sc.path}: wiring.controller.{sorted(bad)[0]}: {c} has no such port "
-                                        f"(ports: {', '.join(ctrl.inputs + ctrl.outputs)})")
 
 
 def run_scenario(sc: Scenario, progress: bool = True) -> list:
     """Run every controller of the scenario; return one Run each (write them with cosim.results)."""
     plant_path = fmu_for(sc.plant_fmu, f"{sc.path}: plant.fmu")
-    needs_model = "estimated_force" in sc.controllers and sc.stiffness["kind"] != "closed_loop"
+    needs_model = sc.stiffness["kind"] != "closed_loop" and any(loop.reads_estimate(sc, c) for c in sc.controllers)
     runs = []
     with FmuPlant(plant_path) as plant:
         base = plant_start_values(sc, sc.controllers[0], plant)
@@ -146,14 +101,15 @@ def run_scenario(sc: Scenario, progress: bool = True) -> list:
                                      sc.controller_parameters.get("estimator"))
                 extras.append(estimator)
             for c in sc.controllers:
-                nodes = [x for x in extras if x is not estimator or c == "estimated_force"]
+                nodes = [x for x in extras if x is not estimator or loop.reads_estimate(sc, c)]
                 start = plant_start_values(sc, c, plant)
                 try:
                     cosim = assemble(sc, c, plant, start, cal, nodes)
                 except WiringError as e:
                     raise ScenarioError(f"{sc.path}: {e}") from None
                 result = cosim.run(sc.duration, progress=progress)
-                runs.append(Run(c, result, compute_metrics(sc, result, plant), plant_path, plant.md.guid))
+                runs.append(Run(loop.name_of(c), result, compute_metrics(sc, result, plant), plant_path, plant.md.guid,
+                                loop.plots(loop.controller_class(sc, c))))
         finally:
             for x in extras:
                 x.plant.close()

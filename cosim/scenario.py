@@ -4,7 +4,7 @@
     duration = 400.0                  # s
     dt = 0.05                         # s, the controller sample time = communication step
     seed = 1                          # the sensor-noise seed
-    controllers = ["estimated_force", "tde", "pi"]
+    controllers = ["estimated_force", "tde", "pi"]   # registry names, or "path/to/file.py:Class"
 
     [plant]                           # optional
     fmu = "SoftRobot"                 # a catalog diagram, or a path to an .fmu
@@ -49,13 +49,14 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from smarobot.controllers import POSITION_CONTROLLERS
+from smarobot.controllers import REGISTRY
 from smarobot.controllers.expressions import ExpressionError, parse
+from smarobot.controllers.references import REFERENCE_KINDS
+from smarobot.cosim import loop
 from smarobot.models.errors import SmarobotError
 
 STIFFNESS_KINDS = ("none", "open_loop", "closed_loop")
 METRIC_KINDS = ("rms_error", "max_min_error", "settling_time", "stiffness_error")
-REFERENCE_KINDS = ("step", "square", "sine", "expr")
 BLOCKS = ("reference", "reader", "estimator", "controller", "schedule", "stiffness_reference",
           "self_sensing", "stiffness_controller")
 
@@ -197,9 +198,15 @@ def load(path: str | Path) -> Scenario:
         ck.fail("seed", "a non-negative integer", seed)
     controllers = data["controllers"]
     if not isinstance(controllers, list) or not controllers:
-        ck.fail("controllers", f"a non-empty list of {', '.join(POSITION_CONTROLLERS)}", controllers)
-    for i, c in enumerate(controllers):
-        ck.string(c, f"controllers[{i}]", tuple(POSITION_CONTROLLERS))
+        ck.fail("controllers", f"a non-empty list of {', '.join(REGISTRY)} or 'path/to/file.py:Class'", controllers)
+    for i, c in enumerate(controllers):           # registry names or user files (cosim/loop.py)
+        try:
+            loop.resolve(ck.string(c, f"controllers[{i}]"), path.parent)
+        except loop.LoopError as e:
+            raise ScenarioError(f"{path}: controllers[{i}]: {e}") from None
+    names = [loop.name_of(c) for c in controllers]
+    if len(set(names)) < len(names):
+        ck.fail("controllers", "controllers with different names (registry names or class names)", controllers)
 
     plant = ck.table(data.get("plant", {}), "plant", {"fmu": 0, "parameters": 0})
     plant_fmu = ck.string(plant.get("fmu", "SoftRobot"), "plant.fmu")
@@ -234,7 +241,8 @@ def load(path: str | Path) -> Scenario:
             stiffness["initial"] = ck.number(st["initial"], "stiffness.initial")
 
     cparams = ck.table(data.get("controller", {}), "controller",
-                       {**{c: 0 for c in POSITION_CONTROLLERS}, "stiffness": 0, "estimator": 0, "reader": 0})
+                       {**{c: 0 for c in REGISTRY}, **{c: 0 for c in names}, "stiffness": 0, "estimator": 0,
+                        "reader": 0, "self_sensing": 0})
     controller_parameters = {}
     for cname, values in cparams.items():
         ck.table(values, f"controller.{cname}", {k: 0 for k in values})
@@ -246,7 +254,7 @@ def load(path: str | Path) -> Scenario:
         ck.table(m, key, {"kind": 0, "window": 0, "name": 0, "paper": 0, "tolerance": 0}, required=("kind", "window"))
         mkind = ck.string(m["kind"], f"{key}.kind", METRIC_KINDS)
         window = ck.window(m["window"], f"{key}.window", duration)
-        paper = ck.table(m.get("paper", {}), f"{key}.paper", {c: 0 for c in POSITION_CONTROLLERS})
+        paper = ck.table(m.get("paper", {}), f"{key}.paper", {**{c: 0 for c in REGISTRY}, **{c: 0 for c in names}})
         for c, v in paper.items():
             if mkind == "max_min_error":
                 if not (isinstance(v, list) and len(v) == 2):

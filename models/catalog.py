@@ -32,11 +32,30 @@ def resolve(spec: str | None = None) -> Diagram:
     if ":" not in target:
         raise ModelError(f"unknown diagram {spec!r}: expected one of {', '.join(CATALOG)}, "
                          f"'package.module:Class' or 'file.py:Class'")
+    obj = load_object(target, "diagram")
     where, _, attr = target.rpartition(":")
+    if isinstance(obj, type) and issubclass(obj, Diagram):
+        obj = obj()
+    if not isinstance(obj, Diagram):
+        raise ModelError(f"{where}:{attr} is not a Diagram (it is {type(obj).__name__})")
+    return obj
+
+
+def load_object(target: str, what: str, base: Path | None = None):
+    """The object named by "package.module:Name" or "path/to/file.py:Name" (a relative path is
+    taken from `base`, default the working directory). Loading a file runs it: user code, by design.
+    Errors are one line naming the file or module and the name."""
+    where, sep, attr = target.rpartition(":")
+    if not sep or not where:
+        raise ModelError(f"{what} {target!r}: expected 'package.module:Name' or 'path/to/file.py:Name'")
+    if not attr.isidentifier():
+        raise ModelError(f"{what} {target!r}: {attr!r} is not a Python name (letters, digits and '_')")
     if where.endswith(".py"):
         path = Path(where)
+        if base is not None and not path.is_absolute():
+            path = Path(base) / path
         if not path.is_file():
-            raise ModelError(f"diagram file {where!r} does not exist")
+            raise ModelError(f"{what} file {str(path)!r} does not exist")
         mod_spec = importlib.util.spec_from_file_location(path.stem, path)
         module = importlib.util.module_from_spec(mod_spec)
         try:
@@ -47,12 +66,8 @@ def resolve(spec: str | None = None) -> Diagram:
         try:
             module = importlib.import_module(where)
         except ImportError as e:
-            raise ModelError(f"cannot import module {where!r} for diagram {spec!r}: {e}") from None
+            raise ModelError(f"cannot import module {where!r} for {what} {target!r}: {e}") from None
     obj = getattr(module, attr, None)
     if obj is None:
-        raise ModelError(f"{where} has no diagram {attr!r}")
-    if isinstance(obj, type) and issubclass(obj, Diagram):
-        obj = obj()
-    if not isinstance(obj, Diagram):
-        raise ModelError(f"{where}:{attr} is not a Diagram (it is {type(obj).__name__})")
+        raise ModelError(f"{where} has no {what} {attr!r}")
     return obj

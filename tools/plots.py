@@ -13,7 +13,7 @@ def plot_runs(sc, runs: list, path: Path) -> Path:
     plt = pyplot()
 
     panels = ["tracking", "error", "input"]
-    if any("F_d_est" in r.result.signals for r in runs):
+    if any("force" in (r.plots or {}) for r in runs):
         panels.append("force")
     if any("S_d" in r.result.signals for r in runs) or sc.stiffness["kind"] == "open_loop":
         panels.append("stiffness")
@@ -25,13 +25,13 @@ def plot_runs(sc, runs: list, path: Path) -> Path:
         res = r.result
         ax["tracking"].plot(res.time, res["x_meas"], lw=1, label=r.controller)
         ax["error"].plot(res.time, tracking_error(res), lw=1, label=r.controller)
-        if "V_sma2" in res.signals:
-            ax["input"].plot(res.time, res["V_sma2"], lw=0.8, label=f"{r.controller} V_SMA-2")
-        else:
-            ax["input"].plot(res.time, res["PWM_sma2"] * 6.0 / 255, lw=0.8, label=f"{r.controller} PWM x 6 V/255")
+        declared = r.plots or {}                  # what the controller declares (cosim/loop.py plots)
+        signal, scale, label = declared["input"]
+        ax["input"].plot(res.time, res[signal] * scale, lw=0.8, label=f"{r.controller} {label}")
         if "force" in ax:
-            if "F_d_est" in res.signals:
-                ax["force"].plot(res.time, res["F_d_est"], lw=1, label=f"{r.controller} estimated F_d")
+            if "force" in declared:
+                signal, scale, label = declared["force"]
+                ax["force"].plot(res.time, res[signal] * scale, lw=1, label=f"{r.controller} {label}")
             ax["force"].plot(res.time, res["F_d"], lw=0.8, alpha=0.7, label=f"{r.controller} measured F_d")
         if "stiffness" in ax:
             ax["stiffness"].plot(res.time, res["S_b"] * 1e6, lw=1, label=f"{r.controller} S_b")
