@@ -1,73 +1,105 @@
-"""Controller base: with_params validation, copies, saturation helpers."""
+"""Parameters of the controller declarations (cosim/blocks.py with_params: what a scenario's
+[controller.NAME] table goes through), the registry, and the plain-Python Controller base."""
 
+import dataclasses
 import math
 
 import pytest
 
-from smarobot.controllers import (POSITION_CONTROLLERS, Controller, ControllerError, EstimatedForceController,
+from smarobot.controllers import (REGISTRY, Controller, ControllerError, EstimatedForceController,
                                   IncrementalPI, StiffnessSmcRbf, TimeDelayController)
 from smarobot.controllers.base import sat, saturate
+from smarobot.cosim.blocks import BlockError, native, with_params
 
 
 @pytest.mark.parametrize("cls", [EstimatedForceController, TimeDelayController, IncrementalPI, StiffnessSmcRbf])
 def test_unknown_parameter_is_named(cls):
-    with pytest.raises(ControllerError, match=rf"{cls.__name__} has no parameter 'qq'"):
-        cls().with_params(qq=1.0)
+    with pytest.raises(BlockError, match=rf"{cls.__name__} has no parameter 'qq'"):
+        with_params(cls, {"qq": 1.0})
 
 
 def test_unknown_parameter_lists_known_ones():
-    with pytest.raises(ControllerError) as info:
-        TimeDelayController().with_params(qq=1.0)
-    assert "(parameters: dt, B, lam, zeta, V_min, V_max, u_start)" in str(info.value)
+    with pytest.raises(BlockError) as info:
+        with_params(TimeDelayController, {"qq": 1.0})
+    assert "(parameters: period, B, lam, zeta, V_min, V_max, u_start)" in str(info.value)
+
+
+def test_vectors_are_listed_once():
+    with pytest.raises(BlockError, match=r"D_e\[9\], D_de\[9\], sigma"):
+        with_params(EstimatedForceController, {"qq": 1.0})
 
 
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
 def test_non_finite_rejected(value):
-    with pytest.raises(ControllerError, match=r"EstimatedForceController\.q: expected a finite number"):
-        EstimatedForceController().with_params(q=value)
+    with pytest.raises(BlockError, match=r"EstimatedForceController\.q: expected a finite number"):
+        with_params(EstimatedForceController, {"q": value})
 
 
 @pytest.mark.parametrize("value", ["3.7", None, True, [1.0]])
 def test_non_number_rejected(value):
-    with pytest.raises(ControllerError, match=r"TimeDelayController\.B"):
-        TimeDelayController().with_params(B=value)
+    with pytest.raises(BlockError, match=r"TimeDelayController\.B"):
+        with_params(TimeDelayController, {"B": value})
 
 
-def test_tuple_parameter_needs_a_list():
-    with pytest.raises(ControllerError, match=r"EstimatedForceController\.centres: expected a list"):
-        EstimatedForceController().with_params(centres=5)
+def test_flags_take_true_and_false():
+    assert with_params(EstimatedForceController, {"anti_windup": False}).param_value("anti_windup") == 0.0
+    with pytest.raises(BlockError, match=r"anti_windup: expected true, false, 0 or 1, got 'no'"):
+        with_params(EstimatedForceController, {"anti_windup": "no"})
+
+
+def test_vector_parameter_needs_a_list_of_its_length():
+    b = with_params(EstimatedForceController, {"D_e": [0.0] * 9})
+    assert [b.param_value(f"D_e_{i}") for i in range(9)] == [0.0] * 9
+    with pytest.raises(BlockError, match=r"EstimatedForceController\.D_e: expected a list of 9 numbers"):
+        with_params(EstimatedForceController, {"D_e": [0.0, 1.0]})
+
+
+def test_a_bound_of_the_declaration_is_checked():
+    with pytest.raises(BlockError, match=r"'period': value 0.0 is outside"):
+        with_params(TimeDelayController, {"period": 0.0})
 
 
 def test_with_params_returns_a_changed_copy():
     c = TimeDelayController()
-    d = c.with_params(B=0.01, lam=2)
-    assert (c.B, c.lam) == (2.2e-2, 0.5)
-    assert (d.B, d.lam) == (0.01, 2)
+    d = with_params(c, {"B": 0.01, "lam": 2})
+    assert (c.param_value("B"), c.param_value("lam")) == (2.2e-2, 0.5)
+    assert (d.param_value("B"), d.param_value("lam")) == (0.01, 2)
     # d's first output: 0.01*(lam zeta e) = 0.01*(2*0.2*10)
-    assert d.step(0.0, {"x_ref": 10.0, "x_ref_dot": 0.0, "x_ref_ddot": 0.0, "x_meas": 0.0})["V_sma2"] == \
-        pytest.approx(0.04, rel=1e-12)
+    assert native(d, 0.05).step(0.0, {"x_ref": 10.0, "x_ref_dot": 0.0, "x_ref_ddot": 0.0, "x_meas": 0.0})["V_sma2"] \
+        == pytest.approx(0.04, rel=1e-12)
 
 
-def test_with_params_converts_lists_to_tuples():
-    c = EstimatedForceController().with_params(centres=[[0.0, 0.0], [1.0, 1.0]])
-    assert c.centres == ((0.0, 0.0), (1.0, 1.0))
-    assert len(c.rbf.W) == 2
+def test_registry():
+    assert REGISTRY == {"estimated_force": EstimatedForceController, "tde": TimeDelayController,
+                        "pi": IncrementalPI}
 
 
-def test_with_params_copy_has_fresh_state():
-    c = IncrementalPI()
-    c.step(0.0, {"x_ref": 30.0, "x_ref_dot": 0.0, "x_meas": 0.0})
-    d = c.with_params(kd=0.0)
-    assert (d.pwm, d.integral, d.x_prev) == (0.0, 0.0, None)
+@pytest.mark.parametrize("cls", list(REGISTRY.values()) + [StiffnessSmcRbf])
+def test_every_parameter_has_a_unit_and_a_description(cls):
+    for name, p in cls.params.items():
+        assert p.unit and p.description, f"{cls.__name__}.{name}"
 
 
-def test_position_controllers_registry():
-    assert POSITION_CONTROLLERS == {"estimated_force": EstimatedForceController, "tde": TimeDelayController,
-                                    "pi": IncrementalPI}
+# -- the plain-Python protocol --------------------------------------------------------------------
+
+@dataclasses.dataclass
+class Gain(Controller):
+    inputs = ("e",)
+    outputs = ("u",)
+    k: float = 2.0
+
+    def step(self, t, u):
+        return {"u": self.k * u["e"]}
 
 
-def test_parameter_names():
-    assert IncrementalPI.parameter_names() == ["dt", "kp", "ki", "kd"]
+def test_controller_with_params_and_names():
+    g = Gain().with_params(k=3.0)
+    assert g.step(0.0, {"e": 2.0}) == {"u": 6.0}
+    assert Gain.parameter_names() == ["dt", "k"]
+    with pytest.raises(ControllerError, match=r"Gain has no parameter 'q' \(parameters: dt, k\)"):
+        Gain().with_params(q=1.0)
+    with pytest.raises(ControllerError, match=r"Gain\.k: expected a finite number"):
+        Gain().with_params(k="2")
 
 
 def test_base_step_not_implemented():

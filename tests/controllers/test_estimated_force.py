@@ -1,4 +1,5 @@
-"""EstimatedForceController (Eqs 10, 13, 14, 16-24) against hand computation with Table 3.
+"""EstimatedForceController (Eqs 10, 13, 14, 16-24), a sampled block run through the native
+adapter, against hand computation with Table 3.
 
 V = f2(F_d) + psi (W^T H + q s + eps sat(s/delta)), s = c e + de, e = x_d - x,
 de = dx_d/dt - (x(k) - x(k-1))/dt (0 for the measured part at the first sample);
@@ -8,13 +9,22 @@ W <- W + alpha s H after the output of the sample is formed.
 import math
 
 import pytest
-from paper_equations import (ALPHA, DELTA, DT, EPS, PSI, Q, C, dot, force, hidden, learned, sat, v_cool,
+from paper_equations import (ALPHA, CENTRES, DELTA, DT, EPS, PSI, Q, C, dot, force, hidden, learned, sat, v_cool,
                              v_heat)
 
 from smarobot.controllers import EstimatedForceController
+from smarobot.cosim.blocks import native
 
 REL = 1e-12
 S_MIN = 662.7e-6       # S_b with all SMA-3 martensite [N m^2]
+
+
+def make(dt=DT, **params):
+    return native(EstimatedForceController, dt, **params)
+
+
+def weights(c):
+    return c.vector("w")
 
 
 def inp(x_ref, x_ref_dot, x_meas, s_b=S_MIN):
@@ -22,29 +32,40 @@ def inp(x_ref, x_ref_dot, x_meas, s_b=S_MIN):
 
 
 def test_defaults_are_table3():
-    c = EstimatedForceController()
-    assert (c.p3, c.p2, c.p1, c.p0) == (0.1e-3, -0.70e-2, 1.277, -0.533)
-    assert (c.n1, c.n2, c.m1, c.m2) == (4.4, 5.0, 3.7, 5.0)
-    assert (c.psi, c.delta, c.q, c.eps, c.c, c.alpha, c.sigma) == (1.458e-2, 4.0, 3.7, 0.01, 5.0, 0.01, 35.0)
-    assert (c.L, c.d, c.dt) == (0.1, 8e-3, 0.05)
+    p = make().params
+    assert tuple(p[k] for k in ("p3", "p2", "p1", "p0")) == (0.1e-3, -0.70e-2, 1.277, -0.533)
+    assert tuple(p[k] for k in ("n1", "n2", "m1", "m2")) == (4.4, 5.0, 3.7, 5.0)
+    assert tuple(p[k] for k in ("psi", "delta", "q", "eps", "c", "alpha", "sigma")) == \
+        (1.458e-2, 4.0, 3.7, 0.01, 5.0, 0.01, 35.0)
+    assert (p["L"], p["d"], p["period"]) == (0.1, 8e-3, 0.05)
+    assert [(p[f"D_e_{i}"], p[f"D_de_{i}"]) for i in range(9)] == CENTRES
+
+
+def bending_angle(x_d):
+    """Eq 13 read off the block: F_d = beta S_b/(L d) (Eq 10) with S_b = L d."""
+    return make().step(0.0, inp(x_d, 0.0, x_d, s_b=0.1 * 8e-3))["F_d_est"]
 
 
 def test_bending_angle_eq13_in_rad():
-    c = EstimatedForceController()
     # x = 50 mm: 0.1e-3*125000 - 0.7e-2*2500 + 1.277*50 - 0.533 = 12.5 - 17.5 + 63.85 - 0.533 = 58.317 deg
-    assert c.bending_angle(50.0) == pytest.approx(58.317 * math.pi / 180, rel=REL)
+    assert bending_angle(50.0) == pytest.approx(58.317 * math.pi / 180, rel=REL)
     # x = 0: p0 = -0.533 deg
-    assert c.bending_angle(0.0) == pytest.approx(-0.533 * math.pi / 180, rel=REL)
+    assert bending_angle(0.0) == pytest.approx(-0.533 * math.pi / 180, rel=REL)
 
 
 def test_feed_forward_eq14():
-    c = EstimatedForceController()
-    assert c.feed_forward(1.2, True) == pytest.approx(4.4 + 5 * (1.2 - 0.806) ** 3, rel=REL)
-    assert c.feed_forward(1.2, False) == pytest.approx(3.7 + 5 * (1.2 - 0.768) ** 3, rel=REL)
+    """V_ff for a force of 1.2 N on either branch (heating at the first sample; cooling after a fall)."""
+    s_b = 1.2 / force(50.0, 1.0)                 # the stiffness that makes F_d = 1.2 N at x_d = 50 mm
+    c = make()
+    assert c.step(0.0, inp(50.0, 0.0, 50.0, 2 * s_b))["V_ff"] == pytest.approx(4.4 + 5 * (2.4 - 0.806) ** 3,
+                                                                               rel=REL)
+    assert c.step(0.05, inp(50.0, 0.0, 50.0, s_b))["V_ff"] == pytest.approx(3.7 + 5 * (1.2 - 0.768) ** 3, rel=REL)
+    c = make()
+    assert c.step(0.0, inp(50.0, 0.0, 50.0, s_b))["V_ff"] == pytest.approx(4.4 + 5 * (1.2 - 0.806) ** 3, rel=REL)
 
 
 def test_first_sample_values():
-    c = EstimatedForceController()
+    c = make()
     out = c.step(0.0, inp(50.0, 0.0, 49.9))
     # Eq 13 + 10: beta = 58.317 deg, F = beta 662.7e-6/(0.1*8e-3)
     F = 58.317 * math.pi / 180 * 662.7e-6 / 8e-4
@@ -59,17 +80,17 @@ def test_first_sample_values():
 
 def test_learning_happens_after_the_output():
     """The first output uses W = 0; the weights afterwards are alpha s H of that sample."""
-    c = EstimatedForceController()
+    c = make()
     out = c.step(0.0, inp(30.0, 0.2, 29.5))
     e, de = 0.5, 0.2
     s = C * e + de
     F = force(30.0, S_MIN)
     assert out["V_sma2"] == pytest.approx(v_heat(F) + PSI * (Q * s + EPS * sat(s / DELTA)), rel=REL)
-    assert c.rbf.W == pytest.approx([ALPHA * s * h for h in hidden(e, de)], rel=REL)
+    assert weights(c) == pytest.approx([ALPHA * s * h for h in hidden(e, de)], rel=REL)
 
 
 def test_sequence_matches_hand_computation():
-    c = EstimatedForceController()
+    c = make()
     seq = [  # t, x_ref, x_ref_dot, x_meas, S_b
         (0.00, 50.0, 0.0, 49.9, S_MIN),
         (0.05, 50.0, 0.0, 49.95, S_MIN),     # de = -(0.05/0.05) = -1, force held
@@ -99,13 +120,13 @@ def test_sequence_matches_hand_computation():
         assert out["V_ff"] == pytest.approx(v_ff, rel=REL)
         assert out["V_sma2"] == pytest.approx(v, rel=REL)
         W = learned(W, ALPHA, s, H)
-    assert c.rbf.W == pytest.approx(W, rel=REL)
+    assert weights(c) == pytest.approx(W, rel=REL)
     assert heating is True
 
 
 def test_explicit_second_sample():
     """The second sample written out: de from the measured motion, u_RBF = alpha s0 H0 . H1."""
-    c = EstimatedForceController()
+    c = make()
     c.step(0.0, inp(50.0, 0.0, 49.9))
     out = c.step(0.05, inp(50.0, 0.0, 49.95))
     s0 = 5.0 * 0.1
@@ -119,31 +140,31 @@ def test_explicit_second_sample():
 
 
 def test_sign_function_saturates_beyond_delta():
-    c = EstimatedForceController()
+    c = make()
     out = c.step(0.0, inp(40.0, 0.0, 41.0))      # e = -1, s = -5, s/delta = -1.25 -> sat = -1
     F = force(40.0, S_MIN)
     assert out["V_sma2"] == pytest.approx(v_heat(F) + PSI * (Q * -5.0 - EPS), rel=REL)
 
 
 def test_output_clipped_to_driver_range():
-    c = EstimatedForceController()
+    c = make()
     assert c.step(0.0, inp(70.0, 0.0, 0.0))["V_sma2"] == 6.0
     c.reset()
     assert c.step(0.0, inp(0.0, 0.0, 60.0))["V_sma2"] == 0.0
-    c = EstimatedForceController(V_max=5.5)
+    c = make(V_max=5.5)
     assert c.step(0.0, inp(70.0, 0.0, 0.0))["V_sma2"] == 5.5
 
 
 def test_anti_windup_no_learning_when_saturated_high_with_positive_s():
-    c = EstimatedForceController()
+    c = make()
     c.step(0.0, inp(70.0, 0.0, 0.0))            # s = 350 > 0, v >> V_max
-    assert c.rbf.W == [0.0] * 9
+    assert weights(c) == [0.0] * 9
 
 
 def test_anti_windup_no_learning_when_saturated_low_with_negative_s():
-    c = EstimatedForceController()
+    c = make()
     c.step(0.0, inp(0.0, 0.0, 60.0))            # s = -300 < 0, v << 0
-    assert c.rbf.W == [0.0] * 9
+    assert weights(c) == [0.0] * 9
 
 
 def test_learning_when_saturated_against_s():
@@ -151,21 +172,21 @@ def test_learning_when_saturated_against_s():
     S_MAX = 895.7e-6
     F = force(70.0, S_MAX)
     assert v_heat(F) > 6.5
-    c = EstimatedForceController()
+    c = make()
     out = c.step(0.0, inp(70.0, 0.0, 70.1, S_MAX))
     assert out["V_sma2"] == 6.0
     s = C * -0.1
-    assert c.rbf.W == pytest.approx([ALPHA * s * h for h in hidden(-0.1, 0.0)], rel=REL)
+    assert weights(c) == pytest.approx([ALPHA * s * h for h in hidden(-0.1, 0.0)], rel=REL)
 
 
 def test_without_anti_windup_learns_while_saturated():
-    c = EstimatedForceController(anti_windup=False)
+    c = make(anti_windup=0.0)
     c.step(0.0, inp(70.0, 0.0, 0.0))
-    assert c.rbf.W == pytest.approx([ALPHA * 350.0 * h for h in hidden(70.0, 0.0)], rel=REL)
+    assert weights(c) == pytest.approx([ALPHA * 350.0 * h for h in hidden(70.0, 0.0)], rel=REL)
 
 
 def test_feed_forward_branch_switch():
-    c = EstimatedForceController()
+    c = make()
     xs = [50.0, 49.0, 49.001, 48.999, 50.0, 50.002, 49.9995]
     F = [force(x, S_MIN) for x in xs]
     # the small moves change F by less than branch_band = 1e-4 N, the large ones by more
@@ -184,7 +205,7 @@ def test_feed_forward_branch_switch():
 
 
 def test_branch_band_parameter():
-    c = EstimatedForceController(branch_band=0.05)
+    c = make(branch_band=0.05)
     F0, F1 = force(50.0, S_MIN), force(49.0, S_MIN)
     assert 1e-4 < F0 - F1 < 0.05
     c.step(0.0, inp(50.0, 0.0, 50.0))
@@ -193,17 +214,18 @@ def test_branch_band_parameter():
 
 def test_reset_restores_initial_state():
     seq = [inp(50.0, 0.0, 49.0), inp(48.0, -1.0, 49.2), inp(48.0, 0.0, 48.5)]
-    c = EstimatedForceController()
+    c = make()
     first = [c.step(0.05 * k, u) for k, u in enumerate(seq)]
     continued = c.step(0.15, seq[0])
     c.reset()
-    assert c.rbf.W == [0.0] * 9 and c.x_prev is None and c.F_prev is None and c.heating is True
+    m = c.memories()
+    assert weights(c) == [0.0] * 9 and m["n_samples"] == 0.0 and m["heating"] == 1.0
     again = [c.step(0.05 * k, u) for k, u in enumerate(seq)]
     assert again == first
     assert continued["V_sma2"] != first[0]["V_sma2"]      # the state did matter
 
 
 def test_continuous_update_mode():
-    c = EstimatedForceController(rbf_update="continuous")
+    c = make(rbf_continuous=1.0)
     c.step(0.0, inp(30.0, 0.0, 29.0))
-    assert c.rbf.W == pytest.approx([ALPHA * 5.0 * DT * h for h in hidden(1.0, 0.0)], rel=REL)
+    assert weights(c) == pytest.approx([ALPHA * 5.0 * DT * h for h in hidden(1.0, 0.0)], rel=REL)

@@ -1,12 +1,40 @@
-"""PositionReference (step, square, sine, expr), StiffnessReference and OnOffStiffness."""
+"""The references as blocks of time (step, square, sine, expr), the stiffness reference and the
+on-off schedule, through the native adapter."""
 
 import math
 
 import pytest
 
-from smarobot.controllers import ControllerError, OnOffStiffness, PositionReference, StiffnessReference
+from smarobot.controllers import ControllerError, on_off_stiffness, position_reference, stiffness_reference
+from smarobot.cosim.blocks import native
 
 REL = 1e-12
+
+
+class Ref:
+    """A reference block as a function of t: r(t) -> its outputs as a tuple."""
+
+    def __init__(self, block):
+        self.native = native(block)
+
+    def step(self, t, u):
+        return self.native.step(t, u)
+
+    def __call__(self, t):
+        y = self.step(t, {})
+        return tuple(y.values()) if len(y) > 1 else next(iter(y.values()))
+
+
+def PositionReference(**settings):            # noqa: N802  (the former class, for the assertions below)
+    return Ref(position_reference(**settings))
+
+
+def StiffnessReference(segments=(), initial=None):     # noqa: N802
+    return Ref(stiffness_reference(segments, initial))
+
+
+def OnOffStiffness(pulses=()):                 # noqa: N802
+    return Ref(on_off_stiffness(pulses))
 
 
 # -- step ---------------------------------------------------------------------------------------
@@ -43,9 +71,9 @@ def test_square_end_of_last_segment_is_inclusive():
     assert r(150.01) == (0.0, 0.0, 0.0)
 
 
-def test_square_from_lists_via_with_params():
-    r = PositionReference(kind="square").with_params(segments=[[0.0, 1.0, 7.0]])
-    assert r.segments == ((0.0, 1.0, 7.0),)
+def test_square_from_lists():
+    r = PositionReference(kind="square", segments=[[0.0, 1.0, 7.0]])
+    assert r.native.params == {"start_0": 0.0, "stop_0": 1.0, "level_0": 7.0}
     assert r(0.5)[0] == 7.0 and r(1.0)[0] == 7.0 and r(1.5)[0] == 0.0
 
 
@@ -128,9 +156,15 @@ def test_unknown_kind():
         PositionReference(kind="ramp")
 
 
-def test_unknown_kind_via_with_params():
-    with pytest.raises(ControllerError, match="'triangle'"):
-        PositionReference().with_params(kind="triangle")
+def test_segments_of_the_wrong_width():
+    with pytest.raises(ControllerError, match=r"reference kind 'square': segments must be .*\[start, stop, level\]"):
+        PositionReference(kind="square", segments=[[0.0, 1.0]])
+
+
+def test_a_formula_is_compiled_once_per_text():
+    from smarobot.controllers.references import expr_reference_class
+
+    assert expr_reference_class(FIG10) is expr_reference_class(FIG10)
 
 
 # -- stiffness ----------------------------------------------------------------------------------

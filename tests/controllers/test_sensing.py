@@ -1,4 +1,5 @@
-"""FlexSensorReader (Eq 34) and SelfSensingStiffness (Eqs 35, 10)."""
+"""FlexSensorReader (Eq 34, an algebraic block) and SelfSensingStiffness (Eqs 35, 10, a sampled
+block), through the native adapter."""
 
 import math
 from types import SimpleNamespace
@@ -7,6 +8,7 @@ import pytest
 import sympy as sp
 
 from smarobot.controllers import FlexSensorReader, SelfSensingStiffness
+from smarobot.cosim.blocks import native
 from smarobot.models.sensors import FlexSensor
 
 REL = 1e-12
@@ -16,18 +18,39 @@ VMIN, VMAX, N1, N2, XS = 2.66, 2.32, 9.5, 1.55, 74.0
 E1, I1, I3 = 56e9, 6.359e-15, 3.066e-15
 
 
+class Reader:
+    """The reader block as a function of V_sensor."""
+
+    def __init__(self, **params):
+        self.block = native(FlexSensorReader, **params)
+        self.params = self.block.params
+
+    def __call__(self, v):
+        return self.block.step(0.0, {"V_sensor": v})["x_meas"]
+
+    def step(self, t, u):
+        return self.block.step(t, u)
+
+
+def sensing(z_heating=None, z_cooling=None, **params):
+    for name, z in (("z_heating", z_heating), ("z_cooling", z_cooling)):
+        if z is not None:
+            params.update({f"{name}_{i}": v for i, v in enumerate(z)})
+    return native(SelfSensingStiffness, 0.05, **params)
+
+
 def eq34(v):
     v_nor = (v - VMIN) / (VMAX - VMIN)
     return XS * math.atan(N1 * v_nor) / N2
 
 
 def test_defaults_are_table3():
-    r = FlexSensorReader()
-    assert (r.V_min, r.V_max, r.N1, r.N2, r.x_s) == (VMIN, VMAX, N1, N2, XS)
+    p = Reader().params
+    assert (p["V_min"], p["V_max"], p["N1"], p["N2"], p["x_s"]) == (VMIN, VMAX, N1, N2, XS)
 
 
 def test_reading_at_the_ends():
-    r = FlexSensorReader()
+    r = Reader()
     assert r(2.66) == 0.0
     assert r(2.32) == pytest.approx(74.0 * math.atan(9.5) / 1.55, rel=REL)     # about 70 mm
     assert r.step(0.0, {"V_sensor": 2.32}) == {"x_meas": r(2.32)}
@@ -35,11 +58,11 @@ def test_reading_at_the_ends():
 
 @pytest.mark.parametrize("v", [2.65, 2.5, 2.4, 2.33])
 def test_reading_eq34(v):
-    assert FlexSensorReader()(v) == pytest.approx(eq34(v), rel=REL)
+    assert Reader()(v) == pytest.approx(eq34(v), rel=REL)
 
 
 def test_reading_other_calibration():
-    r = FlexSensorReader(V_min=1.0, V_max=2.0, N1=2.0, N2=1.0, x_s=10.0)
+    r = Reader(V_min=1.0, V_max=2.0, N1=2.0, N2=1.0, x_s=10.0)
     assert r(1.5) == pytest.approx(10.0 * math.atan(1.0), rel=REL)
 
 
@@ -56,7 +79,7 @@ def test_round_trip_with_the_plant_sensor(x):
     v = plant_voltage(x)
     # the forward formula written out: V = V_min + (V_max - V_min) tan(N2 x/x_s)/N1
     assert v == pytest.approx(VMIN + (VMAX - VMIN) * math.tan(N2 * x / XS) / N1, rel=REL)
-    assert FlexSensorReader()(v) == pytest.approx(x, rel=REL)
+    assert Reader()(v) == pytest.approx(x, rel=REL)
 
 
 # -- self-sensed stiffness -------------------------------------------------------------------------
@@ -74,7 +97,7 @@ def s_a(e3):
 
 
 def test_default_is_all_martensite():
-    c = SelfSensingStiffness()
+    c = sensing()
     out = c.step(0.0, {"R3": 4.013})
     assert out["E3_est"] == 25e9
     # 56e9*6.359e-15 + 4*25e9*3.066e-15 = 356.104e-6 + 306.6e-6 = 662.704e-6 N m^2
@@ -82,7 +105,7 @@ def test_default_is_all_martensite():
 
 
 def test_eq35_and_eq10_values():
-    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC)
+    c = sensing(z_heating=ZH, z_cooling=ZC)
     out = c.step(0.0, {"R3": 3.8})                         # first sample: heating branch
     e3 = 2e8 * 3.8**3 - 4.1e10 * 3.8 + 1.81e11
     assert 25e9 < e3 < 44e9
@@ -91,7 +114,7 @@ def test_eq35_and_eq10_values():
 
 
 def test_branch_selection_by_the_sign_of_the_r3_change():
-    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC)
+    c = sensing(z_heating=ZH, z_cooling=ZC)
     seq = [(3.80, ZH),            # start: heating
            (3.85, ZC),            # R3 rises: cooling
            (3.8500005, ZC),       # rises by less than band = 1e-6: held
@@ -106,7 +129,7 @@ def test_branch_selection_by_the_sign_of_the_r3_change():
 
 
 def test_e3_clipped_to_martensite_and_austenite():
-    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC)
+    c = sensing(z_heating=ZH, z_cooling=ZC)
     assert cubic(ZH, 3.3) > 44e9 and cubic(ZC, 4.4) < 25e9
     out = c.step(0.0, {"R3": 3.3})
     assert out["E3_est"] == 44e9
@@ -117,14 +140,37 @@ def test_e3_clipped_to_martensite_and_austenite():
 
 
 def test_clip_bounds_are_parameters():
-    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC, E_A=40e9)
+    c = sensing(z_heating=ZH, z_cooling=ZC, E_A=40e9)
     assert c.step(0.0, {"R3": 3.3})["E3_est"] == 40e9
 
 
 def test_reset_restores_heating_branch():
-    c = SelfSensingStiffness(z_heating=ZH, z_cooling=ZC)
+    c = sensing(z_heating=ZH, z_cooling=ZC)
     c.step(0.0, {"R3": 3.8})
     c.step(0.05, {"R3": 3.9})                               # cooling now
     assert c.step(0.10, {"R3": 3.9})["E3_est"] == pytest.approx(cubic(ZC, 3.9), rel=REL)
     c.reset()
     assert c.step(0.0, {"R3": 3.9})["E3_est"] == pytest.approx(cubic(ZH, 3.9), rel=REL)
+
+
+def test_outputs_are_those_of_the_memories_before_the_sample():
+    """A sampled block reading S_a at the same instant sees its pre() value (docs/blocks.md): the
+    outputs computed from the memories before the sample equal those after it, so the chain
+    self-sensing -> controller has no one-sample delay in the FMU either."""
+    from smarobot.models.block import Namespace
+
+    def output_at(memories, r, params):              # the declaration's output() at given values
+        ns = lambda kind, values: Namespace("sensing", kind, {k: sp.Float(v) for k, v in values.items()})  # noqa
+        y = SelfSensingStiffness().output(sp.Float(0.0), ns("state", memories), ns("input", {"R3": r}),
+                                          ns("parameter", params))
+        return {k: float(v) for k, v in y.items()}
+
+    c = sensing(z_heating=ZH, z_cooling=ZC)
+    for k, r in enumerate((3.80, 3.85, 3.8500005, 3.70, 3.72, 3.72)):
+        pre = {n: v for n, v in c.memories().items() if n != "n_samples"}
+        y = c.step(0.05 * k, {"R3": r})
+        assert output_at(pre, r, c.params) == pytest.approx(y, rel=REL), k
+
+
+def test_declares_its_calibration():
+    assert SelfSensingStiffness.calibrated == ("z_heating", "z_cooling")

@@ -1,4 +1,4 @@
-"""TimeDelayController, Eq 32, against hand computation with Table 3 (B = 2.2e-2, lambda = 0.5, zeta = 0.2).
+"""TimeDelayController (a sampled block, run through the native adapter), Eq 32, against hand computation with Table 3 (B = 2.2e-2, lambda = 0.5, zeta = 0.2).
 
 u(k) = B (xdd_d + (lam + zeta) de + lam zeta e) + u(k-1) - B xdd(k-1),
 xdd(k-1) = (x_k - 2 x_{k-1} + x_{k-2})/dt^2, de = dx_d/dt - (x_k - x_{k-1})/dt, e = x_d - x;
@@ -8,9 +8,14 @@ missing past samples equal the current one; u(k-1) is the clipped output, 0 befo
 import pytest
 
 from smarobot.controllers import TimeDelayController
+from smarobot.cosim.blocks import native
 
 REL = 1e-12
 B, LAM, ZETA, DT = 2.2e-2, 0.5, 0.2, 0.05
+
+
+def make(dt=0.05, **params):
+    return native(TimeDelayController, dt, **params)
 
 
 def inp(x_ref, xd, xdd, x):
@@ -18,12 +23,13 @@ def inp(x_ref, xd, xdd, x):
 
 
 def test_defaults_are_table3():
-    c = TimeDelayController()
-    assert (c.B, c.lam, c.zeta, c.V_min, c.V_max, c.dt) == (2.2e-2, 0.5, 0.2, 0.0, 6.0, 0.05)
+    c = make()
+    p = c.params
+    assert (p["B"], p["lam"], p["zeta"], p["V_min"], p["V_max"], p["period"]) == (2.2e-2, 0.5, 0.2, 0.0, 6.0, 0.05)
 
 
 def test_first_sample():
-    c = TimeDelayController()
+    c = make()
     out = c.step(0.0, inp(20.0, 0.5, 0.1, 10.0))
     # no past: xdd(k-1) = 0, de = 0.5, e = 10, u(k-1) = 0
     assert out["V_sma2"] == pytest.approx(0.022 * (0.1 + 0.7 * 0.5 + 0.1 * 10.0), rel=REL)   # 0.0319
@@ -31,7 +37,7 @@ def test_first_sample():
 
 def test_second_sample_start_up():
     """x(k-2) is missing at the second sample: it equals x(k-1)."""
-    c = TimeDelayController()
+    c = make()
     u0 = c.step(0.0, inp(20.0, 0.5, 0.1, 10.0))["V_sma2"]
     u1 = c.step(0.05, inp(20.0, 0.5, 0.1, 10.001))["V_sma2"]
     xdd = (10.001 - 2 * 10.0 + 10.0) / DT**2          # = 0.4
@@ -41,7 +47,7 @@ def test_second_sample_start_up():
 
 
 def test_sequence_matches_hand_computation():
-    c = TimeDelayController()
+    c = make()
     seq = [(20.0, 0.5, 0.1, 10.0), (20.1, 0.5, 0.1, 10.001), (20.2, 0.4, -0.2, 10.003),
            (20.3, 0.3, 0.0, 10.004), (20.3, 0.0, 0.0, 10.006)]
     xs = []
@@ -61,7 +67,7 @@ def test_sequence_matches_hand_computation():
 
 
 def test_third_sample_written_out():
-    c = TimeDelayController()
+    c = make()
     c.step(0.0, inp(20.0, 0.0, 0.0, 10.0))            # u0 = 0.022*(0.1*10) = 0.022
     c.step(0.05, inp(20.0, 0.0, 0.0, 10.0))           # no motion: u1 = u0 + 0.022 = 0.044
     out = c.step(0.10, inp(20.0, 0.0, 0.0, 10.001))
@@ -72,7 +78,7 @@ def test_third_sample_written_out():
 
 
 def test_clipped_high_and_the_clipped_value_is_u_prev():
-    c = TimeDelayController()
+    c = make()
     out = c.step(0.0, inp(0.0, 0.0, 300.0, 0.0))       # B*300 = 6.6 V > 6
     assert out["V_sma2"] == 6.0
     out = c.step(0.05, inp(-1.0, 0.0, 0.0, 0.0))       # e = -1: u = 6 + 0.022*0.1*(-1)
@@ -80,14 +86,14 @@ def test_clipped_high_and_the_clipped_value_is_u_prev():
 
 
 def test_clipped_low_and_the_clipped_value_is_u_prev():
-    c = TimeDelayController()
+    c = make()
     assert c.step(0.0, inp(0.0, 0.0, -100.0, 0.0))["V_sma2"] == 0.0
     out = c.step(0.05, inp(1.0, 0.0, 0.0, 0.0))        # u = 0 + 0.022*0.1*1
     assert out["V_sma2"] == pytest.approx(0.0022, rel=REL)
 
 
 def test_dt_parameter():
-    c = TimeDelayController().with_params(dt=0.1)
+    c = make(dt=0.1)
     c.step(0.0, inp(5.0, 0.0, 0.0, 1.0))
     out = c.step(0.1, inp(5.0, 0.0, 0.0, 1.001))
     u0 = 0.022 * 0.1 * 4.0
@@ -100,10 +106,16 @@ def test_dt_parameter():
 
 def test_reset_restores_initial_state():
     seq = [inp(20.0, 0.5, 0.1, 10.0), inp(20.0, 0.5, 0.1, 10.001), inp(20.0, 0.5, 0.1, 10.003)]
-    c = TimeDelayController()
+    c = make()
     first = [c.step(0.05 * k, u) for k, u in enumerate(seq)]
     continued = c.step(0.15, seq[0])
     c.reset()
-    assert (c.x1, c.x2, c.u1) == (None, None, 0.0)
+    assert c.memories() == {"x1": 0.0, "x2": 0.0, "u1": 0.0, "n_samples": 0.0}
     assert [c.step(0.05 * k, u) for k, u in enumerate(seq)] == first
     assert continued != first[0]
+
+
+def test_u_start_is_u_prev_at_the_first_sample():
+    c = make(u_start=2.0)
+    out = c.step(0.0, inp(20.0, 0.5, 0.1, 10.0))
+    assert out["V_sma2"] == pytest.approx(2.0 + 0.022 * (0.1 + 0.7 * 0.5 + 0.1 * 10.0), rel=REL)
