@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import math
 import warnings
+from types import SimpleNamespace
 
 import control as ct
 import numpy as np
 
-from smarobot.controllers import EstimatedForceController, IncrementalPI, TimeDelayController
-from smarobot.controllers.rbf import RbfNetwork
+from smarobot.controllers import REGISTRY, EstimatedForceController, IncrementalPI, TimeDelayController
 from smarobot.models.errors import SmarobotError
+from smarobot.models.sensors import PWM_FULL_SCALE, PwmDriver
 
 
 MARGINAL = 1e-3       # |spectral radius - 1| below this: poles on the unit circle (uncontrolled integrators;
@@ -95,6 +96,16 @@ def tde_gamma_range(L: float, K_D: float, K_P: float, gamma_max: float = 3.0, n:
 
 
 # --- controllers as discrete transfer functions from -x_meas [mm] to V [V] ---------------------------
+def controller_params(cls, dt: float, params: dict | None = None) -> SimpleNamespace:
+    """The parameter values of a controller declaration at sample time dt, as attributes (c.lam, c.B):
+    the declaration's defaults with `params` overridden (checked as a scenario's are)."""
+    from smarobot.cosim.blocks import with_params
+
+    cls = REGISTRY.get(cls, cls)
+    block = with_params(cls, {"period": dt, **(params or {})})
+    return SimpleNamespace(dt=dt, **{n: block.param_value(n) for n in cls.params})
+
+
 def controller_tf(name: str, dt: float, params: dict | None = None) -> ct.TransferFunction:
     """The linear part of a position controller at sample time dt (the feed-forward and the
     reference terms are outside the loop; saturations are ignored)."""
@@ -102,23 +113,25 @@ def controller_tf(name: str, dt: float, params: dict | None = None) -> ct.Transf
     params = dict(params or {})
     z = ct.tf([1.0, 0.0], [1.0], dt)
     if name == "tde":
-        c = TimeDelayController(dt=dt).with_params(**params)
+        c = controller_params(TimeDelayController, dt, params)
         K_D, K_P, L = c.lam + c.zeta, c.lam * c.zeta, dt
         return c.B * ((z - 1) ** 2 + K_D * L * z * (z - 1) + K_P * L**2 * z**2) / (L**2 * z * (z - 1))
     if name in ("estimated_force", "estimated_force_smc"):
-        c = EstimatedForceController(dt=dt).with_params(**params)
+        c = controller_params(EstimatedForceController, dt, params)
         s_of_e = c.c + (z - 1) / (dt * z)                   # s = c e + de/dt, de/dt by a backward difference
         smc = c.psi * (c.q + c.eps / c.delta)               # sat(s/delta) = s/delta inside the boundary layer
         if name == "estimated_force_smc":
             return smc * s_of_e
         # the RBF near e = 0: u_RBF = sum_n w_n h_n, each w_n integrating alpha s h_n (per sample,
         # after the output): psi alpha sum(h_n^2) / (z - 1)
-        h0 = RbfNetwork(c.centres, c.sigma).hidden(0.0, 0.0)
-        gain = c.alpha * sum(h * h for h in h0) * (dt if c.rbf_update == "continuous" else 1.0)
+        n = sum(1 for k in EstimatedForceController.params if k.startswith("D_e_"))      # the RBF centres
+        h0 = [math.exp(-(getattr(c, f"D_e_{i}") ** 2 + getattr(c, f"D_de_{i}") ** 2) / (2 * c.sigma**2))
+              for i in range(n)]
+        gain = c.alpha * sum(h * h for h in h0) * (dt if c.rbf_continuous else 1.0)
         return (smc + c.psi * gain / (z - 1)) * s_of_e
     if name == "pi":
-        c = IncrementalPI(dt=dt).with_params(**params)
-        volts_per_count = params.get("V_supply", 6.0) / 255.0
+        volts_per_count = params.pop("V_supply", PwmDriver.params["V_supply"].value) / PWM_FULL_SCALE
+        c = controller_params(IncrementalPI, dt, params)
         return volts_per_count * (c.kp * z / (z - 1) + c.ki * dt * z**2 / (z - 1) ** 2 + c.kd / dt)
     raise AnalysisError(f"no linear model for controller {name!r} (expected tde, estimated_force, "
                         f"estimated_force_smc or pi)")
@@ -163,7 +176,7 @@ def tde_loop_stability(pd: ct.TransferFunction, dt: float, params: dict | None =
     With C(z) = B_bar N(z) / (L^2 z (z - 1)) and pd = n(z)/d(z), the closed loop's characteristic
     polynomial is L^2 z (z - 1) d(z) + B_bar N(z) n(z): two fixed polynomials, so each verdict is
     one root computation (no transfer-function algebra; the same poles as ct.feedback(C pd, 1))."""
-    c = TimeDelayController(dt=dt).with_params(**{k: v for k, v in (params or {}).items() if k != "B"})
+    c = controller_params(TimeDelayController, dt, {k: v for k, v in (params or {}).items() if k != "B"})
     num, den = (np.atleast_1d(np.squeeze(a)) for a in (pd.num[0][0], pd.den[0][0]))
     p0 = np.polymul(dt**2 * np.array([1.0, -1.0, 0.0]), den)
     p1 = np.polymul(_tde_numerator(dt, c.lam + c.zeta, c.lam * c.zeta), num)
@@ -219,16 +232,17 @@ def simulate_tde(plant, point, B: float, dt: float, duration: float = 120.0, ste
                  start: dict | None = None) -> dict:
     """Close the TDE loop around the nonlinear plant FMU at an operating point: the reference
     steps by step_mm at t = 2 s; an ideal sensor. Returns the trajectory and how it ends."""
-    from smarobot.controllers import FlexSensorReader, PositionReference
+    from smarobot.controllers import FlexSensorReader, position_reference
+    from smarobot.cosim.blocks import native
     from smarobot.cosim.master import CoSimulation, block_node, fmu_node
 
     _check_dt(dt)
     x0 = float(point.values["flex.x_f"])
-    ref = PositionReference(dt=dt, kind="step", at=2.0, initial=x0, value=x0 + step_mm)
-    tde = TimeDelayController(dt=dt, B=B, u_start=point.V)
+    ref = native(position_reference("step", at=2.0, initial=x0, value=x0 + step_mm), dt)
+    tde = native(TimeDelayController, dt, B=B, u_start=point.V)
     fmus = [fmu_node("plant", plant, start={**(start or {}), **point.values, "flex.adc_bits": 0.0,
                                             "flex.noise_std": 0.0})]
-    cosim = CoSimulation(dt, fmus, [block_node("reference", ref), block_node("reader", FlexSensorReader(dt=dt)),
+    cosim = CoSimulation(dt, fmus, [block_node("reference", ref), block_node("reader", native(FlexSensorReader, dt)),
                                     block_node("controller", tde)])
     r = cosim.run(duration, progress=False)
     e = r["x_ref"] - r["x_meas"]

@@ -43,7 +43,7 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Pr
     dt = sc.dt if dt is None else dt
     an._check_dt(dt)
     tde_params = {k: v for k, v in sc.controller_parameters.get("tde", {}).items() if k in ("B", "lam", "zeta")}
-    tde_ctrl = TimeDelayController(dt=dt).with_params(**tde_params)
+    tde_ctrl = an.controller_params(TimeDelayController, dt, tde_params)
     report = {"scenario": str(sc.path), "dt": dt, "x_op": x_op}
 
     # Eq 31

@@ -111,8 +111,8 @@ class Compiled:
         if self.sampled:
             names[counter.name] = mem[-1]
         printer = _Printer(names)
-        lines = [f"def make({', '.join(['P%d' % i for i in range(len(self.params))] + mem + ['TN'])}):",
-                 "    def step(time, u):"]
+        constants = []                       # computed once per reset: subexpressions of parameters only
+        lines = ["    def step(time, u):"]
         if mem or self.sampled:
             lines.append(f"        nonlocal {', '.join(mem + (['TN'] if self.sampled else []))}")
         lines += [f"        U{i} = u[{n!r}]" for i, n in enumerate(self.inputs)]
@@ -124,18 +124,19 @@ class Compiled:
             period, offset = raw["p"][PERIOD], raw["p"].get(OFFSET, sp.S.Zero)
             lines.append("        if time >= TN:")
             lines += ["            " + ln for ln in _assignments(printer, [updates[s] for s in targets],
-                                                                 [names[s.name] for s in targets], "S")]
+                                                                 [names[s.name] for s in targets], "S", constants)]
             lines.append(f"            TN = ({printer.doprint(offset)}) + {mem[-1]}*({printer.doprint(period)})")
             lines.append(f"            TN -= {SAMPLE_TOL!r}*max(1.0, abs(TN))")
             self._timing = sp.lambdify([raw["p"][n] for n in self.params], [period, offset], "math")
         out_exprs = [raw["out"][n] for n in self.outputs]
         temps = [f"Y{i}" for i in range(len(self.outputs))]
-        lines += ["        " + ln for ln in _assignments(printer, out_exprs, temps, "C")]
+        lines += ["        " + ln for ln in _assignments(printer, out_exprs, temps, "C", constants)]
         lines.append("        return {" + ", ".join(f"{n!r}: Y{i}" for i, n in enumerate(self.outputs)) + "}")
         lines.append("    def memories():")
         lines.append("        return [" + ", ".join(mem) + "]")
         lines.append("    return step, memories")
-        self.source = "\n".join(lines) + "\n"
+        head = [f"def make({', '.join(['P%d' % i for i in range(len(self.params))] + mem + ['TN'])}):"]
+        self.source = "\n".join(head + ["    " + c for c in constants] + lines) + "\n"
         scope = dict(_NAMESPACE)
         exec(compile(self.source, f"<native {kind}>", "exec"), scope)     # our own generated source
         self.make = scope["make"]
@@ -146,16 +147,25 @@ class Compiled:
         return float(period), float(offset)
 
 
-def _assignments(printer, exprs, targets, prefix) -> list:
-    """Lines computing exprs into targets at once (pre() values: all read before any is written)."""
+def _assignments(printer, exprs, targets, prefix, constants=None) -> list:
+    """Lines computing exprs into targets at once (pre() values: all read before any is written).
+
+    Common subexpressions of parameters only are appended to `constants` (computed once, when
+    the block is reset) instead of being recomputed at every call."""
     if not exprs:
         return []
     temps = sp.numbered_symbols(f"_{prefix}")
     subs, reduced = sp.cse(exprs, symbols=temps)
-    lines = []
+    lines, hoisted = [], set()
     for sym, e in subs:
         printer._names[sym.name] = sym.name
-        lines.append(f"{sym.name} = {printer.doprint(e)}")
+        line = f"{sym.name} = {printer.doprint(e)}"
+        if constants is not None and all(printer._names.get(f.name, "").startswith("P") or f.name in hoisted
+                                         for f in e.free_symbols):
+            hoisted.add(sym.name)
+            constants.append(line)
+        else:
+            lines.append(line)
     values = [repr(float(e)) if e.is_Number else printer.doprint(e) for e in reduced]
     if len(targets) == 1:
         lines.append(f"{targets[0]} = {values[0]}")
@@ -236,13 +246,13 @@ class NativeBlock:
         return f"native({self.kind})"
 
 
-def with_params(block, values: dict, where: str = ""):
+def with_params(block, values: dict):
     """A copy of `block` (an instance or a class) with parameters overridden, each value checked:
     a finite number; true/false for a 0/1 flag (a Param with min 0 and max 1); a list of numbers
     for a vector parameter (name_0, name_1, ... declared with vector()). Errors name the block,
     the parameter and what was expected."""
     cls = block if isinstance(block, type) else type(block)
-    kind = where or cls.__name__
+    kind = cls.__name__
     merged = {} if isinstance(block, type) else dict(block.param_values)
     for name, value in values.items():
         decl = cls.params.get(name)

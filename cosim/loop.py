@@ -126,7 +126,7 @@ def make(cls, dt: float, values: dict, where: str):
     try:
         if issubclass(cls, Block):
             timing = {"period": dt} if "period" in cls.params else {}
-            return NativeBlock(with_params(cls, {**timing, **values}, where), dt)
+            return NativeBlock(with_params(cls, {**timing, **values}), dt)
         if issubclass(cls, Controller):
             return cls(dt=dt).with_params(**values)
         kwargs = dict(values)
@@ -138,7 +138,7 @@ def make(cls, dt: float, values: dict, where: str):
             kwargs.setdefault("dt", dt)
         return cls(**kwargs)
     except (BlockError, SmarobotError) as e:
-        raise LoopError(f"{where}: {e}" if not str(e).startswith(where) else str(e)) from None
+        raise LoopError(f"{where}: {e}") from None
     except TypeError as e:                   # a plain class that does not take these parameters
         raise LoopError(f"{where}: {cls.__name__}(...) rejected the parameters {sorted(values)}: {e}") from None
 

@@ -12,6 +12,7 @@ import pytest
 from scipy.optimize import brentq
 
 from smarobot.controllers import EstimatedForceController, IncrementalPI, TimeDelayController
+from smarobot.cosim.blocks import native
 from smarobot.fmu.build import build_fmu
 from smarobot.cosim.plant import FmuPlant
 from smarobot.models.soft_robot import SoftRobot
@@ -47,13 +48,13 @@ def test_sampled_tde_stable_gamma_range(L, lo, hi):
     assert g[0] == pytest.approx(lo, abs=2e-3) and g[1] == pytest.approx(hi, abs=2e-3)
 
 
-def _respond(controller, x_seq):
+def _respond(controller, x_seq, dt=0.05):
     """The controller's voltage for measured positions x_seq, reference 0 (so e = -x)."""
     controller.reset()
     out = []
     for k, x in enumerate(x_seq):
         u = {"x_ref": 0.0, "x_ref_dot": 0.0, "x_ref_ddot": 0.0, "x_meas": x, "S_b_est": 0.0}
-        y = controller.step(k * controller.dt, {p: u[p] for p in controller.inputs})
+        y = controller.step(k * dt, {p: u[p] for p in controller.inputs})
         out.append(y.get("V_sma2", y.get("PWM_sma2")))
     return np.array(out)
 
@@ -65,15 +66,13 @@ def test_linear_models_match_the_controllers(name):
     rng = np.random.default_rng(1)
     x = 1e-3 * np.cumsum(rng.normal(size=n))            # inside the boundary layer, H at its e = 0 value
     if name == "tde":
-        c = TimeDelayController(dt=dt, V_min=-1e9, V_max=1e9)
+        c = native(TimeDelayController, dt, V_min=-1e9, V_max=1e9)
     elif name == "pi":
-        c = IncrementalPI(dt=dt)
+        c = native(IncrementalPI, dt)
         x = -abs(x) - 1e-3                              # e > 0 keeps the PWM off its clamp at 0
     else:
-        c = EstimatedForceController(dt=dt, V_min=-1e9, V_max=1e9, n1=0.0, n2=0.0, m1=0.0, m2=0.0, p0=0.0, p1=0.0,
-                                     p2=0.0, p3=0.0)
-        if name == "estimated_force_smc":
-            c = c.with_params(alpha=0.0)
+        c = native(EstimatedForceController, dt, V_min=-1e9, V_max=1e9, n1=0.0, n2=0.0, m1=0.0, m2=0.0, p0=0.0,
+                   p1=0.0, p2=0.0, p3=0.0, **({"alpha": 0.0} if name == "estimated_force_smc" else {}))
     v = _respond(c, x)
     if name == "pi":
         v = v * 6.0 / 255

@@ -43,7 +43,7 @@ def cli(*args):
     (lambda s: s.replace("dt = 0.05", "dt = -1.0"), "dt: expected a positive number, got -1.0"),
     (lambda s: s.replace("window = [5, 20]", "window = [5, 900]"),
      "metrics[0].window: expected a window inside the run [0, 20] s with start < stop, got [5, 900]"),
-    (lambda s: s.replace('["tde"]', '["lqr"]'), "controllers[0]: expected one of estimated_force, tde, pi, got 'lqr'"),
+    (lambda s: s.replace('["tde"]', '["lqr"]'), "controllers[0]: expected one of estimated_force, tde, pi or a 'path/to/file.py:Class', got 'lqr'"),
     (lambda s: s.replace('kind = "step"', 'kind = "ramp"'), "reference.kind: expected one of step, square, sine, expr"),
     (lambda s: s.replace('kind = "rms_error"', 'kind = "mean_error"'), "metrics[0].kind: expected one of rms_error"),
     (lambda s: s.replace("[reference]", "[reference]\nspeed = 3"), "reference.speed: expected one of the keys"),
@@ -53,6 +53,12 @@ def cli(*args):
     (lambda s: s + "\n[stiffness]\nkind = \"open_loop\"\npulses = [[1, 2]]\n",
      "stiffness.pulses[0]: expected a row of 3 values [start, stop, current]"),
     (lambda s: s.replace("duration = 20.0", "duration = 20.0\nduration = 30.0"), "not valid TOML"),
+    (lambda s: s.replace('["tde"]', '["mine.py:Gain"]'), "controllers[0]: controller file "),
+    (lambda s: s.replace('["tde"]', '["mine.txt:Gain"]'), "controllers[0]: controller 'mine.txt:Gain': expected "
+                                                            "'path/to/file.py:Class'"),
+    (lambda s: s.replace('["tde"]', '["mine.py:1Gain"]'), "controllers[0]: controller 'mine.py:1Gain': '1Gain' is "
+                                                            "not a Python name"),
+    (lambda s: s.replace('["tde"]', '["tde", "tde"]'), "controllers: expected controllers with different names"),
 ])
 def test_load_rejects_with_key_path(tmp_path, edit, message):
     path = write(tmp_path, edit(GOOD))
