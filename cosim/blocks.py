@@ -37,7 +37,7 @@ from smarobot.models.block import TIME, Block, symbol
 from smarobot.models.diagram import Diagram, _Compiler
 from smarobot.models.errors import ModelError, SmarobotError
 from smarobot.models.functions import CUSTOM_FUNCTIONS
-from smarobot.models.sampled import COUNTER, OFFSET, PERIOD, SampledBlock
+from smarobot.models.sampled import COUNTER, OFFSET, PERIOD
 
 SAMPLE_TOL = 1e-9          # relative: a call this close to a sample instant is at it (models/reference.py)
 _NODE = "b"                # the block's name inside the one-block diagram
@@ -303,16 +303,12 @@ def _listing(params) -> str:
 
 def native(block, dt: float | None = None, **params) -> NativeBlock:
     """`block` (an instance or a class) compiled for the master; `params` override its parameters.
-    With dt given, a sampled block's period is set to dt unless `period` is among `params`."""
-    if isinstance(block, type):
-        cls, values = block, {}
-    else:
-        cls, values = type(block), dict(block.param_values)
-    if dt is not None and PERIOD in cls.params and PERIOD not in params:
+    With dt given, a sampled block's period is set to dt unless the instance or `params` set it."""
+    cls = block if isinstance(block, type) else type(block)
+    given = {} if isinstance(block, type) else block.param_values
+    if dt is not None and PERIOD in cls.params and PERIOD not in params and PERIOD not in given:
         params[PERIOD] = dt
-    values.update(params)
-    start = {} if isinstance(block, type) else dict(block.start_values)
-    return NativeBlock(cls(start=start, **values), dt)
+    return NativeBlock(with_params(block, params), dt)
 
 
 __all__ = ["BlockError", "Compiled", "NativeBlock", "compiled", "native", "with_params"]
