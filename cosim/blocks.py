@@ -197,6 +197,7 @@ class NativeBlock:
         self.block = block
         self.code = compiled(type(block))
         self.inputs, self.outputs = self.code.inputs, self.code.outputs
+        self.units = {n: p.unit for n, p in type(block).output_ports().items()}
         self.params = {n: block.param_value(n) for n in self.code.params}
         if dt is not None:
             self._check_grid(dt)

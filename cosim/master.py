@@ -107,6 +107,11 @@ class CoSimulation:
         for f in fmus:
             for var, sig in list(f.outputs.items()) + list(f.inputs.items()):
                 self.units.setdefault(sig, f.plant.unit(var))
+        for b in blocks:                          # a block of the block language declares its units
+            declared = getattr(b.block, "units", {})
+            for port, sig in b.outputs.items():
+                if declared.get(port):
+                    self.units.setdefault(sig, declared[port])
 
     @staticmethod
     def _produce(produced, sig, who):
