@@ -22,8 +22,7 @@ REGISTRY = {
     "tde": TimeDelayController,
     "pi": IncrementalPI,
 }
-POSITION_CONTROLLERS = REGISTRY        # the former name
 
 __all__ = ["Controller", "ControllerError", "EstimatedForceController", "FlexSensorReader", "IncrementalPI",
-           "POSITION_CONTROLLERS", "REGISTRY", "SelfSensingStiffness", "StiffnessSmcRbf", "TimeDelayController",
+           "REGISTRY", "SelfSensingStiffness", "StiffnessSmcRbf", "TimeDelayController",
            "on_off_stiffness", "position_reference", "stiffness_reference"]

@@ -1,4 +1,9 @@
-"""Controller: a sampled Python block with named inputs and outputs.
+"""Controller: the step() protocol of a plain Python block with named inputs and outputs.
+
+The paper's controllers are blocks of the block language (sampled blocks, run natively by
+cosim/blocks.py); this protocol is for a controller written directly in Python (docs/develop.md,
+"Adding a controller"): any class with `inputs`, `outputs`, `reset()` and `step(t, u)` works in
+the master, and this dataclass base adds checked parameters:
 
     class Gain(Controller):
         inputs = ("e",)
@@ -78,5 +83,5 @@ def saturate(value: float, lo: float, hi: float) -> float:
 
 
 def sat(value: float) -> float:
-    """The boundary-layer sign function: sat(s/delta) (READING.md item 17)."""
+    """The boundary-layer sign function: sat(s/delta) (docs/reading.md)."""
     return saturate(value, -1.0, 1.0)
