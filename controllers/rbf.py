@@ -36,7 +36,7 @@ def rbf_params(e_unit: str, de_unit: str) -> dict:
             "sigma": Param(35.0, "1", "RBF width sigma (Table 3)", min=1e-9),
             "rbf_continuous": Param(0.0, "1", "Eq 24 learning: 0 per sample, 1 multiplied by the period "
                                     "(continuous-time law)", min=0.0, max=1.0),
-            "rbf_limit": Param(0.0, "1", "bound on |u_RBF| by scaling W back (Eq 15); 0: unbounded", min=0.0)}
+            "rbf_limit": Param(0.0, "1", "bound on abs(u_RBF) by scaling W back (Eq 15); 0: unbounded", min=0.0)}
 
 
 def rbf_memories() -> dict:
