@@ -7,7 +7,20 @@ import sympy as sp
 from smarobot.models import Memory, Param, Port, SampledBlock, clip
 from smarobot.models.sensors import PWM_FULL_SCALE, PwmDriver
 
-_V_SUPPLY = PwmDriver.params["V_supply"].value
+
+
+def volts_per_count(plant_parameters: dict | None = None) -> float:
+    """The SMA-2 voltage per PWM count below saturation, from the plant's own driver equation
+    (models/sensors.py PwmDriver in PWM mode) with the scenario's driver parameters
+    (`driver.V_supply`, ...): what the figure multiplies the PWM counts by to show volts."""
+    from types import SimpleNamespace
+
+    pwm = sp.Symbol("pwm")
+    params = {k: v.value for k, v in PwmDriver.params.items()} | {"mode": 1.0} | \
+        {k.removeprefix("driver."): v for k, v in (plant_parameters or {}).items() if k.startswith("driver.")}
+    volts = PwmDriver().output(0.0, SimpleNamespace(), SimpleNamespace(pwm=pwm, V_cmd=0.0),
+                               SimpleNamespace(**params))["V"]
+    return float(sp.diff(volts, pwm).subs(pwm, 1))
 
 
 class IncrementalPI(SampledBlock):
@@ -36,8 +49,8 @@ class IncrementalPI(SampledBlock):
 
     calibrated = ()
     plant_settings = {"driver.mode": 1.0}
-    # PWM counts shown as the voltage they give: V_supply/255 per count (models/sensors.py PwmDriver)
-    plots = {"input": ("PWM_sma2", _V_SUPPLY / PWM_FULL_SCALE, f"PWM x {_V_SUPPLY:g} V/{PWM_FULL_SCALE}")}
+    # PWM counts shown as the voltage they give (a scale may be a function of the plant's parameters)
+    plots = {"input": ("PWM_sma2", volts_per_count, "PWM as volts (V_supply/255 per count)")}
 
     def update(self, k, x, u, p):
         first = sp.Eq(k, 0)

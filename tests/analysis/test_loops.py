@@ -26,8 +26,8 @@ def test_eq31_error_dynamics():
     r = an.error_dynamics(0.5, 0.2)
     assert sorted(p.real for p in r["poles"]) == pytest.approx([-0.5, -0.2])
     assert (r["K_D"], r["K_P"]) == (pytest.approx(0.7), pytest.approx(0.1))
-    assert r["damping_ratio"] == pytest.approx(1.0)             # real poles: overdamped
-    assert r["natural_frequency"] in (pytest.approx(0.5), pytest.approx(0.2))
+    assert r["natural_frequency"] == pytest.approx(math.sqrt(0.1))              # w_n^2 = lambda zeta
+    assert r["damping_ratio"] == pytest.approx(0.7 / (2 * math.sqrt(0.1)))      # 1.107: overdamped
     # step response of 0.1/((s + 0.5)(s + 0.2)): 1 - (5/3) e^-0.2t + (2/3) e^-0.5t
     y = lambda t: 1 - 5 / 3 * math.exp(-0.2 * t) + 2 / 3 * math.exp(-0.5 * t)  # noqa: E731
     for key, band in (("settling_time_2pct", 0.02), ("settling_time_5pct", 0.05)):
@@ -156,14 +156,15 @@ def test_characteristic_polynomial_verdicts_equal_the_transfer_function_poles(pl
             assert fast(B) == slow, (dt, B)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--dt", "0"], "smarobot: error: the sample time dt must be a positive number of seconds, got 0.0"),
-    (["--x", "90"], "smarobot: error: operating point x = 90 mm is outside the plant's range"),
+@pytest.mark.parametrize("args, status, message", [
+    (["--dt", "0"], 2, "smarobot analyse: argument --dt: expected a positive number, got '0'"),   # a usage error
+    (["--x", "90"], 1, "smarobot: error: operating point x = 90 mm is outside the plant's range"),
 ])
-def test_cli_errors_are_one_line(args, message):
+def test_cli_errors_are_one_line(args, status, message):
     p = subprocess.run([sys.executable, "-m", "smarobot.tools.cli", "analyse", *args], capture_output=True, text=True,
                        cwd=ROOT)
-    assert p.returncode == 1 and p.stderr.startswith(message) and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert p.returncode == status and p.stderr.startswith(message) and len(p.stderr.strip().splitlines()) == 1, \
+        p.stderr
 
 
 def test_analyse_writes_report_plots_and_json(tmp_path):
