@@ -96,9 +96,9 @@ def _convert(node, text, depth):
                           f"{', '.join(_FUNCS)})", text)
 
 
-def _derivatives(text: str, derivatives: int) -> list:
-    expr = parse(text)
-    exprs = [expr]
+def with_derivatives(text: str, derivatives: int = 0) -> list:
+    """SymPy expressions in T: the formula and its first `derivatives` derivatives (validated by parse)."""
+    exprs = [parse(text)]
     for _ in range(derivatives):
         # derivatives of abs/min/max: Heaviside and DiracDelta, which math cannot evaluate
         d = sp.diff(exprs[-1], T).replace(sp.DiracDelta, lambda *a: sp.S.Zero)
@@ -131,7 +131,7 @@ def compile_expr(text: str, derivatives: int = 0):
     """A list of float functions of t: the expression and its first `derivatives` derivatives.
     Each raises ExpressionError (naming the formula and t) for a value that is not finite."""
     return [_guarded(sp.lambdify(T, e, modules=["math", {"sign": lambda x: (x > 0) - (x < 0)}]), text, k)
-            for k, e in enumerate(_derivatives(text, derivatives))]
+            for k, e in enumerate(with_derivatives(text, derivatives))]
 
 
 def evaluate(text: str, times, derivatives: int = 0) -> list:
@@ -141,7 +141,7 @@ def evaluate(text: str, times, derivatives: int = 0) -> list:
 
     times = np.asarray(times, dtype=float)
     out = []
-    for k, e in enumerate(_derivatives(text, derivatives)):
+    for k, e in enumerate(with_derivatives(text, derivatives)):
         f = sp.lambdify(T, e, modules=["numpy"])
         with np.errstate(all="ignore"):
             try:

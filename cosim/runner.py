@@ -12,13 +12,14 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from smarobot.controllers import (POSITION_CONTROLLERS, ControllerError, FlexSensorReader, OnOffStiffness,
-                                  PositionReference, SelfSensingStiffness, StiffnessReference, StiffnessSmcRbf)
+from smarobot.controllers import (FlexSensorReader, SelfSensingStiffness, StiffnessSmcRbf, on_off_stiffness,
+                                  position_reference, stiffness_reference)
 from smarobot.controllers.expressions import ExpressionError, evaluate
 from smarobot.models.soft_robot import estimator_parameters
 
+from . import loop
 from .cache import calibration, fmu_for
-from .master import CoSimulation, WiringError, block_node, fmu_node
+from .master import CoSimulation, WiringError, fmu_node
 from .metrics import EQ10_VARIABLES, compute_metrics
 from .plant import FmuError, FmuPlant
 from .scenario import MAX_VALUES, Scenario, ScenarioError, join
@@ -31,69 +32,46 @@ ESTIMATOR_PORTS = ("i_sma3", "S_b_est")     # its signals, renamed by [wiring] "
 class Run:
     """One controller's run of a scenario."""
 
-    controller: str
+    controller: str             # its name: the registry name or the class of 'file.py:Class'
     result: object              # cosim.master.Result
     metrics: dict
     fmu: Path                   # the plant FMU it ran
     guid: str
+    plots: dict = None          # what the controller declares to plot (cosim/loop.py plots)
 
 
 def loop_blocks(sc: Scenario, controller: str) -> dict:
-    """The Python blocks of a controller's loop, by node name (what [wiring] keys refer to)."""
-    blocks = {"reference": PositionReference, "reader": FlexSensorReader, "controller": POSITION_CONTROLLERS[controller]}
-    if sc.stiffness.kind == "closed_loop":
-        blocks |= {"stiffness_reference": StiffnessReference, "self_sensing": SelfSensingStiffness,
-                   "stiffness_controller": StiffnessSmcRbf}
+    """The block classes of a controller's loop, by node name (what [wiring] keys refer to)."""
+    st = sc.stiffness
+    blocks = {"reference": type(position_reference(**sc.reference.parameters())), "reader": FlexSensorReader,
+              "controller": loop.controller_class(sc, controller)}
+    if st.kind == "closed_loop":
+        blocks |= {"stiffness_reference": type(stiffness_reference(st.segments, st.initial)),
+                   "self_sensing": SelfSensingStiffness, "stiffness_controller": StiffnessSmcRbf}
     else:
-        blocks["schedule"] = OnOffStiffness
+        blocks["schedule"] = type(on_off_stiffness(st.pulses))
     return blocks
 
 
 def needs_estimator(sc: Scenario, controller: str) -> bool:
-    """The estimated-force controller in open-loop stiffness control reads S_b from the SMA-3 model."""
-    return controller == "estimated_force" and sc.stiffness.kind != "closed_loop"
-
-
-def _params(sc: Scenario, name: str, block, extra: dict | None = None):
-    values = {**(extra or {}), **sc.controller_parameters.get(name, {})}
-    try:
-        return block.with_params(**values)
-    except (ControllerError, TypeError) as e:
-        raise ScenarioError(f"{sc.key(f'controller.{name}')}: {e}") from None
+    """A controller that reads S_b_est, in open-loop (or no) stiffness control, reads it from the SMA-3 model."""
+    return sc.stiffness.kind != "closed_loop" and loop.reads_estimate(sc, controller)
 
 
 def assemble(sc: Scenario, controller: str, plant: FmuPlant, plant_start: dict, cal: dict | None,
              extras: list) -> CoSimulation:
-    """The loop of one controller; cal None leaves the calibrated constants at their defaults
-    (enough to check the wiring)."""
-    dt, w, st = sc.dt, sc.wiring, sc.stiffness
-    blocks = [block_node("reference", PositionReference(dt=dt, **sc.reference.parameters()), w.get("reference")),
-              block_node("reader", _params(sc, "reader", FlexSensorReader(dt=dt)), w.get("reader"))]
-    auto = {}
-    if controller == "estimated_force" and cal is not None:
-        auto = {k: cal[k] for k in ("n1", "n2", "n3", "m1", "m2", "m3")}
-    ctrl = _params(sc, controller, POSITION_CONTROLLERS[controller](dt=dt), auto)
-    wiring = dict(w.get("controller", {}))
-    if st.kind == "closed_loop":
-        blocks.append(block_node("stiffness_reference", StiffnessReference(
-            dt=dt, segments=st.segments, **({"initial": st.initial} if st.initial is not None else {})),
-            w.get("stiffness_reference")))
-        fits = {k: tuple(cal[k]) for k in ("z_heating", "z_cooling")} if cal is not None else {}
-        sensing = SelfSensingStiffness(dt=dt, **fits, **self_sensing_filter(plant, plant_start, dt))
-        # the self-sensing reads the measured R3 (seeded noise, r3_meter), not the plant's own value
-        measured = {"R3": "R3_meas"} if "R3_meas" in plant.vr else {}
-        blocks.append(block_node("self_sensing", sensing, {**measured, **(w.get("self_sensing") or {})}))
-        blocks.append(block_node("stiffness_controller", _params(sc, "stiffness", StiffnessSmcRbf(dt=dt)),
-                                 w.get("stiffness_controller")))
-        if controller == "estimated_force":
-            wiring.setdefault("S_b_est", "S_a")
-    else:
-        blocks.append(block_node("schedule", OnOffStiffness(dt=dt, pulses=st.pulses), w.get("schedule")))
-    blocks.append(block_node("controller", ctrl, wiring))
+    """The loop of one controller (a registry name or 'file.py:Class'): its Python blocks from the
+    declarations (cosim/loop.py) and the FMUs; cal None leaves the calibrated constants at their
+    defaults (enough to check the wiring)."""
+    # the self-sensing reads the measured R3 (seeded noise, r3_meter), with its branch detector
+    # matched to that noise
+    measured = {"R3": "R3_meas"} if "R3_meas" in plant.vr else {}
+    blocks = loop.blocks(sc, controller, cal, sensing=self_sensing_filter(plant, plant_start, sc.dt),
+                         sensing_wiring=measured)
     fmus = [fmu_node("plant", plant, start=plant_start)]
     fmus[0].outputs.update({v: v for v in sc.record if v in plant.vr})
     fmus += extras
-    return CoSimulation(dt, fmus, blocks)
+    return CoSimulation(sc.dt, fmus, blocks)
 
 
 SENSING_TAU = 1.0      # s: the self-sensing's branch detector low-passes R3 over this time
@@ -124,18 +102,14 @@ def estimator_start(sc: Scenario) -> dict:
 
 
 def plant_start_values(sc: Scenario, controller: str, plant: FmuPlant) -> dict:
-    """The plant's start values: the seed, the modes the loop needs, the scenario's parameters."""
-    needed = {}
-    if controller == "pi":
-        needed["driver.mode"] = (1.0, "the pi controller drives SMA-2 by PWM counts")
-    if sc.stiffness.kind == "closed_loop":
-        needed["stiffness_heat.drive"] = (1.0, "closed-loop stiffness control drives SMA-3 by voltage")
-    for name, (_, why) in needed.items():
+    """The plant's start values: the seed, the modes the loop's controllers declare, the scenario's parameters."""
+    needed = loop.plant_settings_for(sc, controller)          # name -> (value, which block declares it)
+    for name, (_, who) in needed.items():
         if name not in plant.vr and name not in sc.plant.parameters:
-            raise ScenarioError(f"{sc.key('plant.fmu')}: expected a plant with the variable {name!r} ({why}); "
-                                f"{plant.path.name} has none")
+            raise ScenarioError(f"{sc.key('plant.fmu')}: expected a plant with the variable {name!r} ({who} "
+                                f"declares plant_settings {name!r}); {plant.path.name} has none")
     start = {"flex.seed": float(sc.seed)} if "flex.seed" in plant.vr else {}
-    start |= {name: value for name, (value, _) in needed.items()} | sc.plant.parameters
+    start |= {name: float(value) for name, (value, _) in needed.items()} | sc.plant.parameters
     unknown = [k for k in start if k not in plant.vr]
     if unknown:
         raise ScenarioError(f"{sc.key(join('plant.parameters', unknown[0]))}: expected a variable of "
@@ -212,12 +186,13 @@ def _check_plant(sc: Scenario, plant: FmuPlant):
 def working_range(sc: Scenario) -> tuple:
     """The positions the robot's flex-sensor reading spans (Eq 34 over the sensor's voltage span, with
     the scenario's reader constants): a reference outside it could never be measured."""
-    reader = _params(sc, "reader", FlexSensorReader(dt=sc.dt))
+    reader = loop.make_for(sc, FlexSensorReader, "reader")
+    v_min, v_max = reader.params["V_min"], reader.params["V_max"]
     try:
-        ends = reader(reader.V_min), reader(reader.V_max)
+        ends = [reader.step(0.0, {"V_sensor": v})["x_meas"] for v in (v_min, v_max)]
     except ZeroDivisionError:
         raise ScenarioError(f"{sc.key('controller.reader')}: expected V_min and V_max that differ "
-                            f"(Eq 34 divides by V_max - V_min), got {reader.V_min:g} and {reader.V_max:g}") from None
+                            f"(Eq 34 divides by V_max - V_min), got {v_min:g} and {v_max:g}") from None
     if not all(math.isfinite(x) for x in ends) or ends[0] == ends[1]:
         raise ScenarioError(f"{sc.key('controller.reader')}: expected Eq 34 constants that map the sensor's "
                             f"voltage span to a range of positions, got {min(ends):g} to {max(ends):g} mm")
@@ -226,13 +201,16 @@ def working_range(sc: Scenario) -> tuple:
 
 def _check_reference(sc: Scenario):
     lo, hi = working_range(sc)
-    ref = PositionReference(dt=sc.dt, **sc.reference.parameters())      # the block's defaults filled in
+    ref = sc.reference
+    block = position_reference(**ref.parameters())             # the block's defaults filled in
+    value = block.param_value
+    start = value("start_time") if ref.kind == "expr" else None
     expected = f"a position in the robot's working range [{lo:g}, {hi:g}] mm (what the flex-sensor reading " \
                f"of Eq 34 spans)"
-    levels = [] if ref.kind == "square" or (ref.kind == "expr" and ref.start <= 0) else \
-        [("initial", ref.initial, "")]                               # initial: before the first segment
+    levels = [] if ref.kind == "square" or (ref.kind == "expr" and start <= 0) else \
+        [("initial", value("initial"), "")]                      # initial: before the first segment
     if ref.kind == "step":
-        levels.append(("value", ref.value, ""))
+        levels.append(("value", value("value"), ""))
     elif ref.kind == "square":
         levels += [(f"segments[{i}][2]", row[2], "") for i, row in enumerate(ref.segments)]
     elif ref.kind == "sine":
@@ -244,7 +222,7 @@ def _check_reference(sc: Scenario):
             raise ScenarioError(f"{sc.key('reference.' + key)}: expected {expected}, got {what}{x:g}")
     if ref.kind == "expr":
         t = sc.times()
-        t = t[t >= ref.start]
+        t = t[t >= start]
         try:
             x, _, _ = evaluate(ref.expr, t, derivatives=2)
         except ExpressionError as e:
@@ -279,8 +257,8 @@ def _check_wiring_keys(sc: Scenario):
             where = sc.key(join("wiring", f"{block}.{port}"))
             if block == "estimator":
                 if not any(needs_estimator(sc, c) for c in sc.controllers):
-                    raise ScenarioError(f"{where}: this loop has no estimator (only estimated_force with open-loop "
-                                        f"or no stiffness control has one)")
+                    raise ScenarioError(f"{where}: this loop has no estimator (only a controller that reads "
+                                        f"S_b_est, with open-loop or no stiffness control, has one)")
                 if port not in ESTIMATOR_PORTS:
                     raise ScenarioError(f"{where}: the estimator has no port {port!r} (ports: "
                                         f"{', '.join(ESTIMATOR_PORTS)})")
@@ -290,9 +268,9 @@ def _check_wiring_keys(sc: Scenario):
                                     f"{sc.stiffness.kind!r}; blocks: {', '.join(blocks)})")
             classes = [loop_blocks(sc, c)[block] for c in sc.controllers] if block == "controller" else [blocks[block]]
             for cls in classes:
-                if port not in cls.inputs + cls.outputs:
-                    raise ScenarioError(f"{where}: {cls.__name__} has no port {port!r} "
-                                        f"(ports: {', '.join(cls.inputs + cls.outputs)})")
+                ports = tuple(cls.inputs) + tuple(cls.outputs)
+                if port not in ports:
+                    raise ScenarioError(f"{where}: {cls.__name__} has no port {port!r} (ports: {', '.join(ports)})")
 
 
 def _open(sc: Scenario, key: str, spec: str, instance: str) -> FmuPlant:
@@ -412,13 +390,15 @@ def run_scenario(sc: Scenario, progress: bool = True) -> list:
             for c in sc.controllers:
                 cosim = _loop(sc, c, plant, cal, extras)
                 _budget(sc, [cosim])
+                name = loop.name_of(c)
                 try:
                     result = cosim.run(sc.duration, progress=progress)
                 except FmuError as e:
-                    raise FmuError(f"{sc.key(f'the run with {c}')}: {e}") from None
+                    raise FmuError(f"{sc.key(f'the run with {name}')}: {e}") from None
                 except ExpressionError as e:
                     raise ScenarioError(f"{sc.key(_formula_key(sc, e.text))}: {e}") from None
-                runs.append(Run(c, result, compute_metrics(sc, result, plant), plant_path, plant.md.guid))
+                runs.append(Run(name, result, compute_metrics(sc, result, plant), plant_path, plant.md.guid,
+                                loop.plots(loop.controller_class(sc, c))))
         finally:
             _close(extras)
     return runs

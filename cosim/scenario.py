@@ -4,7 +4,7 @@
     duration = 400.0                  # s; dt must divide it
     dt = 0.05                         # s, the controller sample time = communication step
     seed = 1                          # the sensor-noise seed
-    controllers = ["estimated_force", "tde", "pi"]
+    controllers = ["estimated_force", "tde", "pi"]   # registry names, or "path/to/file.py:Class"
 
     [plant]                           # optional
     fmu = "SoftRobot"                 # a catalog diagram, or a path to an .fmu
@@ -71,9 +71,13 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from smarobot.controllers import POSITION_CONTROLLERS, ControllerError, FlexSensorReader, PositionReference, \
-    StiffnessSmcRbf
+from smarobot.controllers import (REGISTRY, Controller, ControllerError, FlexSensorReader, SelfSensingStiffness,
+                                  StiffnessSmcRbf)
 from smarobot.controllers.expressions import ExpressionError, parse
+from smarobot.controllers.references import POSITION_OUTPUTS
+from smarobot.cosim import loop
+from smarobot.cosim.blocks import BlockError, with_params
+from smarobot.models.block import Block
 from smarobot.models.catalog import DEFAULT
 from smarobot.models.errors import SmarobotError
 
@@ -90,9 +94,10 @@ STIFFNESS_KEYS = {"none": (), "open_loop": ("pulses",), "closed_loop": ("segment
 STIFFNESS_ROWS = {"open_loop": ("start", "stop", "current"), "closed_loop": ("start", "stop", "expr")}
 METRIC_KINDS = ("rms_error", "max_min_error", "settling_time", "stiffness_error")
 REFERENCE_KINDS, STIFFNESS_KINDS = tuple(REFERENCE_KEYS), tuple(STIFFNESS_KEYS)
-# [controller.NAME] sections: the block whose parameters they override (None: FMU start values).
-CONTROLLER_SECTIONS = {**POSITION_CONTROLLERS, "stiffness": StiffnessSmcRbf, "reader": FlexSensorReader,
-                       "estimator": None}
+# [controller.NAME] sections besides the position controllers' own (by registry or class name): the
+# block whose parameters they override (None: FMU start values).
+LOOP_SECTIONS = {"stiffness": StiffnessSmcRbf, "reader": FlexSensorReader, "self_sensing": SelfSensingStiffness,
+                 "estimator": None}
 BLOCKS = ("reference", "reader", "estimator", "controller", "schedule", "stiffness_reference",
           "self_sensing", "stiffness_controller")
 TOP_KEYS = ("title", "figure", "duration", "dt", "seed", "controllers", "plant", "reference", "stiffness",
@@ -111,7 +116,7 @@ class Plant:
 
 @dataclass(frozen=True)
 class Reference:
-    """The desired position; None leaves PositionReference's default."""
+    """The desired position; None leaves the reference block's default (controllers/references.py)."""
 
     kind: str
     at: float | None = None
@@ -122,7 +127,7 @@ class Reference:
     expr: str | None = None
 
     def parameters(self) -> dict:
-        """The keyword arguments of PositionReference."""
+        """The keyword arguments of controllers.position_reference."""
         return {k: v for k, v in (("kind", self.kind), ("at", self.at), ("value", self.value),
                                   ("initial", self.initial), ("start", self.start), ("expr", self.expr))
                 if v is not None} | ({"segments": self.segments} if self.segments else {})
@@ -350,10 +355,10 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
     ck = _Checker(path)
     ck.table(data, "", TOP_KEYS, required=("duration", "dt", "controllers", "reference"))
     duration, dt = _timing(ck, data["duration"], data["dt"])
-    controllers = _controllers(ck, data["controllers"])
+    controllers, classes = _controllers(ck, data["controllers"])
     record = _record(ck, data.get("record", []))
     # the budget at its lowest: every loop records the reference and the reader's outputs
-    _budget(ck, duration, dt, len(controllers), len(PositionReference.outputs) + len(FlexSensorReader.outputs)
+    _budget(ck, duration, dt, len(controllers), len(POSITION_OUTPUTS) + len(FlexSensorReader.outputs)
             + len(record))
     stiffness = _stiffness(ck, data.get("stiffness", {"kind": "none"}))
     return Scenario(
@@ -361,8 +366,9 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
         figure=ck.string(data.get("figure", ""), "figure", line=True), duration=duration, dt=dt,
         seed=_seed(ck, data.get("seed", 1)), controllers=controllers, plant=_plant(ck, data.get("plant", {})),
         reference=_reference(ck, data["reference"], duration, dt), stiffness=stiffness,
-        controller_parameters=_controller_parameters(ck, data.get("controller", {})),
-        metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness),
+        controller_parameters=_controller_parameters(ck, data.get("controller", {}), classes),
+        metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness, tuple(REGISTRY) + tuple(
+            n for n in classes if n not in REGISTRY)),
         fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record,
         sha256=sha256)
 
@@ -397,14 +403,22 @@ def _seed(ck, seed) -> int:
 
 
 def _controllers(ck, controllers) -> tuple:
-    names = ", ".join(POSITION_CONTROLLERS)
+    """The controllers (registry names or 'path/to/file.py:Class', cosim/loop.py) and {name: class}."""
     if not isinstance(controllers, list) or not controllers:
-        ck.fail("controllers", f"a non-empty list of {names}", controllers)
+        ck.fail("controllers", f"a non-empty list of {', '.join(REGISTRY)} or 'path/to/file.py:Class'", controllers)
+    classes = {}
     for i, c in enumerate(controllers):
-        ck.string(c, f"controllers[{i}]", tuple(POSITION_CONTROLLERS))
-        if c in controllers[:i]:
-            ck.fail(f"controllers[{i}]", "each controller once (its results would overwrite each other)", c)
-    return tuple(controllers)
+        ck.string(c, f"controllers[{i}]", line=True)
+        try:
+            cls = loop.resolve(c, ck.path.parent)
+        except loop.LoopError as e:
+            raise ScenarioError(f"{_show(ck.path)}: controllers[{i}]: {e}") from None
+        name = loop.name_of(c)
+        if name in classes or name in LOOP_SECTIONS:
+            ck.fail(f"controllers[{i}]", "each controller once, by a name no other controller or [controller] "
+                                         "section has (its results would overwrite each other)", c)
+        classes[name] = cls
+    return tuple(controllers), classes
 
 
 def _plant(ck, plant) -> Plant:
@@ -446,27 +460,41 @@ def _stiffness(ck, st) -> Stiffness:
                      segments=rows if kind == "closed_loop" else (), initial=initial)
 
 
-def _controller_parameters(ck, sections) -> dict:
-    ck.table(sections, "controller", tuple(CONTROLLER_SECTIONS))
+def _controller_parameters(ck, sections, classes: dict) -> dict:
+    known = {**classes, **LOOP_SECTIONS}
+    ck.table(sections, "controller", tuple(known))
     out = {}
     for name, values in sections.items():
         key = f"controller.{name}"
-        cls = CONTROLLER_SECTIONS[name]
+        cls = known[name]
         ck.table(values, key)
         if cls is None:                          # FMU start values, checked against the FMU by check()
             out[name] = ck.numbers(values, key)
             continue
-        default = cls()
-        for p, v in values.items():
-            if p == "dt":
-                ck.fail(join(key, p), "no dt in a controller section (the sample time is the scenario's dt)")
-            if p in cls.parameter_names():
-                _parameter_scale(ck, join(key, p), v, getattr(default, p))
-        try:
-            default.with_params(**values)
-        except ControllerError as e:
-            raise ScenarioError(f"{_show(ck.path)}: {key}: {e}") from None
-        out[name] = dict(values)
+        if isinstance(cls, type) and issubclass(cls, Block):
+            for p, v in values.items():
+                if p == "dt":
+                    ck.fail(join(key, p), "no dt in a controller section (the sample time is the scenario's dt)")
+                defaults = [d.value for n, d in cls.params.items() if n == p or (
+                    n.rpartition("_")[0] == p and n.rpartition("_")[2].isdigit())]
+                if defaults:
+                    _parameter_scale(ck, join(key, p), v, tuple(defaults) if len(defaults) > 1 else defaults[0])
+            try:
+                with_params(cls, values)
+            except BlockError as e:
+                raise ScenarioError(f"{_show(ck.path)}: {key}: {e}") from None
+        elif issubclass(cls, Controller):        # a plain-Python controller with checked parameters
+            default = cls()
+            for p, v in values.items():
+                if p == "dt":
+                    ck.fail(join(key, p), "no dt in a controller section (the sample time is the scenario's dt)")
+                if p in cls.parameter_names():
+                    _parameter_scale(ck, join(key, p), v, getattr(default, p))
+            try:
+                default.with_params(**values)
+            except ControllerError as e:
+                raise ScenarioError(f"{_show(ck.path)}: {key}: {e}") from None
+        out[name] = dict(values)                 # any other class: checked when it is made (cosim/loop.py)
     return out
 
 
@@ -492,7 +520,7 @@ def _parameter_scale(ck, key, value, default):
                          f"default {_repr(default, 30)})", v)
 
 
-def _metrics(ck, metrics, duration, dt, stiffness) -> tuple:
+def _metrics(ck, metrics, duration, dt, stiffness, controllers) -> tuple:
     out, names = [], {}
     for i, m in enumerate(ck.array(metrics, "metrics")):
         key = f"metrics[{i}]"
@@ -502,7 +530,7 @@ def _metrics(ck, metrics, duration, dt, stiffness) -> tuple:
             ck.fail(f"{key}.kind", "stiffness_error only with stiffness.kind = \"closed_loop\" (it compares "
                                    "S_b with S_d)", kind)
         window = ck.window(m["window"], f"{key}.window", duration, dt)
-        paper = ck.table(m.get("paper", {}), f"{key}.paper", tuple(POSITION_CONTROLLERS))
+        paper = ck.table(m.get("paper", {}), f"{key}.paper", controllers)
         for c, v in paper.items():
             if kind == "max_min_error":
                 if not (isinstance(v, list) and len(v) == 2):

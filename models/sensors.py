@@ -95,6 +95,9 @@ class ResistanceMeter(Block):
         return {"R_meas": u.R + p.noise_std * white_noise(p.seed, p.noise_rate, t)}
 
 
+PWM_FULL_SCALE = 255       # the driver's largest PWM count: V = V_supply at 255
+
+
 class PwmDriver(Block):
     """The SMA-2 voltage driver with saturation and the resolution of its PWM.
 
@@ -118,6 +121,6 @@ class PwmDriver(Block):
     outputs = {"V": Port("V", "voltage across the SMA-2 wire")}
 
     def output(self, t, x, u, p):
-        v = sp.Piecewise((p.V_supply * clip(u.pwm, 0, 255) / 255, p.mode > 0.5), (clip(u.V_cmd, 0, p.V_max), True))
+        v = sp.Piecewise((p.V_supply * clip(u.pwm, 0, PWM_FULL_SCALE) / PWM_FULL_SCALE, p.mode > 0.5), (clip(u.V_cmd, 0, p.V_max), True))
         lsb = p.V_supply / maximum(p.pwm_levels, 1)          # (unused with pwm_levels = 0)
         return {"V": sp.Piecewise((v, p.pwm_levels < 0.5), (minimum(quantised(v, lsb), p.V_max), True))}

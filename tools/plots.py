@@ -8,29 +8,12 @@ from smarobot.cosim.metrics import error as tracking_error
 from smarobot.cosim.results import pyplot, save_figure
 
 
-def volts_per_count(sc) -> float:
-    """The SMA-2 voltage per PWM count below saturation, from the model's driver (PwmDriver in
-    PWM mode) with the scenario's driver parameters: the plot shows PWM as volts."""
-    from types import SimpleNamespace
-
-    import sympy as sp
-
-    from smarobot.models.sensors import PwmDriver
-
-    pwm = sp.Symbol("pwm")
-    params = {k: v.value for k, v in PwmDriver.params.items()} | {"mode": 1.0} | \
-        {k.removeprefix("driver."): v for k, v in sc.plant.parameters.items() if k.startswith("driver.")}
-    volts = PwmDriver().output(0.0, SimpleNamespace(), SimpleNamespace(pwm=pwm, V_cmd=0.0),
-                               SimpleNamespace(**params))["V"]
-    return float(sp.diff(volts, pwm).subs(pwm, 1))
-
-
 def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
     """The scenario figure: tracking, error, input, force and stiffness panels, one line per controller."""
     plt = pyplot()
 
     panels = ["tracking", "error", "input"]
-    if any("F_d_est" in r.result.signals for r in runs):
+    if any("force" in (r.plots or {}) for r in runs):
         panels.append("force")
     if any("S_d" in r.result.signals for r in runs) or sc.stiffness.kind == "open_loop":
         panels.append("stiffness")
@@ -42,15 +25,14 @@ def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
         res = r.result
         ax["tracking"].plot(res.time, res["x_meas"], lw=1, label=r.controller)
         ax["error"].plot(res.time, tracking_error(res), lw=1, label=r.controller)
-        if "V_sma2" in res.signals:
-            ax["input"].plot(res.time, res["V_sma2"], lw=0.8, label=f"{r.controller} V_SMA-2")
-        else:
-            volts = volts_per_count(sc)
-            ax["input"].plot(res.time, res["PWM_sma2"] * volts, lw=0.8,
-                             label=f"{r.controller} PWM x {volts * 1e3:.4g} mV")
+        declared = r.plots or {}                  # what the controller declares (cosim/loop.py plots)
+        for panel in ("input", "force"):
+            if panel in declared and panel in ax:
+                signal, scale, label = declared[panel]
+                scale = scale(sc.plant.parameters) if callable(scale) else scale
+                ax[panel].plot(res.time, res[signal] * scale, lw=0.8 if panel == "input" else 1,
+                               label=f"{r.controller} {label}")
         if "force" in ax:
-            if "F_d_est" in res.signals:
-                ax["force"].plot(res.time, res["F_d_est"], lw=1, label=f"{r.controller} estimated F_d")
             ax["force"].plot(res.time, res["F_d"], lw=0.8, alpha=0.7, label=f"{r.controller} measured F_d")
         if "stiffness" in ax:
             ax["stiffness"].plot(res.time, res["S_b"] * 1e6, lw=1, label=f"{r.controller} S_b")

@@ -5,7 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from smarobot.controllers import ControllerError, PositionReference
+from smarobot.controllers import ControllerError, position_reference
+from smarobot.controllers.references import REFERENCE_KINDS
 from smarobot.cosim.scenario import (REFERENCE_KEYS, Metric, Plant, Reference, Scenario, Stiffness, load)
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -36,12 +37,13 @@ def test_fig09_reads_into_typed_sections():
 
 
 def test_the_loader_kinds_are_the_blocks_kinds():
-    """REFERENCE_KEYS is the loader's one list of kinds; PositionReference accepts exactly these."""
+    """REFERENCE_KEYS is the loader's one list of kinds; position_reference accepts exactly these."""
+    assert tuple(REFERENCE_KEYS) == REFERENCE_KINDS
+    rows = {"sine": ((0.0, 1.0, 1.0, 1.0, 1.0),), "square": ((0.0, 1.0, 1.0),)}
     for kind in REFERENCE_KEYS:
-        PositionReference(kind=kind, segments=((0.0, 1.0, 1.0, 1.0, 1.0),) if kind == "sine" else (),
-                          expr="t" if kind == "expr" else "")
+        position_reference(kind, segments=rows.get(kind, ()), expr="t" if kind == "expr" else "")
     with pytest.raises(ControllerError, match="is not one of step, square, sine, expr"):
-        PositionReference(kind="ramp")
+        position_reference(kind="ramp")
 
 
 def test_every_paper_scenario_loads_into_the_schema():
