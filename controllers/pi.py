@@ -17,7 +17,8 @@ def volts_per_count(plant_parameters: dict | None = None) -> float:
 
     pwm = sp.Symbol("pwm")
     params = {k: v.value for k, v in PwmDriver.params.items()} | {"mode": 1.0} | \
-        {k.removeprefix("driver."): v for k, v in (plant_parameters or {}).items() if k.startswith("driver.")}
+        {k.removeprefix("driver."): v for k, v in (plant_parameters or {}).items() if k.startswith("driver.")} | \
+        {"pwm_levels": 0.0}                       # the slope of the driver law, its output steps aside
     volts = PwmDriver().output(0.0, SimpleNamespace(), SimpleNamespace(pwm=pwm, V_cmd=0.0),
                                SimpleNamespace(**params))["V"]
     return float(sp.diff(volts, pwm).subs(pwm, 1))

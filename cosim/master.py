@@ -15,6 +15,7 @@ the one-step delay inherent in co-simulation (FMPy #401).
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -27,6 +28,14 @@ from smarobot.models.errors import SmarobotError
 
 class WiringError(SmarobotError, ValueError):
     """A signal consumed but never produced, produced twice, or a cycle among Python blocks."""
+
+
+class BlockFailure(SmarobotError, ArithmeticError):
+    """A Python block's step raised an arithmetic error (a formula divided by zero, overflowed)."""
+
+    def __init__(self, block: str, t: float, error: Exception):
+        super().__init__(f"block {block!r} at t = {t:g} s: {error}")
+        self.block, self.t, self.error = block, t, error
 
 
 @dataclass
@@ -152,6 +161,18 @@ class CoSimulation:
         for b in self.blocks:
             b.block.reset()
         plan = [(b.block.step, list(b.inputs.items()), list(b.outputs.items())) for b in self.blocks]
+        try:
+            return self._run(n, dt, io, plan, progress)
+        except (ArithmeticError, ValueError) as e:       # caught outside the loop: no cost per step
+            if isinstance(e, SmarobotError):
+                raise
+            where = _frame_of(e, self._run.__code__)     # the time and the block, read off the loop's frame
+            t, step = where.get("t", math.nan), where.get("step")
+            failed = next((b.name for b, (s, _, _) in zip(self.blocks, plan) if s == step), "?")
+            raise BlockFailure(failed, t, e) from None
+
+    def _run(self, n, dt, io, plan, progress) -> Result:
+        bus = {}
         rec = np.empty((n + 1, len(self.signals)))
         signals = self.signals
         bar = Progress(n, enabled=progress)
@@ -177,6 +198,16 @@ class CoSimulation:
         bar.close()
         return Result(dt * np.arange(n + 1), {s: rec[:, j] for j, s in enumerate(signals)},
                       {s: self.units.get(s, "") for s in signals})
+
+
+def _frame_of(error: BaseException, code) -> dict:
+    """The local variables of the frame running `code` in the error's traceback ({} if none)."""
+    tb = error.__traceback__
+    while tb is not None:
+        if tb.tb_frame.f_code is code:
+            return tb.tb_frame.f_locals
+        tb = tb.tb_next
+    return {}
 
 
 class Progress:

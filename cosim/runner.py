@@ -19,7 +19,7 @@ from smarobot.models.soft_robot import estimator_parameters
 
 from . import loop
 from .cache import calibration, fmu_for
-from .master import CoSimulation, WiringError, fmu_node
+from .master import BlockFailure, CoSimulation, WiringError, fmu_node
 from .metrics import EQ10_VARIABLES, compute_metrics
 from .plant import FmuError, FmuPlant
 from .scenario import MAX_VALUES, Scenario, ScenarioError, join
@@ -354,6 +354,19 @@ def check(sc: Scenario) -> None:
 
 # ---- the run ---------------------------------------------------------------------------------
 
+def _block_failure(sc: Scenario, controller: str, e: BlockFailure) -> ScenarioError:
+    """A block that failed at run time, as one line: a reference or S_d formula by its key and the
+    time (the formula is evaluated again there for its own message), any other block by name."""
+    formulas = {"reference": [sc.reference.expr] if sc.reference.expr is not None else [],
+                "stiffness_reference": [row[2] for row in sc.stiffness.segments]}
+    for text in formulas.get(e.block, []):
+        try:
+            evaluate(text, [e.t])
+        except ExpressionError as x:
+            return ScenarioError(f"{sc.key(_formula_key(sc, x.text))}: {x}")
+    return ScenarioError(f"{sc.key(f'the run with {controller}')}: {e}")
+
+
 def _formula_key(sc: Scenario, text) -> str:
     if sc.reference.expr is not None and text == sc.reference.expr:
         return "reference.expr"
@@ -397,6 +410,8 @@ def run_scenario(sc: Scenario, progress: bool = True) -> list:
                     raise FmuError(f"{sc.key(f'the run with {name}')}: {e}") from None
                 except ExpressionError as e:
                     raise ScenarioError(f"{sc.key(_formula_key(sc, e.text))}: {e}") from None
+                except BlockFailure as e:
+                    raise _block_failure(sc, name, e) from None
                 runs.append(Run(name, result, compute_metrics(sc, result, plant), plant_path, plant.md.guid,
                                 loop.plots(loop.controller_class(sc, c))))
         finally:

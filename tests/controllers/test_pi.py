@@ -73,4 +73,4 @@ def test_declares_pwm_mode_and_its_plot_scale():
 
     assert IncrementalPI.plant_settings == {"driver.mode": 1.0}
     signal, scale, _ = IncrementalPI.plots["input"]
-    assert signal == "PWM_sma2" and scale == pytest.approx(PwmDriver.params["V_supply"].value / 255, rel=REL)
+    assert signal == "PWM_sma2" and scale() == pytest.approx(PwmDriver.params["V_supply"].value / 255, rel=REL)

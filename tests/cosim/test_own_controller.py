@@ -60,6 +60,8 @@ duration = 4.0
 dt = 0.05
 controllers = ["my/ctrl.py:Bang", "my/ctrl.py:Constant", "tde"]
 record = ["driver.V"]
+[plant]
+parameters = { "driver.pwm_levels" = 0 }     # an unquantised driver: the command arrives exactly
 [reference]
 kind = "step"
 at = 1.0

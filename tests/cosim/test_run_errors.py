@@ -139,8 +139,8 @@ def test_a_formula_error_at_run_time_names_the_key_and_time(tmp_path):
     path.write_text(SCENARIO.format(expr="20 + 1/(t - 0.5)"))
     with pytest.raises(ScenarioError) as e:
         run_scenario(load(path), progress=False)
-    assert str(e.value) == f"{path}: reference.expr: '20 + 1/(t - 0.5)' is not a finite number at t = 0.5 s " \
-                           "(float division by zero)"
+    # the native reference block divides by zero; the formula is evaluated again there for its message
+    assert str(e.value) == f"{path}: reference.expr: '20 + 1/(t - 0.5)' is not a finite number at t = 0.5 s (inf)"
 
 
 def test_no_unzipped_copy_is_left_behind(fmu_path, tmp_path):

@@ -58,7 +58,8 @@ def cli(*args):
                                                             "'path/to/file.py:Class'"),
     (lambda s: s.replace('["tde"]', '["mine.py:1Gain"]'), "controllers[0]: controller 'mine.py:1Gain': '1Gain' is "
                                                             "not a Python name"),
-    (lambda s: s.replace('["tde"]', '["tde", "tde"]'), "controllers: expected controllers with different names"),
+    (lambda s: s.replace('["tde"]', '["tde", "tde"]'), "controllers[1]: expected each controller once, by a name no "
+                                                       "other controller or [controller] section has"),
 ])
 def test_load_rejects_with_key_path(tmp_path, edit, message):
     path = write(tmp_path, edit(GOOD))
