@@ -8,6 +8,7 @@ line naming the scenario file, the controller and the time."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,7 @@ from smarobot.models.soft_robot import estimator_parameters
 
 from . import loop
 from .cache import calibration, fmu_for
+from .ablations import ABLATIONS, applies, variant
 from .master import BlockFailure, CoSimulation, WiringError, fmu_node
 from .metrics import EQ10_VARIABLES, compute_metrics
 from .plant import FmuError, FmuPlant
@@ -390,7 +392,19 @@ def prepare(sc: Scenario) -> None:
 
 
 def run_scenario(sc: Scenario, progress: bool = True) -> list:
-    """Run every controller of the scenario; return one Run each (write them with cosim.results)."""
+    """Run every controller of the scenario, then each of its ablations (cosim/ablations.py) for
+    every controller it applies to; return one Run each (write them with cosim.results)."""
+    runs = _run_controllers(sc, progress)
+    for a in sc.ablations:
+        ablation = ABLATIONS[a]
+        for c in sc.controllers:
+            if applies(ablation, loop.reads_estimate(sc, c), sc.stiffness.kind == "closed_loop"):
+                run, = _run_controllers(variant(sc, c, ablation), progress)
+                runs.append(dataclasses.replace(run, controller=f"{run.controller}+{a}"))
+    return runs
+
+
+def _run_controllers(sc: Scenario, progress: bool) -> list:
     runs = []
     with _open(sc, "plant.fmu", sc.plant.fmu, "plant") as plant:
         plant_path = plant.path

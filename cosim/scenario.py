@@ -101,7 +101,7 @@ LOOP_SECTIONS = {"stiffness": StiffnessSmcRbf, "reader": FlexSensorReader, "self
 BLOCKS = ("reference", "reader", "estimator", "controller", "schedule", "stiffness_reference",
           "self_sensing", "stiffness_controller")
 TOP_KEYS = ("title", "figure", "duration", "dt", "seed", "controllers", "plant", "reference", "stiffness",
-            "controller", "metrics", "fmus", "wiring", "record")
+            "controller", "metrics", "fmus", "wiring", "record", "ablations")
 
 
 class ScenarioError(SmarobotError, ValueError):
@@ -176,6 +176,7 @@ class Scenario:
     fmus: tuple = ()
     wiring: dict = field(default_factory=dict)                  # block -> {port: signal}
     record: tuple = ()
+    ablations: tuple = ()                                       # names in cosim.ablations.ABLATIONS
     sha256: str = ""                                            # of the file's bytes as loaded
 
     @property
@@ -370,7 +371,7 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
         metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness, tuple(REGISTRY) + tuple(
             n for n in classes if n not in REGISTRY)),
         fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record,
-        sha256=sha256)
+        ablations=_ablations(ck, data.get("ablations", [])), sha256=sha256)
 
 
 def _timing(ck, duration, dt) -> tuple:
@@ -572,6 +573,16 @@ def _wiring(ck, wiring) -> dict:
             ck.fail(join("wiring", k), f"a key 'block.port' with block one of {', '.join(BLOCKS)}")
         out.setdefault(block, {})[port] = ck.string(sig, join("wiring", k), line=True)
     return out
+
+
+def _ablations(ck, names) -> tuple:
+    from .ablations import ABLATIONS
+
+    for i, a in enumerate(ck.array(names, "ablations", f"a list of ablation names ({', '.join(ABLATIONS)})")):
+        ck.string(a, f"ablations[{i}]", tuple(ABLATIONS))
+        if a in names[:i]:
+            ck.fail(f"ablations[{i}]", "each ablation once", a)
+    return tuple(names)
 
 
 def _record(ck, record) -> tuple:
