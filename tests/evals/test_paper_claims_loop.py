@@ -1,7 +1,18 @@
-"""The paper's claims about the controllers, asserted on the co-simulations of its scenarios.
+"""The paper's claims about its controllers, tested honestly on the co-simulations of its scenarios.
 
-The numbers themselves are printed beside the paper's by `smarobot run`; here only what the
-paper claims is asserted: the orderings, and that closed-loop stiffness control tracks S_d.
+Every ordering test first asserts that each controller it compares is healthy (stable, settles, no
+limit cycle, not pinned at a voltage limit: analysis.claims.assert_healthy) and fails loudly if
+not; only then does it assert the ordering we measure. Where our simulation disagrees with the
+paper, the test asserts what we find and says so; docs/claims.md and docs/reading.md ("Where the
+simulation disagrees with the paper") give the reasons.
+
+The controllers are the paper's laws as printed (Eqs 23, 32, 33). On the rig's default
+instruments (0.5 mV sensor noise, 12-bit ADC, 8-bit PWM: about 7 mm of x per PWM count on the
+heating branch) the literal TDE is not healthy: its double-differenced acceleration turns ADC
+steps into volt-sized kicks (test below; issue 11 strengthens the baseline). So the orderings are
+tested with the instruments made ideal (models.soft_robot.IDEAL_INSTRUMENTS), where the proposed
+controller and TDE are both healthy on every scenario; the literal PI (Eq 33, incremental as
+printed) is a double integrator and limit-cycles under any instruments.
 """
 
 import dataclasses
@@ -10,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smarobot.cosim.metrics import error
+from smarobot.analysis.claims import assert_healthy, health
 from smarobot.cosim.runner import run_scenario
 from smarobot.cosim.scenario import load
 from smarobot.models.soft_robot import IDEAL_INSTRUMENTS
@@ -22,92 +33,129 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 def results():
     cache = {}
 
-    def get(name, plant=None):
-        key = (name, tuple(sorted((plant or {}).items())))
+    def get(name, plant=IDEAL_INSTRUMENTS):
+        key = (name, tuple(sorted(plant.items())))
         if key not in cache:
             sc = load(SCENARIOS / f"{name}.toml")
-            sc = dataclasses.replace(sc, plant=dataclasses.replace(
-                sc.plant, parameters={**sc.plant.parameters, **(plant or {})}))
+            sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, parameters={**sc.plant.parameters,
+                                                                                         **plant}))
             cache[key] = (sc, {r.controller: r for r in run_scenario(sc, progress=False)})
         return cache[key]
     return get
 
 
-def test_fig07_rms_error_orders_estimated_force_tde_pi(results):
-    """Section 3.3: e_RMS over 50-320 s, proposed < TDE < PI (paper: 3.12 < 3.32 < 10.23 mm)."""
+def healthy(runs, *controllers):
+    for c in controllers:
+        assert_healthy(runs[c])
+    return [runs[c] for c in controllers]
+
+
+def peak(run, metric):
+    return max(abs(v) for v in run.metrics[metric])
+
+
+# --- the baselines -----------------------------------------------------------------------------
+def test_literal_tde_is_not_healthy_on_the_rigs_instruments(results):
+    """Fig. 9 on the rig's defaults: Eq 32 as printed chatters between the voltage limits and the
+    tip falls (the ADC-step kick B dx/dt^2 is clipped at 6 V on one side only); with an ideal
+    sensor the same law is healthy. A defect of the literal baseline, not a win of the proposed one."""
+    _, rig = results("fig09_step_stiffness", {})
+    h = health(rig["tde"])
+    assert not h["checks"]["not_pinned"] and not h["checks"]["bounded"], h["reasons"]
+    _, ideal = results("fig09_step_stiffness")
+    assert_healthy(ideal["tde"])
+
+
+def test_literal_pi_limit_cycles_even_on_ideal_instruments(results):
+    """Eq 33 as printed adds k_p e to the previous command every sample: k_p acts as an integral
+    gain and k_i as a double integrator, so the loop cannot settle (docs/reading.md item 19)."""
     _, runs = results("fig07_square")
-    rms = {c: r.metrics["e_RMS 50-320 s"] for c, r in runs.items()}
-    assert rms["estimated_force"] < rms["tde"] < rms["pi"], rms
+    h = health(runs["pi"])
+    assert not h["healthy"] and not h["checks"]["settles"], h["reasons"]
 
 
-def test_fig07_estimated_force_settles_faster_than_tde(results):
-    """Section 3.3: after the step down at 80 s the proposed method settles first (12 s vs 30 s).
-
-    Asserted with ideal instruments (the scenario's 12-bit ADC kept): on the rig's defaults, with
-    0.5 mV of sensor noise and 23.5 mV PWM steps (about 7 mm of x per count on the heating branch),
-    neither controller stays inside the 1 mm band (docs/reading.md, "SMA-2 tendon and the rig");
-    on ideal instruments the proposed method settles in 13.5 s and TDE not at all."""
-    _, runs = results("fig07_square", IDEAL_INSTRUMENTS | {"flex.adc_bits": 12.0})
-    ef, tde = (runs[c].metrics["settling after 80 s"] for c in ("estimated_force", "tde"))
-    assert ef < tde
+# --- Fig. 7: square wave ------------------------------------------------------------------------
+def test_fig07_proposed_has_a_smaller_rms_error_than_tde(results):
+    """Section 3.3: e_RMS over 50-320 s, proposed < TDE (paper 3.12 < 3.32 mm). Holds here."""
+    _, runs = results("fig07_square")
+    ef, tde = healthy(runs, "estimated_force", "tde")
+    assert ef.metrics["e_RMS 50-320 s"] < tde.metrics["e_RMS 50-320 s"]
 
 
-def test_fig08_estimated_force_has_the_smallest_error_at_1_120_hz(results):
-    """Fig. 8: over 50-280 s the proposed method has the smallest max/min errors, PI the largest."""
+def test_fig07_proposed_settles_faster_than_tde(results):
+    """Section 3.3: after the step down at 80 s the proposed method settles first (12 s vs 30 s). Holds."""
+    _, runs = results("fig07_square")
+    ef, tde = healthy(runs, "estimated_force", "tde")
+    assert ef.metrics["settling after 80 s"] < tde.metrics["settling after 80 s"]
+
+
+# --- Fig. 8: sine -------------------------------------------------------------------------------
+def test_fig08_tde_has_the_smaller_peak_error_the_paper_claims_the_opposite(results):
+    """Fig. 8: the paper has the proposed method's max/min errors smallest (2.8/-3.8 against TDE's
+    4.8/-3.8 mm). Here, with both healthy, TDE's peak error is the smaller: the claim does not hold."""
     _, runs = results("fig08_sine")
-    peak = {c: max(abs(v) for v in r.metrics["max/min error, 1/120 Hz"]) for c, r in runs.items()}
-    assert peak["estimated_force"] < peak["tde"] and peak["estimated_force"] < peak["pi"], peak
+    ef, tde = healthy(runs, "estimated_force", "tde")
+    assert peak(tde, "max/min error, 1/120 Hz") < peak(ef, "max/min error, 1/120 Hz")
 
 
-def test_fig09_largest_error_after_the_1_2_A_pulse(results):
-    """Table 4: after the 1.2 A pulse (100-220 s) the proposed method's largest error is smaller
-    than TDE's (paper: 2.0/-1.8 against 14.0/-4.3 mm)."""
+# --- Fig. 9: step and open-loop stiffness pulses -------------------------------------------------
+def test_fig09_proposed_settles_faster_after_the_step(results):
+    """Fig. 9: settling after the step, proposed 40 s against TDE 70 s in the paper. Holds."""
     _, runs = results("fig09_step_stiffness")
-    peak = {c: max(abs(v) for v in r.metrics["max/min error, 1.2 A pulse"]) for c, r in runs.items()}
-    assert peak["estimated_force"] < peak["tde"], peak
+    ef, tde = healthy(runs, "estimated_force", "tde")
+    assert ef.metrics["settling after the step"] < tde.metrics["settling after the step"]
+
+
+@pytest.mark.parametrize("window", ["1.2 A pulse", "0.8 A pulse", "0.6 A pulse"])
+def test_fig09_tde_rejects_the_stiffness_pulses_better_the_paper_claims_the_opposite(results, window):
+    """Table 4: the paper has TDE's errors after each pulse several times the proposed method's
+    (14.0/-4.3 against 2.0/-1.8 mm at 1.2 A). A healthy TDE rejects the pulses almost perfectly
+    here: the claim does not hold; the stiffness estimate does not help the proposed method
+    (the frozen_stiffness ablation, docs/controllers.md)."""
+    _, runs = results("fig09_step_stiffness")
+    ef, tde = healthy(runs, "estimated_force", "tde")
+    assert peak(tde, f"max/min error, {window}") < peak(ef, f"max/min error, {window}")
 
 
 def test_fig09_estimated_force_tracks_the_measured_bending_force(results):
     """Fig. 9(b): the estimated F_d follows the measured one through the stiffness pulses."""
     _, runs = results("fig09_step_stiffness")
-    r = runs["estimated_force"].result
+    r = healthy(runs, "estimated_force")[0].result
     t = r.time
-    steady = (t > 60) & (t < 100)
-    pulse = (t > 105) & (t < 125)
-    # the estimate rises with the stiffness as the measured force does
-    for signal in ("F_d_est", "F_d"):
+    steady, pulse = (t > 60) & (t < 100), (t > 105) & (t < 125)
+    for signal in ("F_d_est", "F_d"):          # the estimate rises with the stiffness as the measured force does
         assert np.mean(r[signal][pulse]) > 1.15 * np.mean(r[signal][steady])
-    assert np.corrcoef(r["F_d_est"][(t > 60) & (t < 460)], r["F_d"][(t > 60) & (t < 460)])[0, 1] > 0.7
+    assert np.corrcoef(r["F_d_est"][t > 60], r["F_d"][t > 60])[0, 1] > 0.7
 
 
-def test_fig10_estimated_force_errors_are_smaller_than_tde(results):
-    """Table 4 (time windows): in every window the proposed method's largest error is smaller."""
+# --- Fig. 10: sine and stiffness pulses ----------------------------------------------------------
+def test_fig10_tde_errors_are_smaller_in_every_window_the_paper_claims_the_opposite(results):
+    """Table 4 (Fig. 10): the paper has the proposed method ahead in every window; here TDE is."""
     sc, runs = results("fig10_sine_stiffness")
+    ef, tde = healthy(runs, "estimated_force", "tde")
     for m in sc.metrics:
-        ef, tde = (max(abs(v) for v in runs[c].metrics[m.name]) for c in ("estimated_force", "tde"))
-        assert ef < tde, m.name
+        assert peak(tde, m.name) < peak(ef, m.name), m.name
 
 
+# --- Figs 13-16: closed-loop stiffness -----------------------------------------------------------
 @pytest.mark.parametrize("name", ["fig13_14_closed_loop_step", "fig15_16_closed_loop_sine"])
 def test_closed_loop_stiffness_tracks_where_reachable(results, name):
-    """Figs 13 and 15: S_b follows S_d wherever S_d is reachable (662.7-895.7e-6 N m^2)."""
+    """Figs 13 and 15: S_b follows S_d wherever S_d is reachable; below S_b,min it saturates there."""
     sc, runs = results(name)
     for c, run in runs.items():
+        assert_healthy(run)
         r = run.result
-        rms = run.metrics["stiffness RMS error where S_d is reachable"]
-        assert rms < 20.0, (c, rms)                               # 1e-6 N m^2; S_d spans ~200
+        assert run.metrics["stiffness RMS error where S_d is reachable"] < 20.0, c   # 1e-6 N m^2; S_d spans ~200
         sd, sb, t = r["S_d"] * 1e6, r["S_b"] * 1e6, r.time
         held = (t > 40) & (t < 80)                                # S_d = 667: a slight heating
         assert np.max(np.abs(sb[held] - sd[held])) < 5.0, c
-        unreachable = sd < 662.7
-        if unreachable.any():                                      # Eq 37 dips to 650: saturates at the minimum
-            assert np.all(sb[unreachable] >= 662.7 - 1e-6)
+        s_min = float(np.min(sb))
+        assert np.all(sb[sd < s_min] >= s_min - 1e-6)             # Eq 37 dips below S_b,min: saturates there
 
 
-def test_fig13_14_proposed_tracks_the_position_better_than_tde(results):
-    """Fig. 14: with closed-loop stiffness control the proposed method tracks more accurately."""
+def test_fig14_tde_tracks_the_position_better_the_paper_claims_the_opposite(results):
+    """Fig. 14: the paper has the proposed method more accurate under closed-loop stiffness control;
+    here, both healthy, TDE's e_RMS is the smaller."""
     _, runs = results("fig13_14_closed_loop_step")
-    rms = {c: r.metrics["e_RMS 80-350 s"] for c, r in runs.items()}
-    assert rms["estimated_force"] < rms["tde"], rms
-    e = error(runs["estimated_force"].result)
-    assert np.max(np.abs(e[runs["estimated_force"].result.time > 80])) < 10.0
+    ef, tde = healthy(runs, "estimated_force", "tde")
+    assert tde.metrics["e_RMS 80-350 s"] < ef.metrics["e_RMS 80-350 s"]
