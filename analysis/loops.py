@@ -3,7 +3,7 @@
 * Eq 31: e'' + (lambda + zeta) e' + lambda zeta e = 0, the error dynamics TDE aims at.
 * The discrete TDE loop: the TDE error recursion eps_k = (1 - gamma) eps_{k-1} + ..., bounded iff
   0 < gamma = B_bar/B < 2; and the sampled-data characteristic polynomial of the TDE law on a
-  zero-order-hold double integrator x'' = u/B (READING.md section 3):
+  zero-order-hold double integrator x'' = u/B (docs/reading.md section 3):
       z (z - 1)^3 + (gamma/2)(z + 1)[(z - 1)^2 + K_D L z (z - 1) + K_P L^2 z^2] = 0.
 * The plant linearised from its FMU (analysis/linearize.py) on a heating branch, a cooling branch
   and inside a minor loop; its second-order reduction (Eq 25, B = J/omega).

@@ -43,7 +43,7 @@ def test_tde_error_recursion_condition():
 @pytest.mark.parametrize("L, lo, hi", [(0.001, 0.001, 1.998), (0.1, 0.015, 1.863), (0.5, 0.082, 1.381),
                                        (1.0, 0.213, 0.855)])
 def test_sampled_tde_stable_gamma_range(L, lo, hi):
-    """READING.md section 3's sampled-data check of the ZOH double integrator."""
+    """docs/reading.md section 3's sampled-data check of the ZOH double integrator."""
     g = an.tde_gamma_range(L, 0.7, 0.1)
     assert g[0] == pytest.approx(lo, abs=2e-3) and g[1] == pytest.approx(hi, abs=2e-3)
 
