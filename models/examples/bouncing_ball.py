@@ -7,7 +7,7 @@ from ..diagram import Diagram
 class Ball(Block):
     """dh/dt = v, dv/dt = -g; when h falls through 0: v := -e pre(v)."""
 
-    params = {"g": Param(9.81, "m/s2", "gravity", min=0.0),
+    params = {"g": Param(9.81, "m/s2", "gravity", min=0.0, max=100.0),
               "e": Param(0.7, "1", "coefficient of restitution", min=0.0, max=1.0)}
     outputs = {"h": Port("m", "height"), "v": Port("m/s", "velocity")}
     states = {"h": State(1.0, "m", "height"), "v": State(0.0, "m/s", "velocity")}

@@ -7,7 +7,7 @@ from ..diagram import Diagram
 class Gain(Block):
     """y = k u (direct feedthrough)."""
 
-    params = {"k": Param(2.0, "1", "gain")}
+    params = {"k": Param(2.0, "1", "gain", min=-1e6, max=1e6)}
     inputs = {"u": Port("V", "input signal", start=1.0, min=-100.0, max=100.0)}
     outputs = {"y": Port("V", "amplified signal")}
 
@@ -18,7 +18,7 @@ class Gain(Block):
 class Lag(Block):
     """T dy/dt = u - y."""
 
-    params = {"T": Param(0.5, "s", "time constant", min=1e-6)}
+    params = {"T": Param(0.5, "s", "time constant", min=1e-6, max=1e6)}
     inputs = {"u": Port("V", "lag input")}
     outputs = {"y": Port("V", "lag output")}
     states = {"y": State(0.0, "V", "lag state")}

@@ -11,11 +11,11 @@ class SampledPI(SampledBlock):
     """Incremental PI: u(k) = clip(u(k-1) + Kp (e(k) - e(k-1)) + Ki period e(k), u_min, u_max),
     e = r - y sampled at t_k = k period and u held until the next sample."""
 
-    params = {"period": Param(0.1, "s", "sample period", min=1e-6),
-              "Kp": Param(0.5, "1", "proportional gain"),
-              "Ki": Param(2.0, "1/s", "integral gain"),
-              "u_min": Param(-10.0, "V", "lower control limit"),
-              "u_max": Param(10.0, "V", "upper control limit")}
+    params = {"period": Param(0.1, "s", "sample period", min=1e-6, max=1e3),
+              "Kp": Param(0.5, "1", "proportional gain", min=0.0, max=1e3),
+              "Ki": Param(2.0, "1/s", "integral gain", min=0.0, max=1e3),
+              "u_min": Param(-10.0, "V", "lower control limit", min=-1e3, max=1e3),
+              "u_max": Param(10.0, "V", "upper control limit", min=-1e3, max=1e3)}
     inputs = {"r": Port("V", "set-point", start=1.0, min=-10.0, max=10.0),
               "y": Port("V", "measured output")}
     outputs = {"u": Port("V", "control, held between samples")}

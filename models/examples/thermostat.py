@@ -7,11 +7,11 @@ from ..diagram import Diagram
 class HeatedRoom(Block):
     """C dT/dt = P heating - k (T - T_amb); heating switches on below T_on, off above T_off."""
 
-    params = {"C": Param(1000.0, "J/K", "heat capacity", min=1e-6),
-              "k": Param(10.0, "W/K", "heat loss coefficient", min=0.0),
-              "P": Param(300.0, "W", "heater power", min=0.0),
-              "T_on": Param(19.0, "degC", "switch-on temperature"),
-              "T_off": Param(21.0, "degC", "switch-off temperature")}
+    params = {"C": Param(1000.0, "J/K", "heat capacity", min=1e-6, max=1e9),
+              "k": Param(10.0, "W/K", "heat loss coefficient", min=0.0, max=1e6),
+              "P": Param(300.0, "W", "heater power", min=0.0, max=1e6),
+              "T_on": Param(19.0, "degC", "switch-on temperature", min=-50.0, max=100.0),
+              "T_off": Param(21.0, "degC", "switch-off temperature", min=-50.0, max=100.0)}
     inputs = {"T_amb": Port("degC", "ambient temperature", start=5.0, min=-50.0, max=60.0)}
     outputs = {"T": Port("degC", "room temperature"), "P_heat": Port("W", "heating power")}
     states = {"T": State(15.0, "degC", "room temperature")}

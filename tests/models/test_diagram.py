@@ -210,3 +210,12 @@ def test_condition_instead_of_expression():
             return {"y": x.x > 1}
 
     assert "output()['y'] is a condition (b.x > 1); give a real-valued expression" in compile_error(blocks={"b": Cond()})
+
+
+def test_every_catalog_parameter_has_a_declared_range():
+    """Issue 8: an FMU's parameters are bounded, so no value its ranges allow can break the runtime."""
+    from smarobot.models.catalog import CATALOG, resolve
+
+    for name in CATALOG:
+        unbounded = [v.name for v in resolve(name).compile().params if v.min is None or v.max is None]
+        assert not unbounded, (name, unbounded)
