@@ -32,7 +32,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from smarobot.fmu.build import build_fmu
-from smarobot.fmu.plant import callbacks
+from smarobot.cosim.plant import callbacks
 from smarobot.models.soft_robot import SoftRobot
 
 STEP = 0.05

@@ -137,6 +137,7 @@ class TendonPhase(Block):
                      min=1e-3, max=1e4),
         "R_A": Param(27.2, "Ohm", "SMA-2 resistance in austenite", min=1e-3, max=1e4),
         "reversal_width": Param(1e-3, "K", "retreat of theta that reverses the branch", min=1e-9, max=1.0),
+        "sigma_toe": Param(1e5, "Pa", "stress width of the toe of the nearly slack wire", min=1.0, max=1e8),
         "hold_branch": Param(0.0, "1", "analysis switch: 1 holds the branch (reversible, no reversals)",
                              min=0.0, max=1.0),
     }
@@ -149,8 +150,7 @@ class TendonPhase(Block):
     states = {"xi": State(1.0, "1", "martensite fraction of SMA-2", min=0.0, max=1.0),
               "w": State(0.0, "K", "retreat of theta against the branch since the last reversal", min=0.0)}
     memories = {"branch": Memory(1.0, "1", "1 on a heating branch, 0 on a cooling branch"),
-                "gain": Memory(1.0, "1", "gain g of the current branch through its origin and return point"),
-                "taut": Memory(0.0, "1", "1 while the tendon is taut (switched by an event)")}
+                "gain": Memory(1.0, "1", "gain g of the current branch through its origin and return point")}
     # the stack of reversal points; empty slots as at rest on the heating branch (odd: xi = 1, even: xi = 0)
     for _j in range(1, STACK_DEPTH + 1):
         memories[f"theta_r{_j}"] = Memory(THETA_NONE * (1 if _j % 2 == 0 else -1), "degC",
@@ -158,21 +158,30 @@ class TendonPhase(Block):
         memories[f"xi_r{_j}"] = Memory(0.0 if _j % 2 == 0 else 1.0, "1", f"xi of reversal point {_j}")
     del _j
 
-    def modulus(self, x, p):
-        return x.xi * p.E_M + (1 - x.xi) * p.E_A
+    @staticmethod
+    def modulus(xi, p):
+        return xi * p.E_M + (1 - xi) * p.E_A
 
-    def elastic(self, x, u, p):
-        return self.modulus(x, p) * (u.eps - p.eps_L * x.xi) + p.Theta * (u.T - u.T_amb)
+    def elastic(self, xi, u, p):
+        """The stress of the wire as an elastic body at martensite fraction xi (Eq 7), of either sign."""
+        return self.modulus(xi, p) * (u.eps - p.eps_L * xi) + p.Theta * (u.T - u.T_amb)
 
-    def stress(self, x, u, p):
-        return maximum(self.elastic(x, u, p), 0)
+    def stress(self, xi, u, p):
+        """sigma = (e + sqrt(e^2 + sigma_toe^2))/2 of the elastic stress e: e when taut, 0 when slack."""
+        e = self.elastic(xi, u, p)
+        return (e + sp.sqrt(e**2 + p.sigma_toe**2)) / 2
 
-    def theta(self, x, u, p):
-        return u.T - self.stress(x, u, p) / p.C
+    def tautness(self, xi, u, p):
+        """s = d sigma/d e in (0, 1): 1 taut, 0 slack, continuous across the toe."""
+        e = self.elastic(xi, u, p)
+        return (1 + e / sp.sqrt(e**2 + p.sigma_toe**2)) / 2
+
+    def theta(self, xi, u, p):
+        return u.T - self.stress(xi, u, p) / p.C
 
     def theta_rate(self, x, u, p):
         """q: d theta/dt if xi were frozen."""
-        return u.T_dot - x.taut * (p.Theta * u.T_dot + self.modulus(x, p) * u.eps_dot) / p.C
+        return u.T_dot - self.tautness(x.xi, u, p) * (p.Theta * u.T_dot + self.modulus(x.xi, p) * u.eps_dot) / p.C
 
     @staticmethod
     def shape(theta, heating, p):
@@ -187,7 +196,7 @@ class TendonPhase(Block):
         return getattr(x, f"theta_r{j}"), getattr(x, f"xi_r{j}")
 
     def deriv(self, t, x, u, p):
-        th, q, b, hold = self.theta(x, u, p), self.theta_rate(x, u, p), x.branch, p.hold_branch
+        th, q, b, hold = self.theta(x.xi, u, p), self.theta_rate(x, u, p), x.branch, p.hold_branch
         F = x.gain * (b * heating_slope(th, p.A_s, p.A_f) + (1 - b) * cooling_slope(th, p.M_s, p.M_f))
         # the stop: full slope at the running extreme (w = 0), none once theta is STOP_WIDTH * width behind it
         behind = clip(x.w / (STOP_WIDTH * p.reversal_width), 0, 1)
@@ -195,8 +204,8 @@ class TendonPhase(Block):
         forward = b * maximum(q, 0) + (1 - b) * maximum(-q, 0)          # |d theta/dt| with the branch, xi frozen
         backward = b * maximum(-q, 0) + (1 - b) * maximum(q, 0)         # ... against it
         along = hold * q + (1 - hold) * (2 * b - 1) * forward
-        a_xi = (p.E_M - p.E_A) * (u.eps - p.eps_L * x.xi) - self.modulus(x, p) * p.eps_L
-        den = 1 + x.taut * a_xi * F / p.C
+        a_xi = (p.E_M - p.E_A) * (u.eps - p.eps_L * x.xi) - self.modulus(x.xi, p) * p.eps_L
+        den = 1 + self.tautness(x.xi, u, p) * a_xi * F / p.C
         rate = F * along / den
         # w = |theta_extreme - theta|: grows on a retreat, shrinks as the extreme is approached again
         w_rate = (1 - hold) * (backward - behind * forward / den)
@@ -205,11 +214,11 @@ class TendonPhase(Block):
                 "w": w_rate}
 
     def output(self, t, x, u, p):
-        return {"xi": x.xi, "sigma": self.stress(x, u, p), "R": x.xi * p.R_M + (1 - x.xi) * p.R_A,
-                "theta": self.theta(x, u, p), "theta_rate": self.theta_rate(x, u, p)}
+        return {"xi": x.xi, "sigma": self.stress(x.xi, u, p), "R": x.xi * p.R_M + (1 - x.xi) * p.R_A,
+                "theta": self.theta(x.xi, u, p), "theta_rate": self.theta_rate(x, u, p)}
 
     def events(self, t, x, u, p):
-        th, b, n = self.theta(x, u, p), x.branch, STACK_DEPTH
+        th, b, n = self.theta(x.xi, u, p), x.branch, STACK_DEPTH
         nb = 1 - b
         # reversal: push the extreme (theta_x, xi); the new branch aims at the previous reversal point
         theta_x = th + (2 * b - 1) * x.w
@@ -217,9 +226,12 @@ class TendonPhase(Block):
                 "gain": self.gain(nb, theta_x, x.xi, x.theta_r1, x.xi_r1, p)}
         for j in range(2, n + 1):
             push[f"theta_r{j}"], push[f"xi_r{j}"] = self.slot(x, j - 1)
-        # return point passed: pop it and its origin; aim at the next return point from here
-        target_theta, _ = self.slot(x, 2)
-        pop = {"gain": self.gain(b, th, x.xi, *self.slot(x, 4), p)}
+        # return point passed: the minor loop closes on it. A branch that spans a transformation
+        # (g > 0) ends exactly there, so xi is set to it (what remains is the integration error);
+        # the two points are popped and the branch aims at the next return point from here.
+        target_theta, target_xi = self.slot(x, 2)
+        closed = sp.Piecewise((target_xi, x.gain > 0), (x.xi, True))
+        pop = {"xi": closed, "gain": self.gain(b, th, closed, *self.slot(x, 4), p)}
         for j in range(1, n - 1):
             pop[f"theta_r{j}"], pop[f"xi_r{j}"] = self.slot(x, j + 2)
         for j in (n - 1, n):   # empty slots: even ones hold the branch's own pure phase, odd ones the other
@@ -228,8 +240,32 @@ class TendonPhase(Block):
             pop[f"xi_r{j}"] = 1 - own
         return [When(x.w - p.reversal_width, RISING, push, name="reversal"),
                 When((2 * b - 1) * (th - target_theta), RISING, pop, name="return_point"),
-                # taut <-> slack: the rate law changes form, so the switch is an event (not a kink)
-                When(self.elastic(x, u, p), 0, {"taut": 1 - x.taut}, name="taut")]
+                *self.band_ends(th, x, u, p)]
+
+    def band_ends(self, th, x, u, p):
+        """Events where theta passes an end of an active band in the branch's direction.
+
+        d xi/dt has a kink at each end of a band (the shape's slope is continuous there, its
+        derivative is not): an event restarts the integration there, so no step straddles it.
+        At the far end the branch is complete. One that spans a transformation (g > 0) ends at
+        xi_t + g (S_end - S(theta_t)), the pure phase on the major loop, and xi is set to it:
+        integrated, xi would miss it by the integration error, and a miss towards the band
+        stays for good (the slope is zero beyond it) while one beyond it is clipped, so the
+        error would depend on its sign. The far-end indicator is theta at the completed xi, so
+        that setting xi cannot move theta back across the end and fire the event again
+        (theta at the completed xi is beyond theta at the current one: it crosses later, by
+        the integration error). The ends are those of both branches, independent of the branch
+        memory, so a reversal cannot switch an indicator.
+        """
+        b, theta_t, xi_t = x.branch, x.theta_r2, x.xi_r2
+        heated = clip(xi_t - x.gain * heating_shape(theta_t, p.A_s, p.A_f), 0, 1)          # H(A_f) = 0
+        cooled = clip(xi_t + x.gain * (1 - cooling_shape(theta_t, p.M_s, p.M_f)), 0, 1)    # K(M_f) = 1
+        heated = sp.Piecewise((heated, sp.And(x.gain > 0, b > sp.Rational(1, 2))), (x.xi, True))
+        cooled = sp.Piecewise((cooled, sp.And(x.gain > 0, b < sp.Rational(1, 2))), (x.xi, True))
+        return [When(th - p.A_s, RISING, {}, name="austenite_start"),
+                When(self.theta(heated, u, p) - p.A_f, RISING, {"xi": heated}, name="austenite_finish"),
+                When(p.M_s - th, RISING, {}, name="martensite_start"),
+                When(p.M_f - self.theta(cooled, u, p), RISING, {"xi": cooled}, name="martensite_finish")]
 
 
 class Tendon(Block):

@@ -166,10 +166,13 @@ static double threshold(int cond, double band) { return band > 0 ? (cond ? -band
 
 int solver_relation_changed(int cond, double band, double z) { return (z - threshold(cond, band) > 0) != cond; }
 
-void solver_set_bands(double rtol, double atol, double t, const double *r, const int *changed, double *band) {
-    double x[NX], z0[NZ], zp[NZ], zm[NZ], acc[NZ] = {0};
-    memcpy(x, r + VR_STATE0, sizeof(double) * N_STATES);
+/* acc[i]: the largest change of indicator i when the states move by their tolerance
+ * (atol + rtol |x|) one at a time, summed (finite differences at (t, x)). */
+static void tolerance_change(double rtol, double atol, double t, const double *x0, const double *r, double *acc) {
+    double x[NX], z0[NZ], zp[NZ], zm[NZ];
+    memcpy(x, x0, sizeof(double) * N_STATES);
     model_indicators(t, x, r, z0);
+    for (int i = 0; i < N_EVENTS; i++) acc[i] = 0.0;
     for (int j = 0; j < N_STATES; j++) {
         double save = x[j], d = atol + rtol * fabs(save);
         x[j] = save + d;
@@ -179,6 +182,11 @@ void solver_set_bands(double rtol, double atol, double t, const double *r, const
         x[j] = save;
         for (int i = 0; i < N_EVENTS; i++) acc[i] += fmax(fabs(zp[i] - z0[i]), fabs(zm[i] - z0[i]));
     }
+}
+
+void solver_set_bands(double rtol, double atol, double t, const double *r, const int *changed, double *band) {
+    double acc[NZ];
+    tolerance_change(rtol, atol, t, r + VR_STATE0, r, acc);
     for (int i = 0; i < N_EVENTS; i++)
         if (changed[i]) band[i] = isfinite(acc[i]) ? BAND_FACTOR * acc[i] : 0.0;
 }
@@ -288,6 +296,64 @@ static double first_event(const Dense *dn, const double *r, const int *cond, con
     return te;
 }
 
+/* The state at an event located at *te inside the accepted step dn from (t, x), k1 = f(t, x),
+ * z0 the indicators at t.
+ *
+ * The dense output is not error controlled where the right-hand side has a kink or a jump
+ * inside the step (the usual reason for an event): its stages straddle the switching point,
+ * and so do the located time and the state there (on the SoftRobot, a tenth of the tolerance
+ * in xi2 at every end of a transformation band, which set the error of the whole run). So a
+ * fresh step is taken from t to *te, whose stages lie before the crossing or straddle only the
+ * little of it that the location ran late. If it shows no changed relation, the crossing lies
+ * a little later: returns 0 with y, k7 an ordinary step end at *te, and the crossing is located
+ * again from there, on a step that starts next to it. If it does and shows the crossing
+ * earlier, the crossing is located again on the fresh step's own dense output and the step
+ * repeated (REFINE times at most); returns 1 with the last fresh state that shows a changed
+ * relation in y, *te its time.
+ *
+ * Returns 1 with the dense output at *te (which shows the change by construction) where a
+ * fresh step fails its error test, and where the crossing is not resolved: the indicator has
+ * moved over the step by less than a tolerance-sized error of the states changes it (an
+ * oscillation below atol, say), so its crossing time is integration noise, and a fresh state
+ * would only move the noise. */
+#define REFINE 2
+static int event_state(SolverRun *run, SolverMemory *m, double t, double *te, const double *x, const double *k1,
+                       const double *r, const int *cond, const double *band, const double *z0, const Dense *dn,
+                       double *y, double *k7) {
+    double yt[NX], kt[NX], z[NZ], acc[NZ], t_try = *te;
+    int resolved = 0;
+    Dense d2;
+    dense_state(dn, *te, y);
+    model_indicators(*te, y, r, z);
+    tolerance_change(run->rtol, run->atol, *te, y, r, acc);
+    for (int i = 0; i < N_EVENTS; i++)
+        if (solver_relation_changed(cond[i], band[i], z[i]) && fabs(z[i] - z0[i]) > acc[i]) resolved = 1;
+    for (int pass = 0; resolved && pass <= REFINE && t_try > t && !too_small(t_try - t, t); pass++) {
+        run->attempts++;
+        if (dopri5_step(t, t_try - t, x, k1, r, run->rtol, run->atol, yt, kt, &d2) > 1.0) {
+            m->n_rejected++;
+            break;
+        }
+        m->n_steps++;
+        if (solver_project(yt)) model_derivatives(t_try, yt, r, kt);
+        model_indicators(t_try, yt, r, z);
+        int changed = 0;
+        for (int i = 0; i < N_EVENTS; i++) changed |= solver_relation_changed(cond[i], band[i], z[i]);
+        if (!changed) {
+            if (pass > 0) break;             /* keep the fresh state of the pass before */
+            memcpy(y, yt, sizeof(double) * N_STATES);
+            memcpy(k7, kt, sizeof(double) * N_STATES);
+            return 0;
+        }
+        memcpy(y, yt, sizeof(double) * N_STATES);
+        *te = t_try;
+        double earlier = earliest(&d2, r, cond, band, t, z0, t_try, z);
+        if (!(earlier < t_try - 1e-9 * (t_try - t))) break;
+        t_try = earlier;
+    }
+    return 1;
+}
+
 /* Out of budget, or on course to run out: the message says which limit and why. */
 static int over_budget(SolverRun *run, double t) {
     unsigned long n = run->attempts;
@@ -364,12 +430,19 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
             indicator_rates(*t + h, y1, k7, r, zend, h, zd1);
             te = first_event(&dn, r, cond, band, z0, zend, zd0, zd1);
         }
+        double t_next = *t + h >= t_end ? t_end : *t + h;
         if (te < HUGE_VAL) {
-            *t = te > t_end ? t_end : te;
-            dense_state(&dn, *t, x);
-            return SOLVER_EVENT;
+            te = te > t_end ? t_end : te;
+            if (event_state(run, m, *t, &te, x, k1, r, cond, band, z0, &dn, y1, k7)) {
+                memcpy(x, y1, sizeof(double) * N_STATES);
+                *t = te;
+                return SOLVER_EVENT;
+            }
+            model_indicators(te, y1, r, zend);          /* an ordinary step to te: the crossing is just ahead */
+            indicator_rates(te, y1, k7, r, zend, te - *t, zd1);
+            t_next = te;
         }
-        *t = *t + h >= t_end ? t_end : *t + h;
+        *t = t_next;
         memcpy(x, y1, sizeof(double) * N_STATES);
         memcpy(k1, k7, sizeof(double) * N_STATES);
         memcpy(z0, zend, sizeof z0);

@@ -28,8 +28,7 @@ DERIVATIVES = [f"der({s})" for s in STATES]
 INPUTS = ["V_sma2", "PWM_sma2", "i_sma3", "V_sma3"]
 OUTPUTS = ["x", "V_sensor", "F_d", "beta", "S_b", "E3", "R3", "T3", "xi3", "T2", "xi2", "sigma2"]
 MEMORIES = ["stiffness_heat.heating", "stiffness_heat.T_max", "stiffness_phase.branch", "stiffness_phase.xi_M",
-            "stiffness_phase.xi_A", "stiffness_phase.xi_r", "tendon_phase.branch", "tendon_phase.gain",
-            "tendon_phase.taut"] + [f"tendon_phase.{v}{j}" for j in range(1, 5) for v in ("theta_r", "xi_r")]
+            "stiffness_phase.xi_A", "stiffness_phase.xi_r", "tendon_phase.branch", "tendon_phase.gain"] + [f"tendon_phase.{v}{j}" for j in range(1, 5) for v in ("theta_r", "xi_r")]
 
 T_AMB = 25.0
 S_B_MIN = 56e9 * 6.359e-15 + 4 * 25e9 * 3.066e-15     # E1 I1 + 4 E_M I3 = 662.7e-6 N m^2 (all martensite)
@@ -178,14 +177,11 @@ OPERATING_POINTS = {
 }
 
 # Non-smooth entries, each compared with the one-sided difference of the side the Jacobian takes:
-# * At rest the tendon is exactly taut (eps = eps_L xi): sigma2 = Max(E (eps - eps_L xi), 0) sits on
-#   its kink, so the rows that contain sigma2 (sigma2, F_d = 2 A sigma2, der(bend.omega) = (F_d d - ...)/J)
-#   are non-smooth in the two states that change the strain (tendon_phase.xi, bend.beta). The Jacobian
-#   takes the taut side (xi or beta decreasing: sigma2 > 0): the backward difference. (The stress no
-#   longer carries the taut flag, so that it is continuous whenever the taut event is located.)
 # * At rest theta stands still (q = dT2/dt = 0): the retreat rate der(tendon_phase.w) = max(-q, 0) sits on
-#   its kink in T2 and in T3 (through the tendon's surroundings, T_env = T_amb + k_sma3 (T3 - T_amb));
-#   the Jacobian takes the side of a retreat, q < 0: T2 above ambient (forward), T3 below it (backward).
+#   its kink in T2, in T3 (through the tendon's surroundings, T_env = T_amb + k_sma3 (T3 - T_amb)) and in
+#   the bending rate (q = dT2/dt - s E deps/dt/C with the toe's tautness s = 1/2 at rest); the Jacobian
+#   takes the side of a retreat, q < 0: T2 above ambient (forward), T3 below it and omega < 0, the tendon
+#   stretching (backward).
 # * At rest V_sma2 = 0 is the lower end of the driver's clip; the power is clip(V)^2/R, so the derivative
 #   is 0 on both sides, but the central difference carries the O(h) error c h/2 of the one-sided
 #   parabola: compared with the backward difference (V < 0: exactly flat).
@@ -194,11 +190,10 @@ OPERATING_POINTS = {
 #   the Jacobian takes the one side there is: the forward difference.
 # Every other entry at every point is smooth: the points sit away from the ends of the transformations
 # (the clip() kinks), from Min(N2 x_f/x_s, 1.5) and from the |beta| < 1e-4 series switch of x (beta is
-# 0.16-0.74 rad at (b)-(e); at rest all differences stay inside the series branch).
+# 0.16-0.74 rad at (b)-(e), 3.7e-4 rad at rest, where the slack tendon sits in its smooth toe).
 KINKS = {"rest": {("der(tendon_heat.T)", "V_sma2"): "backward", ("der(tendon_phase.w)", "tendon_heat.T"): "forward",
                   ("der(tendon_phase.w)", "stiffness_heat.T"): "backward",
-                  **{(r, c): "backward" for r in ("sigma2", "F_d", "der(bend.omega)")
-                     for c in ("tendon_phase.xi", "bend.beta")}}}
+                  ("der(tendon_phase.w)", "bend.omega"): "backward"}}
 AT_EXTREME = {(r, "tendon_phase.w"): "forward" for r in ("der(tendon_phase.xi)", "der(tendon_phase.w)")}
 KINKS.update({name: AT_EXTREME for name in OPERATING_POINTS if name != "rest"})
 FD_STEP = 1e-6
@@ -269,7 +264,10 @@ def check_branch(name, inst):
                           "stiffness_phase.branch", "stiffness_phase.xi_r", "stiffness_phase.M_s_minor",
                           "der(tendon_phase.xi)", "der(stiffness_heat.T)")))
     if name == "rest":
-        assert g["theta"] == T_AMB and g["T3"] == T_AMB
+        # T2 at ambient; theta below it by the toe's tension sigma_toe/2 at beta = 0 (50 kPa / C = 4.9 mK)
+        assert inst.get("T2") == T_AMB and g["T3"] == T_AMB
+        assert g["theta"] == pytest.approx(T_AMB - inst.get("sigma2") / 10.3e6, abs=1e-12)
+        assert 0 < T_AMB - g["theta"] < 0.01
     elif name == "sma2_heating":
         assert g["branch2"] == 1 and 68 < g["theta"] < 78 and g["dxi2"] < 0
     elif name == "sma2_cooling":
