@@ -9,12 +9,13 @@ import math
 import re
 
 import numpy as np
+import sympy as sp
 import pytest
 from fmpy.fmi1 import FMICallException
 from support.fmi import Instance, rejected
 
 from smarobot.fmu.build import build_fmu
-from smarobot.models import Block, Diagram, Memory, Param, State, When
+from smarobot.models import RISING, Block, Diagram, Memory, Param, State, When
 from smarobot.models.soft_robot import SoftRobot
 
 STEP = 0.05
@@ -176,3 +177,50 @@ def test_crossings_are_exact_and_never_chatter(tmp_path):
     np.testing.assert_allclose(times[:10], exact, atol=1e-7)
     assert np.diff(times).min() > 0.9 * math.pi / wd            # half a period: measured 0.4956 s of 0.5013
     assert len(times) <= 2 * 200 / (2 * math.pi / wd) + 1
+
+
+# --- the state at an event ---------------------------------------------------------------------------
+class Kink(Block):
+    """dy/dt = 1 + c max(y - 1, 0): a kink of the right-hand side at y = 1, marked by an event.
+    Exact: y = t up to t = 1, then y = 1 + (exp(c (t - 1)) - 1)/c."""
+
+    params = {"c": Param(10.0, "1/s", "growth rate past the kink", min=0.0)}
+    states = {"y": State(0.0, "1", "position")}
+    memories = {"past": Memory(0.0, "1", "1 once y has passed 1")}
+    outputs = {"y": "1"}
+
+    def deriv(self, t, x, u, p):
+        return {"y": 1 + p.c * sp.Max(x.y - 1, 0)}
+
+    def output(self, t, x, u, p):
+        return {"y": x.y}
+
+    def events(self, t, x, u, p):
+        return [When(x.y - 1, RISING, {"past": 1}, name="kink")]
+
+
+class KinkDiagram(Diagram):
+    """A state event at a kink of the right-hand side."""
+
+    k = Kink()
+    outputs = {"y": "k.y"}
+
+
+@pytest.mark.parametrize("rtol, bound", [(1e-4, 1e-3), (1e-6, 2e-5), (1e-8, 2e-7)])
+def test_the_state_at_an_event_is_as_accurate_as_the_tolerance(tmp_path, rtol, bound):
+    """The state at an event comes from a fresh step to it, not from the dense output of the step
+    across the kink (not error controlled there): y(3) is as accurate with a 3 s communication step
+    (internal steps that straddle the kink) as with 0.5 s. Measured relative errors at rtol 1e-4,
+    1e-6, 1e-8: 2.6e-4, 6.0e-6, 5.7e-8 (0.5 s: 2.5e-4, 5.2e-6, 5.7e-8); from the dense output they
+    were 7.8e-3, 1.2e-4, 1.8e-6 (the event located 7.5e-4 s early at rtol 1e-4)."""
+    path = build_fmu(KinkDiagram(), tmp_path / "Kink.fmu")
+    c, exact = 10.0, 1 + (math.exp(10.0 * 2.0) - 1) / 10.0
+    for h in (0.5, 3.0):
+        inst = Instance(path, "cs", logging=True).initialize({"solver.rtol": rtol, "solver.atol": 1e-3 * rtol,
+                                                               "k.c": c})
+        for k in range(int(round(3.0 / h))):
+            inst.fmu.doStep(k * h, h)
+        events = [text for _, _, text in inst.messages if text.startswith("event ")]
+        assert len(events) == 1 and abs(float(events[0].split("t=")[1]) - 1.0) < 2e-5, events
+        assert abs(inst.get("y") - exact) / exact < bound, (h, inst.get("y"), exact)
+        inst.free()
