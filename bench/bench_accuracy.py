@@ -6,17 +6,24 @@ piecewise constant, each held 1-20 s), communication step 0.05 s, run at rtol = 
 time of the run, the largest error of the tip position x against the reference over all
 communication points [mm], the events fired and the internal steps (from the FMU's own
 count). Also the 99th percentile of the error over the run: the bulk of the trajectory, apart
-from the few instants where the current plant is not smooth (below). Target: the error falls
-about a decade per decade of rtol from 1e-4 to 1e-9 and the event count does not grow as the
-tolerance loosens (no chatter). Prints; asserts nothing.
+from its worst instants. Target: the error falls about a decade per decade of rtol from 1e-4
+to 1e-9 and the event count does not depend on the tolerance (no chatter at loose tolerances,
+no events that only tight ones resolve). Prints; asserts nothing.
 
-On the current plant (issue 10; the SMA-2 kinetics are being replaced) the maximum is set at a
-few instants where the model itself is not smooth and no event marks it: the onset of the
-transformation at A_s (a kink in d xi/dt) and the taut/slack indicator of a tendon at rest,
-which is exactly zero there (eps_pre = eps_L, xi = 1, beta = 0) and leaves zero tangentially
-at that onset, so its time is determined only to about sqrt(tolerance).
+The plant is the SMA-2 tendon with rate-independent hysteresis and return-point memory
+(models/actuator.TendonPhase): a stop on theta = T2 - sigma2/C, a reversal when theta has
+retreated by reversal_width = 1 mK, a 4-deep stack of reversal points. What makes it converge
+(docs/fmu.md, "Accuracy"): the tendon's slack is a smooth toe, not a taut/slack event (the
+robot's rest sat on that event's kink and bounced taut/slack at every return to rest, one
+event per crossing down to 1e-11 mm, more the tighter the tolerance); the kinks of d xi2/dt at
+the ends of the active bands are events, and at the far end xi2 is set to the end of its
+branch (a pure phase missed by the integration error stayed missed); the state at an event
+comes from a fresh step to it, not from the dense output of the step across its kink. The
+event count is then the same at every tolerance. What is left of the scatter in the ratios
+comes from the SMA-3 kinks (the ends of its bands and its heating/cooling switch), which mark no
+event: with i_sma3 held at 0 (--no-sma3) the ratios are about 10 throughout.
 
-    python bench/bench_accuracy.py [--seed N] [--stop SECONDS]
+    python bench/bench_accuracy.py [--seed N] [--stop SECONDS] [--no-sma3]
 """
 
 from __future__ import annotations
@@ -40,11 +47,12 @@ RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 REFERENCE_RTOL = 1e-12
 
 
-def schedule(seed: int, stop: float) -> list:
-    """[(time, V_sma2, i_sma3)], each held 1-20 s; times on the communication grid."""
+def schedule(seed: int, stop: float, sma3: bool = True) -> list:
+    """[(time, V_sma2, i_sma3)], each held 1-20 s; times on the communication grid (i_sma3 = 0 if not sma3)."""
     rng, t, rows = np.random.default_rng(seed), 0.0, []
     while t < stop:
-        rows.append((round(t / STEP) * STEP, rng.uniform(0.0, 6.0), rng.uniform(0.0, 1.5)))
+        v, i = rng.uniform(0.0, 6.0), rng.uniform(0.0, 1.5)     # drawn either way: the same V_sma2 schedule
+        rows.append((round(t / STEP) * STEP, v, i if sma3 else 0.0))
         t += rng.uniform(1.0, 20.0)
     return rows
 
@@ -90,8 +98,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--stop", type=float, default=500.0)
+    ap.add_argument("--no-sma3", action="store_true", help="hold i_sma3 at 0: the SMA-2 tendon alone")
     args = ap.parse_args(argv)
-    rows = schedule(args.seed, args.stop)
+    rows = schedule(args.seed, args.stop, sma3=not args.no_sma3)
     with tempfile.TemporaryDirectory() as folder:
         path = build_fmu(SoftRobot(), Path(folder) / "SoftRobot.fmu")
         md = read_model_description(str(path))

@@ -16,7 +16,7 @@ from __future__ import annotations
 import sympy as sp
 
 from .block import RISING, Block, Memory, Param, Port, State, When
-from .functions import maximum, minimum
+from .functions import maximum
 from .sma import branch_gain, clip, cooling_shape, cooling_slope, heating_shape, heating_slope
 
 
@@ -77,7 +77,8 @@ class TendonPhase(Block):
     SMA-2 (Eqs 4-7 for the tendon; docs/reading.md, "SMA-2 tendon and the rig").
 
     theta = T - sigma/C                                       (the b sigma terms of Eqs 4-5)
-    sigma = max(0, E(xi)(eps - eps_L xi) + Theta (T - T_amb)),  E(xi) = xi E_M + (1 - xi) E_A
+    e = E(xi)(eps - eps_L xi) + Theta (T - T_amb),  E(xi) = xi E_M + (1 - xi) E_A   (elastic stress)
+    sigma = (e + sqrt(e^2 + sigma_toe^2))/2                   (e when taut, 0 when slack)
 
     Branches. Eqs 4-5 give the shapes H(theta) = (k_A + 1)/2 (heating, 1 below A_s, 0 above
     A_f) and K(theta) = (k_M + 1)/2 (cooling, 0 above M_s, 1 below M_f). A branch runs from the
@@ -90,7 +91,7 @@ class TendonPhase(Block):
     Kinetics (a "stop" on theta). xi changes only while theta moves in the direction of its
     branch, at the slope F = d xi/d theta of the branch:
 
-        q = dT/dt - s (Theta dT/dt + E deps/dt)/C            (d theta/dt with xi frozen; s = taut)
+        q = dT/dt - s (Theta dT/dt + E deps/dt)/C            (d theta/dt with xi frozen; s = d sigma/d e)
         d xi/dt = F max(q, 0)/(1 + s A_xi F/C)   heating,   F min(q, 0)/(...)   cooling
         A_xi = (E_M - E_A)(eps - eps_L xi) - E eps_L <= 0, F <= 0: the denominator is >= 1
 
@@ -104,12 +105,22 @@ class TendonPhase(Block):
     are pushed as a return point, and the new branch aims at the previous reversal point.
     While theta retreats xi is frozen, so a dip and a restore inside the loop leave xi
     where it was. When theta passes the return point the branch aims at, the minor loop has
-    closed (Madelung's wiping-out): the two points are popped and the branch continues
-    towards the next return point (through the current point, so xi stays continuous).
+    closed (Madelung's wiping-out): xi is set to the return point's (a branch that spans a
+    transformation reaches it exactly; what is left is integration error), the two points are
+    popped and the branch continues towards the next return point from there.
 
-    Taut and slack: s = taut is a memory switched by an event where the elastic stress
-    crosses zero (the rate law changes form there); the stress itself is max(0, elastic),
-    continuous however the event is located.
+    Band ends. Where theta passes an end of an active band (A_s, A_f, M_s, M_f) d xi/dt has a
+    kink; an event there restarts the integration, and at the far end xi is set to the end of
+    its branch (band_ends).
+
+    Taut and slack: the tendon pulls and cannot push. A wire installed just taut is not
+    straight to the micrometre in its guides: near zero load its force rises over a toe before
+    the elastic law holds. The toe is the hyperbola above, sigma_toe wide; its slope
+    s = d sigma/d e goes smoothly from 1 (taut) to 0 (slack). (A max(0, e) with a taut/slack
+    event instead put the robot's rest exactly on the kink, eps = eps_L xi: a piecewise-linear
+    oscillator with its equilibrium at the kink, whose decaying bounce fired an event at every
+    crossing down to 1e-11 mm, the more the tighter the tolerance, and whose taut event left
+    zero tangentially at the onset of the transformation.)
 
     Memory: a stack of STACK_DEPTH reversal points, slot 1 the last reversal, slot 2 the
     current branch's return point, slots 3 and 4 those of the enclosing minor loop; deeper
@@ -137,7 +148,8 @@ class TendonPhase(Block):
                      min=1e-3, max=1e4),
         "R_A": Param(27.2, "Ohm", "SMA-2 resistance in austenite", min=1e-3, max=1e4),
         "reversal_width": Param(1e-3, "K", "retreat of theta that reverses the branch", min=1e-9, max=1.0),
-        "sigma_toe": Param(1e5, "Pa", "stress width of the toe of the nearly slack wire", min=1.0, max=1e8),
+        "sigma_toe": Param(1e5, "Pa", "stress width of the toe over which the nearly slack wire takes up load",
+                           min=1.0, max=1e8),
         "hold_branch": Param(0.0, "1", "analysis switch: 1 holds the branch (reversible, no reversals)",
                              min=0.0, max=1.0),
     }
@@ -273,7 +285,8 @@ class Tendon(Block):
 
     n_legs legs of l_leg = L_2/n_legs in parallel; constant-curvature bending shortens each by d beta:
         eps = eps_pre - d beta / l_leg,   F = n_legs A_c sigma,   moment M = F d
-    With eps_pre = eps_L the wire is installed just taut and fully detwinned, robot straight.
+    With eps_pre = eps_L the wire is installed just taut and fully detwinned: at rest it sits in
+    its toe (TendonPhase), whose 0.3 mN bend the robot to x = 0.019 mm.
     The wire's cross-section and length come from TendonHeat: one declaration of the wire.
     """
 
