@@ -5,7 +5,9 @@
  * indicators at the step end; the dense output inside the step is evaluated only where
  * the indicators' values and rates at both ends predict a crossing and return (a bounce,
  * first_event). The earliest crossing is located on the dense output with the Illinois
- * method. Cost per step: one indicator evaluation at the end and one for the rates.
+ * method. Cost per step: one indicator evaluation at the end and one for the rates. The
+ * state at an event comes from a fresh step to it (event_state): the dense output is not
+ * error controlled across the kink or jump that the event usually marks.
  *
  * No chatter: after an event the indicators whose relation changed get a hysteresis band,
  * the change of the indicator that a tolerance-sized error of the states can cause

@@ -31,8 +31,8 @@ typedef enum { SOLVER_FAILED = -1, SOLVER_DONE = 0, SOLVER_EVENT = 1 } SolverRes
 /* Integrate the continuous states r[VR_STATE0...] from *t towards t_end with everything
  * else in r held constant. Returns SOLVER_DONE with *t = t_end, or SOLVER_EVENT with *t
  * and the states just past the earliest time at which a relation (indicator > 0) differs
- * from cond[] (see solver_relation_changed; the right end of the final bracket, so the
- * indicator has changed side), or
+ * from cond[] (see solver_relation_changed; the states are normally those of a fresh step
+ * to that time, see event_state in solver.c, and the indicator has changed side in them), or
  * SOLVER_FAILED with run->why set (*t is where it failed; the caller rolls back). */
 SMAROBOT_INTERNAL SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t_end, double *r,
                             const int *cond, double *band);

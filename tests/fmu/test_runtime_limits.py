@@ -98,7 +98,7 @@ def test_loosest_tolerances_stay_physical_and_in_bounds(plant):
     """Seed 4 at rtol 1e-2: before the hysteresis of events it chattered on the taut/slack
     surface at rest (500 000 events in one 0.05 s step at t = 577 s); at rtol 0.1, atol 1 the
     plant left physics (T2 down to -21 degC, x to -72 mm). At the declared limits now: measured
-    T2 >= 25.43 degC, -0.045 <= x <= 69.0 mm."""
+    T2 >= 25.90 degC, 0.0002 <= x <= 68.97 mm (the tendon's toe holds x at 0.019 mm at rest)."""
     names = ["T2", "T3", "x", "xi2", "xi3", "tendon_phase.xi"]
     inst, run = random_run(plant, LOOSEST, seed=4, stop=700.0, names=names, logging=True)
     assert inst.errors() == []
@@ -108,8 +108,9 @@ def test_loosest_tolerances_stay_physical_and_in_bounds(plant):
         assert run[name].min() >= 0.0 and run[name].max() <= 1.0, name
     assert run["xi2"].min() < 0.01 and run["x"].max() > 60            # the run went through the transformation
     events = [text for _, _, text in inst.messages if text.startswith("event ")]
-    # measured 364 (215 at rtol 1e-3); 3453 at atol 1e-4 (the SMA-2 reversal state w is then not resolved
-    # to its 1 mK width); without the event bands 500 000 in one 0.05 s step
+    # measured 286 (239 at rtol 1e-3, 238 at 1e-6 and at 1e-9: the extra ones at 1e-2 are SMA-2 reversals on
+    # integration noise); with a taut/slack event 364, 3453 at atol 1e-4 (the SMA-2 reversal state w is then
+    # not resolved to its 1 mK width); without the event bands 500 000 in one 0.05 s step
     assert len(events) < 400, len(events)
 
 
