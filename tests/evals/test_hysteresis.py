@@ -77,7 +77,7 @@ def on_the_heating_branch(plant, V=4.3, start=None):
 def test_a_dip_and_restore_inside_the_loop_leaves_x_unchanged(plant, dip_seconds):
     """0.01 V less (theta -0.23 K, still above M_s: the cooling branch is flat) and back, as a step,
     over 10 s and over 300 s (3e-5 V/s: dT2/dt ~ 1e-3 K/s, far below any rate band). Measured:
-    x returns to within 0.001 mm of 35.49 mm at every rate; during the dip xi2 never rises. (The
+    x returns to within 0.0011 mm of 35.49 mm at every rate; during the dip xi2 never rises. (The
     rate-band rule retraced the heating branch: x fell 2.7 mm and came back only on the way up.)"""
     b = on_the_heating_branch(plant)
     x0, k = b.x, b.mark()
@@ -125,7 +125,7 @@ def test_nested_minor_loops_close_on_their_return_points(plant):
     """Heat to P1 (4.36 V), cool to P2 (3.55 V), heat to P3 (4.30 V), cool to P4 (3.75 V), heat
     through P3 and P1 again, and on to 4.45 V. The inner loop closes at P3 and the outer at P1
     (measured 0.0006 and 0.0007 mm), and beyond P1 the tip is where a path straight from cold to
-    4.45 V puts it (wiping-out; measured 1e-7 mm)."""
+    4.45 V puts it (wiping-out; measured 1.1e-6 mm)."""
     b = Bench(plant)
     at = {}
     for name, V in (("P1", 4.36), ("P2", 3.55), ("P3", 4.30), ("P4", 3.75), ("P3 again", 4.30),

@@ -130,7 +130,7 @@ def test_a_stiffness_pulse_at_a_held_voltage_is_a_reversal(plant, current):
     raises the tendon stress, which lowers theta: a reversal, so xi2 is frozen and x moves only by the
     elastic compliance of wire and backbone while the pulse is on (measured -0.21, -0.14, -0.03 mm).
     When the stiffness falls again theta returns to its extreme, now slightly beyond it because the
-    SMA-3 heat has warmed the tendon by 0.08-0.28 K: x ends 0.15-0.31 mm higher. (The old rule,
+    SMA-3 heat has warmed the tendon by 0.08-0.28 K: x ends 0.14-0.30 mm higher. (The old rule,
     branch by the sign of dT/dt, moved x by -7.1, -5.2 and -2.0 mm along the heating branch.)"""
     hold = {"V_sma2": 4.3, "i_sma3": 0.0}
     x = held_voltage_run(plant, [(150.0, hold), (20.0, {"V_sma2": 4.3, "i_sma3": current}), (100.0, hold)])
