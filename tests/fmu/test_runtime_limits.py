@@ -180,6 +180,48 @@ def test_crossings_are_exact_and_never_chatter(tmp_path):
     assert len(times) <= 2 * 200 / (2 * math.pi / wd) + 1
 
 
+
+def test_the_same_events_at_every_tolerance_and_the_error_falls_with_it(plant):
+    """500 s of random inputs (seed 1) at rtol 1e-4, 1e-6 and 1e-9 (atol 1e-3 rtol) against 1e-11:
+    the same events in the same order (measured 131; none chatters at a loose tolerance, none is
+    resolved only by a tight one: with the taut/slack event of the tendon the benchmark fired 142,
+    196 and 282), at times within 1e-4 s and 2e-7 s of the reference at rtol 1e-4 and 1e-6
+    (measured 9.6e-5 and 1.6e-7 s), and the error of x falls about a decade per decade (measured
+    2.7e-4, 2.0e-6 and 2.4e-9 mm)."""
+    runs = {}
+    for rtol in (1e-11, 1e-4, 1e-6, 1e-9):
+        inst, run = random_run(plant, {"solver.rtol": rtol, "solver.atol": 1e-3 * rtol}, seed=1, stop=500.0,
+                               names=["x"], logging=True)
+        events = [text.split() for _, _, text in inst.messages if text.startswith("event ")]
+        runs[rtol] = (run["x"], [e[1] for e in events], np.array([float(e[3][2:]) for e in events]))
+    x_ref, names_ref, times_ref = runs[1e-11]
+    assert len(names_ref) > 100 and "tendon_phase.austenite_finish" in names_ref
+    for rtol, dt in ((1e-4, 1e-4), (1e-6, 2e-7), (1e-9, 1e-8)):
+        assert runs[rtol][1] == names_ref, rtol
+        assert np.max(np.abs(runs[rtol][2] - times_ref)) < dt, rtol
+    err = {rtol: np.max(np.abs(runs[rtol][0] - x_ref)) for rtol in (1e-4, 1e-6, 1e-9)}
+    assert err[1e-4] < 1e-3 and err[1e-4] / err[1e-6] > 30 and err[1e-6] / err[1e-9] > 300, err
+
+
+@pytest.mark.parametrize("rtol", [1e-3, 1e-6])
+def test_a_completed_transformation_ends_exactly_at_its_pure_phase(plant, rtol):
+    """6 V for 30 s (through A_f), then 0 V for 60 s (through M_f): xi2 is exactly 0, then exactly 1,
+    and the rest is the same to the last digit at any tolerance (x = 0.0186 mm, the tendon's toe).
+    Integrated, xi2 missed each pure phase by the integration error, and a miss short of it stayed."""
+    inst = Instance(plant, "cs", logging=True).initialize({"solver.rtol": rtol, "solver.atol": 1e-3 * rtol})
+    t, xi = 0.0, []
+    for V, seconds in ((6.0, 30.0), (0.0, 60.0)):
+        for _ in range(int(round(seconds / STEP))):
+            inst.set({"V_sma2": V})
+            inst.fmu.doStep(t, STEP)
+            t += STEP
+        xi.append(inst.get("xi2"))
+    assert xi == [0.0, 1.0]
+    assert inst.get("x") == pytest.approx(0.018608073801384, rel=1e-12)
+    assert [text.split()[1] for _, _, text in inst.messages if text.startswith("event ")] == [
+        "tendon_phase.austenite_start", "tendon_phase.austenite_finish", "tendon_phase.reversal",
+        "tendon_phase.martensite_start", "tendon_phase.martensite_finish"]
+
 # --- the state at an event ---------------------------------------------------------------------------
 class Kink(Block):
     """dy/dt = 1 + c max(y - 1, 0): a kink of the right-hand side at y = 1, marked by an event.
