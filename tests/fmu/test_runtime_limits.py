@@ -9,12 +9,13 @@ import math
 import re
 
 import numpy as np
+import sympy as sp
 import pytest
 from fmpy.fmi1 import FMICallException
 from support.fmi import Instance, rejected
 
 from smarobot.fmu.build import build_fmu
-from smarobot.models import Block, Diagram, Memory, Param, State, When
+from smarobot.models import RISING, Block, Diagram, Memory, Param, State, When
 from smarobot.models.soft_robot import SoftRobot
 
 STEP = 0.05
@@ -97,7 +98,7 @@ def test_loosest_tolerances_stay_physical_and_in_bounds(plant):
     """Seed 4 at rtol 1e-2: before the hysteresis of events it chattered on the taut/slack
     surface at rest (500 000 events in one 0.05 s step at t = 577 s); at rtol 0.1, atol 1 the
     plant left physics (T2 down to -21 degC, x to -72 mm). At the declared limits now: measured
-    T2 >= 25.43 degC, -0.045 <= x <= 69.0 mm."""
+    T2 >= 25.90 degC, 0.0002 <= x <= 68.97 mm (the tendon's toe holds x at 0.019 mm at rest)."""
     names = ["T2", "T3", "x", "xi2", "xi3", "tendon_phase.xi"]
     inst, run = random_run(plant, LOOSEST, seed=4, stop=700.0, names=names, logging=True)
     assert inst.errors() == []
@@ -107,8 +108,9 @@ def test_loosest_tolerances_stay_physical_and_in_bounds(plant):
         assert run[name].min() >= 0.0 and run[name].max() <= 1.0, name
     assert run["xi2"].min() < 0.01 and run["x"].max() > 60            # the run went through the transformation
     events = [text for _, _, text in inst.messages if text.startswith("event ")]
-    # measured 364 (215 at rtol 1e-3); 3453 at atol 1e-4 (the SMA-2 reversal state w is then not resolved
-    # to its 1 mK width); without the event bands 500 000 in one 0.05 s step
+    # measured 286 (239 at rtol 1e-3, 238 at 1e-6 and at 1e-9: the extra ones at 1e-2 are SMA-2 reversals on
+    # integration noise); with a taut/slack event 364, 3453 at atol 1e-4 (the SMA-2 reversal state w is then
+    # not resolved to its 1 mK width); without the event bands 500 000 in one 0.05 s step
     assert len(events) < 400, len(events)
 
 
@@ -176,3 +178,92 @@ def test_crossings_are_exact_and_never_chatter(tmp_path):
     np.testing.assert_allclose(times[:10], exact, atol=1e-7)
     assert np.diff(times).min() > 0.9 * math.pi / wd            # half a period: measured 0.4956 s of 0.5013
     assert len(times) <= 2 * 200 / (2 * math.pi / wd) + 1
+
+
+
+def test_the_same_events_at_every_tolerance_and_the_error_falls_with_it(plant):
+    """500 s of random inputs (seed 1) at rtol 1e-4, 1e-6 and 1e-9 (atol 1e-3 rtol) against 1e-11:
+    the same events in the same order (measured 131; none chatters at a loose tolerance, none is
+    resolved only by a tight one: with the taut/slack event of the tendon the benchmark fired 142,
+    196 and 282), at times within 1e-4 s and 2e-7 s of the reference at rtol 1e-4 and 1e-6
+    (measured 9.6e-5 and 1.6e-7 s), and the error of x falls about a decade per decade (measured
+    2.7e-4, 2.0e-6 and 2.4e-9 mm)."""
+    runs = {}
+    for rtol in (1e-11, 1e-4, 1e-6, 1e-9):
+        inst, run = random_run(plant, {"solver.rtol": rtol, "solver.atol": 1e-3 * rtol}, seed=1, stop=500.0,
+                               names=["x"], logging=True)
+        events = [text.split() for _, _, text in inst.messages if text.startswith("event ")]
+        runs[rtol] = (run["x"], [e[1] for e in events], np.array([float(e[3][2:]) for e in events]))
+    x_ref, names_ref, times_ref = runs[1e-11]
+    assert len(names_ref) > 100 and "tendon_phase.austenite_finish" in names_ref
+    for rtol, dt in ((1e-4, 1e-4), (1e-6, 2e-7), (1e-9, 1e-8)):
+        assert runs[rtol][1] == names_ref, rtol
+        assert np.max(np.abs(runs[rtol][2] - times_ref)) < dt, rtol
+    err = {rtol: np.max(np.abs(runs[rtol][0] - x_ref)) for rtol in (1e-4, 1e-6, 1e-9)}
+    assert err[1e-4] < 1e-3 and err[1e-4] / err[1e-6] > 30 and err[1e-6] / err[1e-9] > 300, err
+
+
+@pytest.mark.parametrize("rtol", [1e-3, 1e-6])
+def test_a_completed_transformation_ends_exactly_at_its_pure_phase(plant, rtol):
+    """6 V for 30 s (through A_f), then 0 V for 60 s (through M_f): xi2 is exactly 0, then exactly 1,
+    and the rest is the same to the last digit at any tolerance (x = 0.0186 mm, the tendon's toe).
+    Integrated, xi2 missed each pure phase by the integration error, and a miss short of it stayed."""
+    inst = Instance(plant, "cs", logging=True).initialize({"solver.rtol": rtol, "solver.atol": 1e-3 * rtol})
+    t, xi = 0.0, []
+    for V, seconds in ((6.0, 30.0), (0.0, 60.0)):
+        for _ in range(int(round(seconds / STEP))):
+            inst.set({"V_sma2": V})
+            inst.fmu.doStep(t, STEP)
+            t += STEP
+        xi.append(inst.get("xi2"))
+    assert xi == [0.0, 1.0]
+    assert inst.get("x") == pytest.approx(0.018608073801384, rel=1e-12)
+    assert [text.split()[1] for _, _, text in inst.messages if text.startswith("event ")] == [
+        "tendon_phase.austenite_start", "tendon_phase.austenite_finish", "tendon_phase.reversal",
+        "tendon_phase.martensite_start", "tendon_phase.martensite_finish"]
+
+# --- the state at an event ---------------------------------------------------------------------------
+class Kink(Block):
+    """dy/dt = 1 + c max(y - 1, 0): a kink of the right-hand side at y = 1, marked by an event.
+    Exact: y = t up to t = 1, then y = 1 + (exp(c (t - 1)) - 1)/c."""
+
+    params = {"c": Param(10.0, "1/s", "growth rate past the kink", min=0.0)}
+    states = {"y": State(0.0, "1", "position")}
+    memories = {"past": Memory(0.0, "1", "1 once y has passed 1")}
+    outputs = {"y": "1"}
+
+    def deriv(self, t, x, u, p):
+        return {"y": 1 + p.c * sp.Max(x.y - 1, 0)}
+
+    def output(self, t, x, u, p):
+        return {"y": x.y}
+
+    def events(self, t, x, u, p):
+        return [When(x.y - 1, RISING, {"past": 1}, name="kink")]
+
+
+class KinkDiagram(Diagram):
+    """A state event at a kink of the right-hand side."""
+
+    k = Kink()
+    outputs = {"y": "k.y"}
+
+
+@pytest.mark.parametrize("rtol, bound", [(1e-4, 1e-3), (1e-6, 2e-5), (1e-8, 2e-7)])
+def test_the_state_at_an_event_is_as_accurate_as_the_tolerance(tmp_path, rtol, bound):
+    """The state at an event comes from a fresh step to it, not from the dense output of the step
+    across the kink (not error controlled there): y(3) is as accurate with a 3 s communication step
+    (internal steps that straddle the kink) as with 0.5 s. Measured relative errors at rtol 1e-4,
+    1e-6, 1e-8: 2.6e-4, 6.0e-6, 5.7e-8 (0.5 s: 2.5e-4, 5.2e-6, 5.7e-8); from the dense output they
+    were 7.8e-3, 1.2e-4, 1.8e-6 (the event located 7.5e-4 s early at rtol 1e-4)."""
+    path = build_fmu(KinkDiagram(), tmp_path / "Kink.fmu")
+    c, exact = 10.0, 1 + (math.exp(10.0 * 2.0) - 1) / 10.0
+    for h in (0.5, 3.0):
+        inst = Instance(path, "cs", logging=True).initialize({"solver.rtol": rtol, "solver.atol": 1e-3 * rtol,
+                                                               "k.c": c})
+        for k in range(int(round(3.0 / h))):
+            inst.fmu.doStep(k * h, h)
+        events = [text for _, _, text in inst.messages if text.startswith("event ")]
+        assert len(events) == 1 and abs(float(events[0].split("t=")[1]) - 1.0) < 2e-5, events
+        assert abs(inst.get("y") - exact) / exact < bound, (h, inst.get("y"), exact)
+        inst.free()
