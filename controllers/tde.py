@@ -15,11 +15,19 @@ class TimeDelayController(SampledBlock):
 
     The plant is read as u = B xdd + A (Eqs 25-27) with A estimated from one sample ago
     (Eq 28: A_hat = u(k-1) - B xdd(k-1)); the error then obeys the reaching-law dynamics
-    e'' + (lambda + zeta) e' + lambda zeta e = 0 (Eqs 29-31). The delay is the sample
-    period. e = x_d - x; xdd(k-1) = (x(k) - 2 x(k-1) + x(k-2))/period^2 from the measured
-    position (x(k-1) = x(k-2) = x(k) at the first sample, x(k-2) = x(k-1) at the second);
-    de/dt = dx_d/dt - (x(k) - x(k-1))/period. u(k-1) is the applied (clipped) voltage,
-    `u_start` at the first sample.
+    e'' + (lambda + zeta) e' + lambda zeta e = 0 (Eqs 29-31). The delay is the sample period.
+
+    As time-delay-control practice implements it (docs/controllers.md, "TDE"): the measured
+    position goes through a critically damped second-order low-pass, two backward-Euler
+    first-order stages of time constant `tau_f` (a = tau_f/(tau_f + period) each), and
+    xdd(k-1) = (xf(k) - 2 xf(k-1) + xf(k-2))/period^2, de/dt = dx_d/dt - (xf(k) - xf(k-1))/period
+    are taken from the filtered xf; e = x_d - x uses the unfiltered x (no lag on it). So that
+    A_hat is the same filtered reading of u = B xdd + A on both sides, u(k-1) goes through the
+    same filter: A_hat = uf(k-1) - B xdd_f(k-1), uf the filtered *applied* (clipped) command; a
+    clipped kick is then remembered as clipped on both sides and cannot ratchet. tau_f = 0 is
+    the literal Eq 32 (xf = x, uf = u(k-1)). Missing past samples equal the current one
+    (x(k-1) = x(k-2) = x(k) at the first sample, x(k-2) = x(k-1) at the second), the filters
+    start at the first measurement and at `u_start`, and u(k-1) = `u_start` at the first sample.
     """
 
     params = {
@@ -27,6 +35,8 @@ class TimeDelayController(SampledBlock):
         "B": Param(2.2e-2, "V.s2/mm", "TDE input gain B_bar, Eq 32 (Table 3)"),
         "lam": Param(0.5, "1/s", "reaching-law gain lambda, Eq 29 (Table 3)"),
         "zeta": Param(0.2, "1/s", "reaching-law gain zeta, Eq 29 (Table 3)"),
+        "tau_f": Param(0.5, "s", "time constant of each stage of the critically damped low-pass on x_meas "
+                                 "and on u(k-1); 0: the literal Eq 32", min=0.0),
         "V_min": Param(0.0, "V", "lowest voltage command (the driver's)"),
         "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)"),
         "u_start": Param(0.0, "V", "u(k-1) at the first sample (the voltage held before the loop closes)"),
@@ -36,9 +46,12 @@ class TimeDelayController(SampledBlock):
               "x_ref_ddot": Port("mm/s2", "d2x_d/dt2"),
               "x_meas": Port("mm", "measured position x (Eq 34)")}
     outputs = {"V_sma2": Port("V", "SMA-2 voltage command, Eq 32")}
-    memories = {"x1": Memory(0.0, "mm", "x(k-1)"),
-                "x2": Memory(0.0, "mm", "x(k-2)"),
-                "u1": Memory(0.0, "V", "u(k-1), the applied voltage (the output V_sma2)")}
+    memories = {"x1": Memory(0.0, "mm", "xf(k-1), the filtered position"),
+                "x2": Memory(0.0, "mm", "xf(k-2)"),
+                "xs": Memory(0.0, "mm", "first stage of the position filter at k-1"),
+                "u1": Memory(0.0, "V", "u(k-1), the applied voltage (the output V_sma2)"),
+                "uf": Memory(0.0, "V", "uf(k-2), the filtered applied voltage"),
+                "us": Memory(0.0, "V", "first stage of the command filter at k-2")}
 
     calibrated = ()
     plant_settings: dict = {}
@@ -46,15 +59,22 @@ class TimeDelayController(SampledBlock):
 
     def update(self, k, x, u, p):
         first = sp.Eq(k, 0)
-        x0 = u.x_meas
+        a = p.tau_f / (p.tau_f + p.period)
+        x_now = u.x_meas
+        # position filter, started at the first measurement
+        xs = a * sp.Piecewise((x_now, first), (x.xs, True)) + (1 - a) * x_now
+        x0 = a * sp.Piecewise((x_now, first), (x.x1, True)) + (1 - a) * xs
         x1 = sp.Piecewise((x0, first), (x.x1, True))
         x2 = sp.Piecewise((x0, first), (x.x2, True))
+        # the same filter on the applied command, up to u(k-1)
         u1 = sp.Piecewise((p.u_start, first), (x.u1, True))
+        us = a * sp.Piecewise((p.u_start, first), (x.us, True)) + (1 - a) * u1
+        uf = a * sp.Piecewise((p.u_start, first), (x.uf, True)) + (1 - a) * us
         xdd_prev = (x0 - 2 * x1 + x2) / p.period**2
-        e = u.x_ref - x0
+        e = u.x_ref - x_now
         de = u.x_ref_dot - (x0 - x1) / p.period
-        v = p.B * (u.x_ref_ddot + (p.lam + p.zeta) * de + p.lam * p.zeta * e) + u1 - p.B * xdd_prev
-        return {"x2": x1, "x1": x0, "u1": clip(v, p.V_min, p.V_max)}
+        v = p.B * (u.x_ref_ddot + (p.lam + p.zeta) * de + p.lam * p.zeta * e) + uf - p.B * xdd_prev
+        return {"x2": x1, "x1": x0, "xs": xs, "us": us, "uf": uf, "u1": clip(v, p.V_min, p.V_max)}
 
     def output(self, t, x, u, p):
         return {"V_sma2": x.u1}
