@@ -21,22 +21,28 @@ class TimeDelayController(SampledBlock):
     position goes through a critically damped second-order low-pass, two backward-Euler
     first-order stages of time constant `tau_f` (a = tau_f/(tau_f + period) each), and
     xdd(k-1) = (xf(k) - 2 xf(k-1) + xf(k-2))/period^2, de/dt = dx_d/dt - (xf(k) - xf(k-1))/period
-    are taken from the filtered xf; e = x_d - x uses the unfiltered x (no lag on it). So that
-    A_hat is the same filtered reading of u = B xdd + A on both sides, u(k-1) goes through the
-    same filter: A_hat = uf(k-1) - B xdd_f(k-1), uf the filtered *applied* (clipped) command; a
-    clipped kick is then remembered as clipped on both sides and cannot ratchet. tau_f = 0 is
-    the literal Eq 32 (xf = x, uf = u(k-1)). Missing past samples equal the current one
+    are taken from the filtered xf; e = x_d - x uses the unfiltered x (no lag on it). u(k-1) is
+    the applied (clipped) command, so A_hat never holds a voltage the driver did not apply; with
+    the filter an ADC step kicks the command by (1 - a)^2 B dx/period^2 instead of B dx/period^2
+    (0.2 V instead of 3.6 V at the defaults), too little for the clipping at a voltage limit to
+    ratchet it. `filter_u` = 1 also passes u(k-1) through the same filter, so that
+    A_hat = uf(k-1) - B xdd_f(k-1) is one filtered reading of u = B xdd + A; that slows the
+    integral action of the u(k-1) term by period/(period + 2 tau_f). tau_f = 0 is the literal
+    Eq 32 (xf = x, uf = u(k-1)) whatever filter_u. Missing past samples equal the current one
     (x(k-1) = x(k-2) = x(k) at the first sample, x(k-2) = x(k-1) at the second), the filters
     start at the first measurement and at `u_start`, and u(k-1) = `u_start` at the first sample.
     """
 
     params = {
         "period": Param(0.05, "s", "sample period = the time delay L (the scenario's dt)", min=1e-6),
-        "B": Param(2.2e-2, "V.s2/mm", "TDE input gain B_bar, Eq 32 (Table 3)"),
+        "B": Param(1.1e-2, "V.s2/mm", "TDE input gain B_bar, Eq 32: below the largest stable value of the "
+                                      "linearised heating loop at dt = 0.05 s, 0.0124 (Table 3: 0.022)"),
         "lam": Param(0.5, "1/s", "reaching-law gain lambda, Eq 29 (Table 3)"),
         "zeta": Param(0.2, "1/s", "reaching-law gain zeta, Eq 29 (Table 3)"),
-        "tau_f": Param(0.5, "s", "time constant of each stage of the critically damped low-pass on x_meas "
-                                 "and on u(k-1); 0: the literal Eq 32", min=0.0),
+        "tau_f": Param(0.1, "s", "time constant of each stage of the critically damped low-pass on x_meas "
+                                 "(and on u(k-1) if filter_u = 1); 0: the literal Eq 32", min=0.0),
+        "filter_u": Param(0.0, "1", "1: u(k-1) in the Eq 28 estimate goes through the same low-pass as x_meas; "
+                                    "0: the unfiltered applied u(k-1)", min=0.0, max=1.0),
         "V_min": Param(0.0, "V", "lowest voltage command (the driver's)"),
         "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)"),
         "u_start": Param(0.0, "V", "u(k-1) at the first sample (the voltage held before the loop closes)"),
@@ -73,7 +79,7 @@ class TimeDelayController(SampledBlock):
         xdd_prev = (x0 - 2 * x1 + x2) / p.period**2
         e = u.x_ref - x_now
         de = u.x_ref_dot - (x0 - x1) / p.period
-        v = p.B * (u.x_ref_ddot + (p.lam + p.zeta) * de + p.lam * p.zeta * e) + uf - p.B * xdd_prev
+        v = p.B * (u.x_ref_ddot + (p.lam + p.zeta) * de + p.lam * p.zeta * e) + (p.filter_u * uf + (1 - p.filter_u) * u1) - p.B * xdd_prev
         return {"x2": x1, "x1": x0, "xs": xs, "us": us, "uf": uf, "u1": clip(v, p.V_min, p.V_max)}
 
     def output(self, t, x, u, p):

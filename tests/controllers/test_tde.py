@@ -3,8 +3,11 @@
 u(k) = B (xdd_d + (lam + zeta) de + lam zeta e) + u(k-1) - B xdd(k-1),
 xdd(k-1) = (x_k - 2 x_{k-1} + x_{k-2})/dt^2, de = dx_d/dt - (x_k - x_{k-1})/dt, e = x_d - x;
 missing past samples equal the current one; u(k-1) is the clipped output, 0 before the first.
+The hand computations run the literal law (tau_f = 0, Table 3's B), passed explicitly; the
+defaults filter x_meas (docs/controllers.md, "TDE").
 """
 
+import numpy as np
 import pytest
 
 from smarobot.controllers import TimeDelayController
@@ -14,18 +17,68 @@ REL = 1e-12
 B, LAM, ZETA, DT = 2.2e-2, 0.5, 0.2, 0.05
 
 
+LITERAL = {"B": B, "tau_f": 0.0}          # Eq 32 as printed, Table 3's B
+
+
 def make(dt=0.05, **params):
-    return native(TimeDelayController, dt, **params)
+    return native(TimeDelayController, dt, **{**LITERAL, **params})
 
 
 def inp(x_ref, xd, xdd, x):
     return {"x_ref": x_ref, "x_ref_dot": xd, "x_ref_ddot": xdd, "x_meas": x}
 
 
-def test_defaults_are_table3():
-    c = make()
-    p = c.params
-    assert (p["B"], p["lam"], p["zeta"], p["V_min"], p["V_max"], p["period"]) == (2.2e-2, 0.5, 0.2, 0.0, 6.0, 0.05)
+def test_defaults():
+    """Table 3's reaching law; B_bar below the linearised heating loop's limit; x_meas filtered."""
+    p = native(TimeDelayController, 0.05).params
+    assert (p["lam"], p["zeta"], p["V_min"], p["V_max"], p["period"]) == (0.5, 0.2, 0.0, 6.0, 0.05)
+    assert (p["B"], p["tau_f"], p["filter_u"]) == (1.1e-2, 0.1, 0.0)
+
+
+def test_filtered_second_sample_written_out():
+    """Two backward-Euler stages, a = tau_f/(tau_f + dt), started at the first measurement."""
+    c = native(TimeDelayController, 0.05, B=B, tau_f=0.1, u_start=3.0)
+    u0 = c.step(0.0, inp(20.0, 0.5, 0.1, 10.0))["V_sma2"]
+    assert u0 == pytest.approx(3.0 + B * (0.1 + 0.7 * 0.5 + 0.1 * 10.0), rel=REL)   # no past: as the literal law
+    a = 0.1 / 0.15
+    xs = a * 10.0 + (1 - a) * 10.3
+    xf = a * 10.0 + (1 - a) * xs
+    xdd = (xf - 10.0) / DT**2
+    de = 0.5 - (xf - 10.0) / DT
+    expected = B * (0.1 + 0.7 * de + 0.1 * (20.0 - 10.3)) + u0 - B * xdd
+    assert 0.0 < expected < 6.0
+    assert c.step(0.05, inp(20.0, 0.5, 0.1, 10.3))["V_sma2"] == pytest.approx(expected, rel=REL)
+
+
+def test_filter_u_filters_the_applied_command():
+    c = native(TimeDelayController, 0.05, B=B, tau_f=0.1, filter_u=1.0, u_start=1.0)
+    u0 = c.step(0.0, inp(10.0, 0.0, 0.0, 10.0))["V_sma2"]                   # e = 0, no motion: u0 = uf = 1
+    assert u0 == pytest.approx(1.0, rel=REL)
+    c.step(0.05, inp(20.0, 0.0, 0.0, 10.0))                                 # u1 = 1 + B*0.1*10 = 1.022
+    a = 0.1 / 0.15
+    us = a * 1.0 + (1 - a) * 1.022
+    uf = a * 1.0 + (1 - a) * us
+    out = c.step(0.10, inp(20.0, 0.0, 0.0, 10.0))
+    assert out["V_sma2"] == pytest.approx(B * 0.1 * 10.0 + uf, rel=REL)
+
+
+def dither(**params):
+    """The tip at rest on an ADC threshold: x_meas toggles by one 12-bit step (0.41 mm at 50 mm)
+    every 3 samples around x_d, from the hold voltage 4.4 V."""
+    c = native(TimeDelayController, 0.05, u_start=4.4, **params)
+    return np.array([c.step(0.05 * k, inp(50.205, 0.0, 0.0, 50.0 + 0.41 * ((k // 3) % 2)))["V_sma2"]
+                     for k in range(400)])
+
+
+def test_literal_law_ratchets_under_a_quantised_input_and_the_default_does_not():
+    literal = dither(**LITERAL)
+    # each toggle kicks by B dx/dt^2 = 3.6 V; the half beyond a limit is clipped, the other applied
+    assert np.mean((literal == 0.0) | (literal == 6.0)) > 0.25
+    assert literal.min() == 0.0 and literal.max() == 6.0
+    assert abs(literal[-60:].mean() - 4.4) > 1.0
+    default = dither()
+    assert 3.5 < default.min() and default.max() < 5.0
+    assert abs(default[-60:].mean() - 4.4) < 0.2
 
 
 def test_first_sample():
@@ -110,7 +163,7 @@ def test_reset_restores_initial_state():
     first = [c.step(0.05 * k, u) for k, u in enumerate(seq)]
     continued = c.step(0.15, seq[0])
     c.reset()
-    assert c.memories() == {"x1": 0.0, "x2": 0.0, "u1": 0.0, "n_samples": 0.0}
+    assert c.memories() == {"x1": 0.0, "x2": 0.0, "xs": 0.0, "u1": 0.0, "uf": 0.0, "us": 0.0, "n_samples": 0.0}
     assert [c.step(0.05 * k, u) for k, u in enumerate(seq)] == first
     assert continued != first[0]
 
