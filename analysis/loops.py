@@ -242,7 +242,7 @@ def simulate_tde(plant, point, B: float, dt: float, duration: float = 120.0, ste
     _check_dt(dt)
     x0 = float(point.values["flex.x_f"])
     ref = native(position_reference("step", at=2.0, initial=x0, value=x0 + step_mm), dt)
-    tde = native(TimeDelayController, dt, B=B, u_start=point.V)
+    tde = native(TimeDelayController, dt, B=B, tau_f=0.0, u_start=point.V)   # the literal Eq 32 the analysis models
     fmus = [fmu_node("plant", plant, start={**(start or {}), **point.values, **IDEAL_INSTRUMENTS})]
     cosim = CoSimulation(dt, fmus, [block_node("reference", ref), block_node("reader", native(FlexSensorReader, dt)),
                                     block_node("controller", tde)])
