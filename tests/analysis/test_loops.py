@@ -66,7 +66,7 @@ def test_linear_models_match_the_controllers(name):
     rng = np.random.default_rng(1)
     x = 1e-3 * np.cumsum(rng.normal(size=n))            # inside the boundary layer, H at its e = 0 value
     if name == "tde":
-        c = native(TimeDelayController, dt, V_min=-1e9, V_max=1e9)
+        c = native(TimeDelayController, dt, V_min=-1e9, V_max=1e9, tau_f=0.0)   # the literal Eq 32 controller_tf models
     elif name == "pi":
         c = native(IncrementalPI, dt)
         x = -abs(x) - 1e-3                              # e > 0 keeps the PWM off its clamp at 0
