@@ -139,7 +139,7 @@ def cmd_run(args) -> int:
 
 def cmd_analyse(args) -> int:
     from smarobot.analysis.report import analyse
-    from smarobot.controllers import TimeDelayController          # its default B is Table 3's
+    from smarobot.controllers import TimeDelayController
     from smarobot.cosim.results import prepare_folder
     from smarobot.cosim.runner import check
     from smarobot.cosim.scenario import load
@@ -154,7 +154,7 @@ def cmd_analyse(args) -> int:
     for c, x in h.items():
         print(f"  heating branch, {c:20s} {x['status']:9s} spectral radius {x['spectral_radius']:.4f}")
     print(f"  largest stable TDE B_bar at the heating point: {r['B_max_heating']:.4g} "
-          f"(Table 3: {TimeDelayController.B:g})")
+          f"(TDE default: {TimeDelayController.params['B'].value:g}; Table 3: 0.022)")
     for name in ("analysis.md", "analysis.json"):
         print(out / name)
     return 0
