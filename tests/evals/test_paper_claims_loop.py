@@ -3,16 +3,17 @@
 Every ordering test first asserts that each controller it compares is healthy (stable, settles, no
 limit cycle, not pinned at a voltage limit: analysis.claims.assert_healthy) and fails loudly if
 not; only then does it assert the ordering we measure. Where our simulation disagrees with the
-paper, the test asserts what we find and says so; docs/claims.md and docs/reading.md ("Where the
-simulation disagrees with the paper") give the reasons.
+paper, the test asserts what we find and says so; docs/reading.md ("Where the simulation
+disagrees with the paper") gives the reasons.
 
-The controllers are the paper's laws as printed (Eqs 23, 32, 33). On the rig's default
-instruments (0.5 mV sensor noise, 12-bit ADC, 8-bit PWM: about 7 mm of x per PWM count on the
-heating branch) the literal TDE is not healthy: its double-differenced acceleration turns ADC
-steps into volt-sized kicks (test below; issue 11 strengthens the baseline). So the orderings are
-tested with the instruments made ideal (models.soft_robot.IDEAL_INSTRUMENTS), where the proposed
-controller and TDE are both healthy on every scenario; the literal PI (Eq 33, incremental as
-printed) is a double integrator and limit-cycles under any instruments.
+TDE is built as time-delay-control practice builds it (controllers/tde.py: a low-pass on the
+measured position, B_bar below the linearised loop's stability limit); the literal Eq 32 is
+tested as the defect it is on the rig's instruments. The orderings are tested on the rig's
+instruments where both controllers are healthy there (Figs 9, 10), and with the instruments made
+ideal (models.soft_robot.IDEAL_INSTRUMENTS) where the proposed controller is not (Figs 7, 8, 14:
+on the rig's 8-bit PWM, about 7 mm of x per count on the heating branch, it limit-cycles by a few
+mm). The literal PI (Eq 33, incremental as printed) is a double integrator and limit-cycles under
+any instruments.
 """
 
 import dataclasses
@@ -33,12 +34,13 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 def results():
     cache = {}
 
-    def get(name, plant=IDEAL_INSTRUMENTS):
-        key = (name, tuple(sorted(plant.items())))
+    def get(name, plant=IDEAL_INSTRUMENTS, controller=None):
+        key = (name, tuple(sorted(plant.items())), repr(controller))
         if key not in cache:
             sc = load(SCENARIOS / f"{name}.toml")
             sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, parameters={**sc.plant.parameters,
-                                                                                         **plant}))
+                                                                                         **plant}),
+                                     controller_parameters={**sc.controller_parameters, **(controller or {})})
             cache[key] = (sc, {r.controller: r for r in run_scenario(sc, progress=False)})
         return cache[key]
     return get
@@ -54,16 +56,30 @@ def peak(run, metric):
     return max(abs(v) for v in run.metrics[metric])
 
 
+RIG = {}                                          # the rig's default instruments
+LITERAL_TDE = {"tde": {"B": 0.022, "tau_f": 0.0}}  # Eq 32 as printed, Table 3's B_bar, no filter
+
+
 # --- the baselines -----------------------------------------------------------------------------
 def test_literal_tde_is_not_healthy_on_the_rigs_instruments(results):
     """Fig. 9 on the rig's defaults: Eq 32 as printed chatters between the voltage limits and the
-    tip falls (the ADC-step kick B dx/dt^2 is clipped at 6 V on one side only); with an ideal
-    sensor the same law is healthy. A defect of the literal baseline, not a win of the proposed one."""
-    _, rig = results("fig09_step_stiffness", {})
+    tip falls (an ADC step in the double-differenced acceleration kicks the command by B dx/dt^2,
+    clipped at 6 V on one side only); with an ideal sensor the same law is healthy, and so is the
+    filtered TDE on the rig's instruments. A defect of the literal baseline, not a win of anyone."""
+    _, rig = results("fig09_step_stiffness", RIG, LITERAL_TDE)
     h = health(rig["tde"])
     assert not h["checks"]["not_pinned"] and not h["checks"]["bounded"], h["reasons"]
-    _, ideal = results("fig09_step_stiffness")
+    _, ideal = results("fig09_step_stiffness", IDEAL_INSTRUMENTS, LITERAL_TDE)
     assert_healthy(ideal["tde"])
+    _, strong = results("fig09_step_stiffness", RIG)
+    assert_healthy(strong["tde"])
+
+
+def test_proposed_limit_cycles_on_the_rigs_pwm_in_fig07(results):
+    """On the rig's instruments the proposed controller does not settle within the 2 mm band after
+    the square wave's steps: one PWM count moves x by about 7 mm on the heating branch."""
+    _, runs = results("fig07_square", RIG)
+    assert not health(runs["estimated_force"])["checks"]["settles"]
 
 
 def test_literal_pi_limit_cycles_even_on_ideal_instruments(results):
@@ -74,7 +90,7 @@ def test_literal_pi_limit_cycles_even_on_ideal_instruments(results):
     assert not h["healthy"] and not h["checks"]["settles"], h["reasons"]
 
 
-# --- Fig. 7: square wave ------------------------------------------------------------------------
+# --- Fig. 7: square wave (ideal instruments) -----------------------------------------------------
 def test_fig07_proposed_has_a_smaller_rms_error_than_tde(results):
     """Section 3.3: e_RMS over 50-320 s, proposed < TDE (paper 3.12 < 3.32 mm). Holds here."""
     _, runs = results("fig07_square")
@@ -89,37 +105,38 @@ def test_fig07_proposed_settles_faster_than_tde(results):
     assert ef.metrics["settling after 80 s"] < tde.metrics["settling after 80 s"]
 
 
-# --- Fig. 8: sine -------------------------------------------------------------------------------
-def test_fig08_tde_has_the_smaller_peak_error_the_paper_claims_the_opposite(results):
-    """Fig. 8: the paper has the proposed method's max/min errors smallest (2.8/-3.8 against TDE's
-    4.8/-3.8 mm). Here, with both healthy, TDE's peak error is the smaller: the claim does not hold."""
+# --- Fig. 8: sine (ideal instruments) -------------------------------------------------------------
+def test_fig08_proposed_has_the_smaller_peak_error(results):
+    """Fig. 8: the proposed method's max/min errors are the smallest (2.8/-3.8 against TDE's
+    4.8/-3.8 mm). Holds here against the filtered TDE (the filter's lag costs TDE on a sine)."""
     _, runs = results("fig08_sine")
     ef, tde = healthy(runs, "estimated_force", "tde")
-    assert peak(tde, "max/min error, 1/120 Hz") < peak(ef, "max/min error, 1/120 Hz")
+    assert peak(ef, "max/min error, 1/120 Hz") < peak(tde, "max/min error, 1/120 Hz")
 
 
-# --- Fig. 9: step and open-loop stiffness pulses -------------------------------------------------
-def test_fig09_proposed_settles_faster_after_the_step(results):
-    """Fig. 9: settling after the step, proposed 40 s against TDE 70 s in the paper. Holds."""
-    _, runs = results("fig09_step_stiffness")
+# --- Fig. 9: step and open-loop stiffness pulses (the rig's instruments) --------------------------
+def test_fig09_tde_settles_faster_after_the_step_the_paper_claims_the_opposite(results):
+    """Fig. 9: settling after the step, proposed 40 s against TDE 70 s in the paper. On the rig's
+    instruments, both healthy, TDE settles first into the 1 mm band: the claim does not hold."""
+    _, runs = results("fig09_step_stiffness", RIG)
     ef, tde = healthy(runs, "estimated_force", "tde")
-    assert ef.metrics["settling after the step"] < tde.metrics["settling after the step"]
+    assert tde.metrics["settling after the step"] < ef.metrics["settling after the step"]
 
 
 @pytest.mark.parametrize("window", ["1.2 A pulse", "0.8 A pulse", "0.6 A pulse"])
 def test_fig09_tde_rejects_the_stiffness_pulses_better_the_paper_claims_the_opposite(results, window):
     """Table 4: the paper has TDE's errors after each pulse several times the proposed method's
-    (14.0/-4.3 against 2.0/-1.8 mm at 1.2 A). A healthy TDE rejects the pulses almost perfectly
-    here: the claim does not hold; the stiffness estimate does not help the proposed method
-    (the frozen_stiffness ablation, docs/controllers.md)."""
-    _, runs = results("fig09_step_stiffness")
+    (14.0/-4.3 against 2.0/-1.8 mm at 1.2 A). A healthy TDE rejects the pulses better here: the
+    claim does not hold; the stiffness estimate does not help the proposed method (the
+    frozen_stiffness ablation, docs/controllers.md)."""
+    _, runs = results("fig09_step_stiffness", RIG)
     ef, tde = healthy(runs, "estimated_force", "tde")
     assert peak(tde, f"max/min error, {window}") < peak(ef, f"max/min error, {window}")
 
 
 def test_fig09_estimated_force_tracks_the_measured_bending_force(results):
     """Fig. 9(b): the estimated F_d follows the measured one through the stiffness pulses."""
-    _, runs = results("fig09_step_stiffness")
+    _, runs = results("fig09_step_stiffness", RIG)
     r = healthy(runs, "estimated_force")[0].result
     t = r.time
     steady, pulse = (t > 60) & (t < 100), (t > 105) & (t < 125)
@@ -128,16 +145,16 @@ def test_fig09_estimated_force_tracks_the_measured_bending_force(results):
     assert np.corrcoef(r["F_d_est"][t > 60], r["F_d"][t > 60])[0, 1] > 0.7
 
 
-# --- Fig. 10: sine and stiffness pulses ----------------------------------------------------------
+# --- Fig. 10: sine and stiffness pulses (the rig's instruments) -----------------------------------
 def test_fig10_tde_errors_are_smaller_in_every_window_the_paper_claims_the_opposite(results):
     """Table 4 (Fig. 10): the paper has the proposed method ahead in every window; here TDE is."""
-    sc, runs = results("fig10_sine_stiffness")
+    sc, runs = results("fig10_sine_stiffness", RIG)
     ef, tde = healthy(runs, "estimated_force", "tde")
     for m in sc.metrics:
         assert peak(tde, m.name) < peak(ef, m.name), m.name
 
 
-# --- Figs 13-16: closed-loop stiffness -----------------------------------------------------------
+# --- Figs 13-16: closed-loop stiffness (ideal instruments) ----------------------------------------
 @pytest.mark.parametrize("name", ["fig13_14_closed_loop_step", "fig15_16_closed_loop_sine"])
 def test_closed_loop_stiffness_tracks_where_reachable(results, name):
     """Figs 13 and 15: S_b follows S_d wherever S_d is reachable; below S_b,min it saturates there."""
