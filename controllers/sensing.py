@@ -11,6 +11,7 @@ from smarobot.models.functions import maximum, minimum
 from smarobot.models.sensors import FlexSensor
 from smarobot.models.stiffness import N_WIRES, BendingStiffness, StiffnessWires
 
+SAMPLE_TOL = 1e-9      # relative: the sample instant, as the FMU and cosim/blocks.py take it
 _FLEX = FlexSensor.params
 _BEND = BendingStiffness.params
 _WIRES = StiffnessWires.params
@@ -42,10 +43,11 @@ class SelfSensingStiffness(SampledBlock):
     decision is taken on R3 low-passed over tau (a noisy measurement); E3 is computed from R3
     itself. Heating before the first sample. E3 is clipped to [E_M, E_A].
 
-    The outputs are computed from the input R3 and the memories as they were before the sample
-    (the branch rule is in output(); the update stores the filtered R3, its extreme and the
-    branch). So a sampled block that reads S_a at the same instant sees this sample's value, as
-    an algebraic block's.
+    The outputs are the same before and after the update at a sample instant, so a sampled block
+    that reads S_a at that instant sees this sample's value (its pre() value, in the FMU) as it
+    would an algebraic block's: output() takes the branch the update decides from R3 and the
+    memories before the sample, except at the instant of the last sample (`t_sample`), where the
+    memories already hold that decision (deciding again would filter R3 a second time).
     """
 
     params = {
@@ -68,7 +70,8 @@ class SelfSensingStiffness(SampledBlock):
     memories = {"r_f": Memory(0.0, "Ohm", "R3 low-passed over tau, at the last sample"),
                 "r_ext": Memory(0.0, "Ohm", "extreme of the filtered R3 since the last switch"),
                 "heating": Memory(1.0, "1", "branch of the last sample: 1 heating, 0 cooling"),
-                "started": Memory(0.0, "1", "1 once a sample has been taken")}
+                "started": Memory(0.0, "1", "1 once a sample has been taken"),
+                "t_sample": Memory(-1.0, "s", "instant of the last sample")}
 
     calibrated = ("z_heating", "z_cooling")
     plant_settings: dict = {}
@@ -90,7 +93,8 @@ class SelfSensingStiffness(SampledBlock):
         extreme = sp.Piecewise((r_f, x.started < sp.Rational(1, 2)),
                                (minimum(x.r_ext, r_f), x.heating > sp.Rational(1, 2)), (maximum(x.r_ext, r_f), True))
         return {"r_f": r_f, "r_ext": sp.Piecewise((r_f, switch), (extreme, True)),
-                "heating": sp.Piecewise((1 - x.heating, switch), (x.heating, True)), "started": 1}
+                "heating": sp.Piecewise((1 - x.heating, switch), (x.heating, True)), "started": 1,
+                "t_sample": k * p.period}
 
     def output(self, t, x, u, p):
         r = u.R3
@@ -99,6 +103,7 @@ class SelfSensingStiffness(SampledBlock):
             return ((z[0] * r + z[1]) * r + z[2]) * r + z[3]
 
         e_heat, e_cool = cubic(elements(p, "z_heating")), cubic(elements(p, "z_cooling"))
-        heating = sp.Piecewise((1 - x.heating, self.switches(x, u, p)), (x.heating, True))
+        sampled_now = sp.Abs(t - x.t_sample) <= SAMPLE_TOL * (1 + sp.Abs(t))   # after this instant's update
+        heating = sp.Piecewise((x.heating, sampled_now), (1 - x.heating, self.switches(x, u, p)), (x.heating, True))
         e3 = clip(sp.Piecewise((e_heat, heating > sp.Rational(1, 2)), (e_cool, True)), p.E_M, p.E_A)
         return {"S_a": p.E1 * p.I1 + N_WIRES * e3 * p.I3, "E3_est": e3}

@@ -9,6 +9,7 @@ import sympy as sp
 
 from smarobot.controllers import FlexSensorReader, SelfSensingStiffness
 from smarobot.cosim.blocks import native
+from smarobot.models.functions import python_namespace
 from smarobot.models.sensors import FlexSensor
 
 REL = 1e-12
@@ -170,23 +171,47 @@ def test_branch_switch_on_a_noisy_r3_waits_for_a_real_reversal():
     assert not branch[440 + 40:].any()            # 2 s after the rise ended: cooling
 
 
-def test_outputs_are_those_of_the_memories_before_the_sample():
-    """A sampled block reading S_a at the same instant sees its pre() value (docs/blocks.md): the
-    outputs computed from the memories before the sample equal those after it, so the chain
-    self-sensing -> controller has no one-sample delay in the FMU either."""
+def output_function():
+    """The declaration's output() as a function of (t, memories, R3, parameters), compiled with
+    SymPy's lambdify independently of cosim/blocks.py: what the FMU evaluates at an instant."""
     from smarobot.models.block import Namespace
 
-    def output_at(memories, r, params):              # the declaration's output() at given values
-        ns = lambda kind, values: Namespace("sensing", kind, {k: sp.Float(v) for k, v in values.items()})  # noqa
-        y = SelfSensingStiffness().output(sp.Float(0.0), ns("state", memories), ns("input", {"R3": r}),
-                                          ns("parameter", params))
-        return {k: float(v) for k, v in y.items()}
+    def ns(kind, names):
+        return Namespace("sensing", kind, {n: sp.Symbol(f"{kind}_{n}", real=True) for n in names})
 
-    c = sensing(z_heating=ZH, z_cooling=ZC)
-    for k, r in enumerate((3.80, 3.85, 3.8500005, 3.70, 3.72, 3.72)):
+    x, u, p = (ns("state", SelfSensingStiffness.memories), ns("input", ["R3"]),
+               ns("parameter", SelfSensingStiffness.params))
+    t = sp.Symbol("t", real=True)
+    y = SelfSensingStiffness().output(t, x, u, p)
+    args = [t, *x._symbols.values(), u.R3, *p._symbols.values()]
+    f = sp.lambdify(args, [y["S_a"], y["E3_est"]], modules=[python_namespace(), "math"])
+
+    def output_at(time, memories, r, params):
+        S_a, E3 = f(time, *(memories[n] for n in x._symbols), r, *(params[n] for n in p._symbols))
+        return {"S_a": S_a, "E3_est": E3}
+    return output_at
+
+
+@pytest.mark.parametrize("tau, band, noise", [(0.0, 1e-6, 0.0), (1.0, 2e-4, 3e-4)])
+def test_outputs_are_those_of_the_memories_before_the_sample(tau, band, noise):
+    """A sampled block reading S_a at the same instant sees its pre() value (docs/blocks.md): the
+    outputs computed from the memories before the sample equal those after it, so the chain
+    self-sensing -> controller has no one-sample delay in the FMU either. With a filtered branch
+    decision (tau > 0) too, where deciding again after the update would filter R3 twice."""
+    import random
+
+    output_at = output_function()
+    rng = random.Random(1)
+    c = sensing(z_heating=ZH, z_cooling=ZC, tau=tau, band=band)
+    switches = 0
+    for k in range(1500):
+        t = 0.05 * k
+        r = 3.8 + 0.05 * math.sin(0.01 * k) + (rng.gauss(0.0, noise) if noise else 1e-4 * math.sin(0.3 * k))
         pre = {n: v for n, v in c.memories().items() if n != "n_samples"}
-        y = c.step(0.05 * k, {"R3": r})
-        assert output_at(pre, r, c.params) == pytest.approx(y, rel=REL), k
+        y = c.step(t, {"R3": r})
+        switches += c.memories()["heating"] != pre["heating"]
+        assert output_at(t, pre, r, c.params) == pytest.approx(y, rel=REL), k
+    assert switches >= 4                    # the branch did change, and every change was checked
 
 
 def test_declares_its_calibration():
