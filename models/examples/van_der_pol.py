@@ -7,7 +7,7 @@ from ..diagram import Diagram
 class VanDerPolOscillator(Block):
     """dx0/dt = x1;  dx1/dt = mu (1 - x0^2) x1 - x0 + u."""
 
-    params = {"mu": Param(1.0, "1", "damping parameter", min=0.0, max=1e3)}
+    params = {"mu": Param(1.0, "1", "damping parameter (large: arbitrarily stiff, which the failure tests use)", min=0.0, max=1e300)}
     inputs = {"u": Port("1", "forcing", start=0.0)}
     outputs = {"x0": Port("1", "position"), "x1": Port("1", "velocity")}
     states = {"x0": State(2.0, "1", "position"), "x1": State(0.0, "1", "velocity")}

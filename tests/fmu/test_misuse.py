@@ -226,7 +226,7 @@ def test_set_real_parameter_below_min(vdp, fmu_path):
     vdp.fmu.setupExperiment()
     vdp.fmu.enterInitializationMode()
     msg = rejected(vdp, vdp.set, {"osc.mu": -0.5})
-    assert msg == "fmi2SetReal: value -0.5 for osc.mu is outside its range [0, inf]"
+    assert msg == "fmi2SetReal: value -0.5 for osc.mu is outside its range [0, 1e+300]"
     assert vdp.get("osc.mu") == 1.0
     vdp.set({"osc.mu": 0.0})                                              # the bound itself is allowed
     assert vdp.get("osc.mu") == 0.0

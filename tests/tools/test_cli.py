@@ -67,7 +67,7 @@ def test_simulate_writes_csv_json_and_png(fmu_path, tmp_path):
 def test_simulate_reports_the_fmu_message(fmu_path, tmp_path, capsys):
     assert main(["simulate", str(fmu_path("VanDerPol")), "-o", str(tmp_path), "--start", "osc.mu=-1"]) == 1
     err = capsys.readouterr().err
-    assert err.strip() == "smarobot: error: VanDerPol.fmu: fmi2SetReal: value -1 for osc.mu is outside its range [0, inf]"
+    assert err.strip() == "smarobot: error: VanDerPol.fmu: fmi2SetReal: value -1 for osc.mu is outside its range [0, 1e+300]"
 
 
 def test_bad_start_value(fmu_path, capsys):
