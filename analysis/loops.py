@@ -3,12 +3,15 @@
 * Eq 31: e'' + (lambda + zeta) e' + lambda zeta e = 0, the error dynamics TDE aims at.
 * The discrete TDE loop: the TDE error recursion eps_k = (1 - gamma) eps_{k-1} + ..., bounded iff
   0 < gamma = B_bar/B < 2; and the sampled-data characteristic polynomial of the TDE law on a
-  zero-order-hold double integrator x'' = u/B (READING.md section 3):
-      z (z - 1)^3 + (gamma/2)(z + 1)[(z - 1)^2 + K_D L z (z - 1) + K_P L^2 z^2] = 0.
+  zero-order-hold double integrator x'' = u/B (docs/reading.md):
+      z (z - 1)^3 + (gamma/2)(z + 1)[(z - 1)^2 + K_D L z (z - 1) + K_P L^2 z^2] = 0,
+  with the TDE law taken from its declaration (tde_law; tests check it against this closed form).
 * The plant linearised from its FMU (analysis/linearize.py) on a heating branch, a cooling branch
   and inside a minor loop; its second-order reduction (Eq 25, B = J/omega).
 * Each position controller as a discrete transfer function from -x to V at the sample time dt,
-  around the zero-order-hold discretisation of the linearised plant: closed-loop poles, gain,
+  linearised exactly from its declaration (a SampledBlock: analysis/sampled.py) at the loop's
+  steady state, never written by hand; around the zero-order-hold discretisation of the
+  linearised plant: closed-loop poles, gain,
   phase and delay margins, Bode and Nyquist plots, and a stability map over (B_bar, dt).
   The controller acts on the sample it reads and its output is held over the next step: the
   loop is the standard sampled-data loop, with no delay beyond the zero-order hold.
@@ -16,6 +19,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from types import SimpleNamespace
@@ -23,9 +27,10 @@ from types import SimpleNamespace
 import control as ct
 import numpy as np
 
-from smarobot.controllers import REGISTRY, EstimatedForceController, IncrementalPI, TimeDelayController
+from smarobot.controllers import REGISTRY, TimeDelayController
 from smarobot.models.errors import SmarobotError
-from smarobot.models.sensors import PWM_FULL_SCALE, PwmDriver
+from smarobot.models.sensors import PwmDriver
+from smarobot.models.stiffness import N_WIRES, BendingStiffness, StiffnessWires
 
 
 MARGINAL = 1e-3       # |spectral radius - 1| below this: poles on the unit circle (uncontrolled integrators;
@@ -60,22 +65,111 @@ def tde_error_recursion(gamma: float) -> dict:
     return {"gamma": gamma, "factor": 1.0 - gamma, "bounded": abs(1.0 - gamma) < 1.0}
 
 
-def _tde_numerator(L: float, K_D: float, K_P: float) -> np.ndarray:
-    """(z - 1)^2 + K_D L z (z - 1) + K_P L^2 z^2: the numerator of the TDE law (Eq 32) over L^2."""
-    return np.array([1.0 + K_D * L + K_P * L**2, -2.0 - K_D * L, 1.0])
+# --- controllers linearised from their declarations (analysis/sampled.py) ---------------------------
+X_OP = 35.0                                          # mm: the default operating point of the loop
+V_OP = PwmDriver.params["V_max"].value / 2           # V: a default command inside every driver's range
+S_B_OP = (BendingStiffness.params["E1"].value * BendingStiffness.params["I1"].value
+          + N_WIRES * StiffnessWires.params["E_M"].value * BendingStiffness.params["I3"].value)  # N m2, Eq 10
+COMMAND_INPUT = "x_meas"                             # the loop is closed through the measured position
+# The analysed variants: a registry controller with parameters overridden.
+VARIANTS = {"estimated_force_smc": ("estimated_force", {"alpha": 0.0})}  # the SMC part: no RBF learning
 
 
-def _tde_polynomial_parts(L: float, K_D: float, K_P: float) -> tuple:
-    """(p0, p1) with the characteristic polynomial p0 + gamma p1 (both of degree 4)."""
-    p0 = np.array([1.0, -3.0, 3.0, -1.0, 0.0])                      # z (z - 1)^3
-    p1 = 0.5 * np.polymul([1.0, 1.0], _tde_numerator(L, K_D, K_P))   # (1/2)(z + 1)[...]
-    return p0, np.concatenate([[0.0], p1])
+def controller_params(cls, dt: float, params: dict | None = None) -> SimpleNamespace:
+    """The parameter values of a controller declaration at sample time dt, as attributes (c.lam, c.B):
+    the declaration's defaults with `params` overridden (checked as a scenario's are)."""
+    cls = REGISTRY.get(cls, cls)
+    block = _block(cls, dt, params)
+    return SimpleNamespace(dt=dt, **{n: block.param_value(n) for n in cls.params})
 
 
-def tde_characteristic_polynomial(gamma: float, L: float, K_D: float, K_P: float) -> np.ndarray:
-    """Coefficients (highest power first) of the sampled-data characteristic polynomial."""
-    p0, p1 = _tde_polynomial_parts(L, K_D, K_P)
-    return p0 + gamma * p1
+def _block(cls, dt, params):
+    from smarobot.cosim.blocks import BlockError, with_params
+
+    try:
+        return with_params(cls, {"period": dt, **(params or {})})
+    except BlockError as e:
+        raise AnalysisError(str(e)) from None
+
+
+def _controller_class(name) -> tuple:
+    """(class, parameter overrides) of a registry name, an analysed variant or a SampledBlock class."""
+    if isinstance(name, type):
+        return name, {}
+    base, params = VARIANTS.get(name, (name, {}))
+    if base not in REGISTRY:
+        raise AnalysisError(f"no linear model for controller {name!r} (expected one of "
+                            f"{', '.join([*REGISTRY, *VARIANTS])}, or a SampledBlock class)")
+    return REGISTRY[base], dict(params)
+
+
+def operating_inputs(cls, x_op: float = X_OP, S_b: float = S_B_OP) -> dict:
+    """The loop's signals at a steady state at x_op with the reference constant: x_d = x = x_op, the
+    reference's derivatives 0, the stiffness estimate S_b."""
+    loop = {"x_ref": x_op, "x_meas": x_op, "x_ref_dot": 0.0, "x_ref_ddot": 0.0, "S_b_est": S_b}
+    missing = [n for n in cls.inputs if n not in loop]
+    if missing:
+        raise AnalysisError(f"{cls.__name__}: no operating point for its input {missing[0]!r} (the analysis "
+                            f"knows {', '.join(loop)})")
+    return {n: loop[n] for n in cls.inputs}
+
+
+def controller_linearisation(name, dt: float, params: dict | None = None, x_op: float = X_OP,
+                             V_op: float = V_OP, S_b: float = S_B_OP):
+    """The exact discrete linearisation (analysis/sampled.py) of a position controller at sample
+    time dt, about its steady state at x_op with the reference constant and its command held at
+    V_op (volts; the memory that the command output reads starts there after the first sample,
+    so an integrating controller sits at V_op with its saturation inactive). Returns
+    (Linearisation, command output, its scale to volts)."""
+    from smarobot.cosim.loop import plots
+
+    from .sampled import LinearisationError, equations, linearize
+
+    _check_dt(dt)
+    cls, variant = _controller_class(name)
+    try:
+        raw = equations(cls)
+    except (LinearisationError, SmarobotError) as e:
+        raise AnalysisError(f"controller {name!r}: {e}") from None
+    signal, scale, _ = plots(cls)["input"]
+    memory = next((n for n, sym in raw["x"].items() if raw["out"][signal] == sym), None)
+    hold = {memory: V_op / scale} if memory is not None else {}
+    try:
+        lin = linearize(_block(cls, dt, {**variant, **(params or {})}), operating_inputs(cls, x_op, S_b), hold=hold)
+    except LinearisationError as e:
+        raise AnalysisError(str(e)) from None
+    return lin, signal, scale
+
+
+def controller_ss(name, dt: float, params: dict | None = None, **point) -> ct.StateSpace:
+    """The controller's state-space model from -x_meas [mm] to its command in volts (every memory a
+    state: not minimal; controller_tf is in lowest terms)."""
+    lin, signal, scale = controller_linearisation(name, dt, params, **point)
+    return lin.siso(COMMAND_INPUT, signal, -scale)
+
+
+def controller_tf(name, dt: float, params: dict | None = None, **point) -> ct.TransferFunction:
+    """The position controller `name` (a registry name, an analysed variant or a SampledBlock class)
+    as a discrete transfer function from -x_meas [mm] to its command in volts at sample time dt,
+    linearised from its declaration (controller_linearisation: x_op, V_op, S_b). The reference is
+    constant: its terms and the feed-forward are outside the loop."""
+    lin, signal, scale = controller_linearisation(name, dt, params, **point)
+    return lin.tf(COMMAND_INPUT, signal, -scale)
+
+
+# --- the TDE law, from its declaration -------------------------------------------------------------
+@functools.lru_cache(maxsize=256)
+def _tde_law_cached(dt: float, params: tuple) -> tuple:
+    tf = controller_tf("tde", dt, {**dict(params), "B": 1.0})
+    num, den = (np.atleast_1d(np.squeeze(a)) for a in (tf.num[0][0], tf.den[0][0]))
+    return num / den[0], den / den[0]
+
+
+def tde_law(dt: float, params: dict | None = None) -> tuple:
+    """(N, D), polynomials in z (highest power first, D monic): the TDE controller of Eq 32 from
+    -x to V is B_bar N(z)/D(z) (linear in B_bar), linearised from its declaration."""
+    given = tuple(sorted((k, float(v)) for k, v in (params or {}).items() if k != "B"))
+    return _tde_law_cached(float(dt), given)
 
 
 def _schur_stable(poly: np.ndarray) -> bool:
@@ -83,58 +177,36 @@ def _schur_stable(poly: np.ndarray) -> bool:
     return bool(np.max(np.abs(np.roots(poly))) < 1.0)
 
 
-def tde_gamma_range(L: float, K_D: float, K_P: float, gamma_max: float = 3.0, n: int = 3001) -> tuple:
+def _pad(*polys) -> list:
+    width = max(len(p) for p in polys)
+    return [np.concatenate([np.zeros(width - len(p)), p]) for p in polys]
+
+
+def _tde_polynomial_parts(L: float, params: dict | None = None) -> tuple:
+    """(p0, p1): the characteristic polynomial p0 + gamma p1 of the TDE law on the zero-order-hold
+    double integrator x'' = u/B (gamma = B_bar/B)."""
+    N, D = tde_law(L, params)
+    P = ct.c2d(ct.tf([1.0], [1.0, 0.0, 0.0]), L, "zoh")          # 1/s^2: the plant with B = 1
+    n, d = (np.atleast_1d(np.squeeze(a)) for a in (P.num[0][0], P.den[0][0]))
+    return tuple(_pad(np.polymul(D, d), np.polymul(N, n)))
+
+
+def tde_characteristic_polynomial(gamma: float, L: float, params: dict | None = None) -> np.ndarray:
+    """Coefficients (highest power first) of the sampled-data characteristic polynomial."""
+    p0, p1 = _tde_polynomial_parts(L, params)
+    return p0 + gamma * p1
+
+
+def tde_gamma_range(L: float, params: dict | None = None, gamma_max: float = 3.0, n: int = 3001) -> tuple:
     """The interval of gamma = B_bar/B for which all roots lie inside the unit circle."""
     _check_dt(L)
     gammas = np.linspace(1e-4, gamma_max, n)
-    p0, p1 = _tde_polynomial_parts(L, K_D, K_P)
+    p0, p1 = _tde_polynomial_parts(L, params)
     stable = np.array([_schur_stable(p0 + g * p1) for g in gammas])
     if not stable.any():
         return (math.nan, math.nan)
     idx = np.flatnonzero(stable)
     return (float(gammas[idx[0]]), float(gammas[idx[-1]]))
-
-
-# --- controllers as discrete transfer functions from -x_meas [mm] to V [V] ---------------------------
-def controller_params(cls, dt: float, params: dict | None = None) -> SimpleNamespace:
-    """The parameter values of a controller declaration at sample time dt, as attributes (c.lam, c.B):
-    the declaration's defaults with `params` overridden (checked as a scenario's are)."""
-    from smarobot.cosim.blocks import with_params
-
-    cls = REGISTRY.get(cls, cls)
-    block = with_params(cls, {"period": dt, **(params or {})})
-    return SimpleNamespace(dt=dt, **{n: block.param_value(n) for n in cls.params})
-
-
-def controller_tf(name: str, dt: float, params: dict | None = None) -> ct.TransferFunction:
-    """The linear part of a position controller at sample time dt (the feed-forward and the
-    reference terms are outside the loop; saturations are ignored)."""
-    _check_dt(dt)
-    params = dict(params or {})
-    z = ct.tf([1.0, 0.0], [1.0], dt)
-    if name == "tde":
-        c = controller_params(TimeDelayController, dt, params)
-        K_D, K_P, L = c.lam + c.zeta, c.lam * c.zeta, dt
-        return c.B * ((z - 1) ** 2 + K_D * L * z * (z - 1) + K_P * L**2 * z**2) / (L**2 * z * (z - 1))
-    if name in ("estimated_force", "estimated_force_smc"):
-        c = controller_params(EstimatedForceController, dt, params)
-        s_of_e = c.c + (z - 1) / (dt * z)                   # s = c e + de/dt, de/dt by a backward difference
-        smc = c.psi * (c.q + c.eps / c.delta)               # sat(s/delta) = s/delta inside the boundary layer
-        if name == "estimated_force_smc":
-            return smc * s_of_e
-        # the RBF near e = 0: u_RBF = sum_n w_n h_n, each w_n integrating alpha s h_n (per sample,
-        # after the output): psi alpha sum(h_n^2) / (z - 1)
-        n = sum(1 for k in EstimatedForceController.params if k.startswith("D_e_"))      # the RBF centres
-        h0 = [math.exp(-(getattr(c, f"D_e_{i}") ** 2 + getattr(c, f"D_de_{i}") ** 2) / (2 * c.sigma**2))
-              for i in range(n)]
-        gain = c.alpha * sum(h * h for h in h0) * (dt if c.rbf_continuous else 1.0)
-        return (smc + c.psi * gain / (z - 1)) * s_of_e
-    if name == "pi":
-        volts_per_count = params.pop("V_supply", PwmDriver.params["V_supply"].value) / PWM_FULL_SCALE
-        c = controller_params(IncrementalPI, dt, params)
-        return volts_per_count * (c.kp * z / (z - 1) + c.ki * dt * z**2 / (z - 1) ** 2 + c.kd / dt)
-    raise AnalysisError(f"no linear model for controller {name!r} (expected tde, estimated_force, "
-                        f"estimated_force_smc or pi)")
 
 
 def reduced(plant) -> ct.TransferFunction:
@@ -173,15 +245,13 @@ def closed_loop(plant_d: ct.TransferFunction, controller: ct.TransferFunction) -
 def tde_loop_stability(pd: ct.TransferFunction, dt: float, params: dict | None = None):
     """A function B_bar -> closed-loop stable?, for TDE around the discrete plant pd.
 
-    With C(z) = B_bar N(z) / (L^2 z (z - 1)) and pd = n(z)/d(z), the closed loop's characteristic
-    polynomial is L^2 z (z - 1) d(z) + B_bar N(z) n(z): two fixed polynomials, so each verdict is
-    one root computation (no transfer-function algebra; the same poles as ct.feedback(C pd, 1))."""
-    c = controller_params(TimeDelayController, dt, {k: v for k, v in (params or {}).items() if k != "B"})
+    The TDE law linearised from its declaration is C(z) = B_bar N(z)/D(z) (tde_law); with
+    pd = n(z)/d(z) the closed loop's characteristic polynomial is D(z) d(z) + B_bar N(z) n(z): two
+    fixed polynomials, so each verdict is one root computation (no transfer-function algebra; the
+    same poles as ct.feedback(C pd, 1))."""
+    N, D = tde_law(dt, params)
     num, den = (np.atleast_1d(np.squeeze(a)) for a in (pd.num[0][0], pd.den[0][0]))
-    p0 = np.polymul(dt**2 * np.array([1.0, -1.0, 0.0]), den)
-    p1 = np.polymul(_tde_numerator(dt, c.lam + c.zeta, c.lam * c.zeta), num)
-    width = max(len(p0), len(p1))
-    p0, p1 = (np.concatenate([np.zeros(width - len(p)), p]) for p in (p0, p1))
+    p0, p1 = _pad(np.polymul(D, den), np.polymul(N, num))
     return lambda B: _schur_stable(p0 + float(B) * p1)
 
 

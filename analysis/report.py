@@ -50,9 +50,8 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Pr
     eq31 = an.error_dynamics(tde_ctrl.lam, tde_ctrl.zeta)
     report["eq31"] = {k: v for k, v in eq31.items() if k != "system"}
     # the discrete TDE loop, on a zero-order-hold double integrator
-    K_D, K_P = eq31["K_D"], eq31["K_P"]
     report["tde_recursion"] = [an.tde_error_recursion(g) for g in (0.5, 1.0, 1.9, 2.1)]
-    report["tde_gamma_range"] = {str(L): an.tde_gamma_range(L, K_D, K_P) for L in L_GRID}
+    report["tde_gamma_range"] = {str(L): an.tde_gamma_range(L, tde_params) for L in L_GRID}
     bar.update(0, "operating points")
 
     # the plant, linearised from its FMU
@@ -77,8 +76,9 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Pr
         for branch, (op, P) in plants.items():
             pd = an.discretize(P, dt)
             loops[branch] = {}
-            for c in CONTROLLERS:
-                r = an.closed_loop(pd, an.controller_tf(c, dt, tde_params if c == "tde" else None))
+            for c in CONTROLLERS:     # each linearised from its declaration at this branch's (x, V)
+                ctrl = an.controller_tf(c, dt, tde_params if c == "tde" else None, x_op=op.x, V_op=op.V)
+                r = an.closed_loop(pd, ctrl)
                 loop_tfs[(branch, c)] = r.pop("loop")
                 loops[branch][c] = r
         report["closed_loops"] = loops

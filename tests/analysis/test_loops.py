@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from smarobot.controllers import EstimatedForceController, IncrementalPI, TimeDelayController
+from smarobot.controllers import FlexSensorReader
 from smarobot.cosim.blocks import native
 from smarobot.fmu.build import build_fmu
 from smarobot.cosim.plant import FmuPlant
@@ -43,46 +43,84 @@ def test_tde_error_recursion_condition():
 @pytest.mark.parametrize("L, lo, hi", [(0.001, 0.001, 1.998), (0.1, 0.015, 1.863), (0.5, 0.082, 1.381),
                                        (1.0, 0.213, 0.855)])
 def test_sampled_tde_stable_gamma_range(L, lo, hi):
-    """READING.md section 3's sampled-data check of the ZOH double integrator."""
-    g = an.tde_gamma_range(L, 0.7, 0.1)
+    """docs/reading.md's sampled-data check of the ZOH double integrator (the TDE law from its declaration)."""
+    g = an.tde_gamma_range(L, {"lam": 0.5, "zeta": 0.2})
     assert g[0] == pytest.approx(lo, abs=2e-3) and g[1] == pytest.approx(hi, abs=2e-3)
 
 
-def _respond(controller, x_seq, dt=0.05):
-    """The controller's voltage for measured positions x_seq, reference 0 (so e = -x)."""
-    controller.reset()
+@pytest.mark.parametrize("L", [0.001, 0.05, 0.5])
+def test_tde_law_from_the_declaration_is_eq32(L):
+    """The linearised declaration equals Eq 32 written out: B_bar [(z-1)^2 + K_D L z(z-1) + K_P L^2 z^2]/(L^2 z(z-1)),
+    and the ZOH double-integrator polynomial z(z-1)^3 + (gamma/2)(z+1)[...]."""
+    lam, zeta = 0.3, 0.7
+    K_D, K_P = lam + zeta, lam * zeta
+    N, D = an.tde_law(L, {"lam": lam, "zeta": zeta})
+    closed = np.array([1.0 + K_D * L + K_P * L**2, -2.0 - K_D * L, 1.0])
+    np.testing.assert_allclose(N, closed / L**2, rtol=1e-12)
+    np.testing.assert_allclose(D, [1.0, -1.0, 0.0], atol=1e-15)
+    p = an.tde_characteristic_polynomial(0.8, L, {"lam": lam, "zeta": zeta})
+    by_hand = np.array([1.0, -3.0, 3.0, -1.0, 0.0]) + 0.8 * np.concatenate([[0.0], 0.5 * np.polymul([1, 1], closed)])
+    np.testing.assert_allclose(p / p[0], by_hand, rtol=1e-9, atol=1e-12)
+    # linear in B_bar: the law at 0.3 is 0.3 times the law at 1
+    c3 = an.controller_tf("tde", L, {"B": 0.3, "lam": lam, "zeta": zeta})
+    np.testing.assert_allclose(np.squeeze(c3.num[0][0]) / np.squeeze(c3.den[0][0])[0], 0.3 * N, rtol=1e-12)
+
+
+def _native_step(name, dt, lin, signal, scale, V_op, step, n=60, k_step=5):
+    """The controller run natively (cosim/blocks.py) from its operating point, x_meas stepped by `step`
+    at sample k_step: the command (in volts) minus its value at the operating point."""
+    cls, params = an._controller_class(name)
+    if "u_start" in cls.params:           # TDE takes u(k-1) of its first sample from a parameter
+        params["u_start"] = V_op
+    c = native(cls(start=lin.memories), dt, **params)
     out = []
-    for k, x in enumerate(x_seq):
-        u = {"x_ref": 0.0, "x_ref_dot": 0.0, "x_ref_ddot": 0.0, "x_meas": x, "S_b_est": 0.0}
-        y = controller.step(k * dt, {p: u[p] for p in controller.inputs})
-        out.append(y.get("V_sma2", y.get("PWM_sma2")))
-    return np.array(out)
+    for k in range(n):
+        u = dict(lin.values)
+        if k >= k_step:
+            u["x_meas"] += step
+        out.append(c.step(k * dt, u)[signal] * scale)
+    out = np.array(out)
+    return out - out[0]
 
 
 @pytest.mark.parametrize("name", ["tde", "estimated_force_smc", "estimated_force", "pi"])
-def test_linear_models_match_the_controllers(name):
-    """controller_tf(-x -> V) reproduces the time-domain controller for small signals."""
-    dt, n = 0.05, 60
-    rng = np.random.default_rng(1)
-    x = 1e-3 * np.cumsum(rng.normal(size=n))            # inside the boundary layer, H at its e = 0 value
-    if name == "tde":
-        c = native(TimeDelayController, dt, V_min=-1e9, V_max=1e9)
-    elif name == "pi":
-        c = native(IncrementalPI, dt)
-        x = -abs(x) - 1e-3                              # e > 0 keeps the PWM off its clamp at 0
-    else:
-        c = native(EstimatedForceController, dt, V_min=-1e9, V_max=1e9, n1=0.0, n2=0.0, m1=0.0, m2=0.0, p0=0.0,
-                   p1=0.0, p2=0.0, p3=0.0, **({"alpha": 0.0} if name == "estimated_force_smc" else {}))
-    v = _respond(c, x)
-    if name == "pi":
-        v = v * 6.0 / 255
-    # the first sample of the time-domain controllers has no history (x(k-1) = x(k)): compare the
-    # difference between two runs that share it, i.e. the response to x minus the response to x[0]
-    tf = an.controller_tf(name, dt)
-    t = dt * np.arange(n)
-    lin = ct.forced_response(tf, T=t, U=-(x - x[0])).outputs
-    nonlin = v - _respond(c, np.full(n, x[0])) * (6.0 / 255 if name == "pi" else 1.0)
-    np.testing.assert_allclose(nonlin, lin, rtol=1e-3, atol=1e-9 * max(1.0, np.max(np.abs(lin))))
+def test_linearisation_against_simulation(name):
+    """A small step on x_meas through the native adapter against the linear model's step response, at
+    the operating point (x = 35 mm, the command at 3.5 V), with every saturation as declared (inactive
+    there); the transfer function in lowest terms has the same response as the full state-space model."""
+    dt, n, k0, step = 0.05, 60, 5, 1e-4
+    lin, signal, scale = an.controller_linearisation(name, dt, x_op=35.0, V_op=3.5)
+    nonlin = _native_step(name, dt, lin, signal, scale, 3.5, step, n, k0)
+    assert np.all(nonlin[:k0] == 0.0)                              # the operating point is a steady state
+    t = dt * np.arange(n - k0)
+    full = ct.forced_response(lin.siso("x_meas", signal, scale), T=t, U=np.full(n - k0, step)).outputs
+    np.testing.assert_allclose(nonlin[k0:], full, rtol=1e-6, atol=1e-9 * np.max(np.abs(full)))
+    tf = lin.tf("x_meas", signal, scale)
+    reduced = ct.forced_response(tf, T=t, U=np.full(n - k0, step)).outputs
+    np.testing.assert_allclose(reduced, full, rtol=1e-9, atol=1e-12 * np.max(np.abs(full)))
+    assert abs(nonlin[-1]) > 1e-6                                  # the step moved the command
+
+
+def test_transfer_functions_in_lowest_terms():
+    """Uncontrollable and unobservable memories are cancelled exactly: the estimated-force controller's
+    21 memories (9 RBF weights) leave two poles, 1 (the RBF's integrator) and 0; PI's double pole at 1 is
+    exact; without learning (alpha = 0) the weights drop out."""
+    ef = an.controller_tf("estimated_force", 0.05)
+    np.testing.assert_allclose(np.squeeze(ef.den[0][0]), [1.0, -1.0, 0.0], atol=1e-15)
+    smc = an.controller_tf("estimated_force_smc", 0.05)
+    np.testing.assert_allclose(np.squeeze(smc.den[0][0]), [1.0, 0.0], atol=1e-15)
+    pi = an.controller_tf("pi", 0.05)
+    np.testing.assert_allclose(np.squeeze(pi.den[0][0]), [1.0, -2.0, 1.0], atol=1e-15)
+    c = an.controller_params("estimated_force", 0.05)
+    # the SMC part of Eq 21 inside the boundary layer with de/dt by a backward difference
+    gain = c.psi * (c.q + c.eps / c.delta)
+    np.testing.assert_allclose(np.squeeze(smc.num[0][0]), [gain * (c.c + 1 / 0.05), -gain / 0.05], rtol=1e-12)
+
+
+def test_linearisation_refuses_a_saturated_operating_point():
+    with pytest.raises(an.AnalysisError, match="TimeDelayController: the operating point sits on the kink"):
+        an.controller_tf("tde", 0.05, V_op=6.0)                  # the command at V_max
+    assert an.controller_tf("tde", 0.05, V_op=5.9) is not None     # just inside: fine
 
 
 def test_unknown_controller_and_bad_dt():
@@ -90,6 +128,8 @@ def test_unknown_controller_and_bad_dt():
         an.controller_tf("lqr", 0.05)
     with pytest.raises(an.AnalysisError, match="dt must be a positive number of seconds, got 0"):
         an.controller_tf("tde", 0)
+    with pytest.raises(an.AnalysisError, match="FlexSensorReader.*not a sampled block"):
+        an.controller_tf(FlexSensorReader, 0.05)
 
 
 @pytest.fixture(scope="module")
@@ -150,8 +190,9 @@ def test_characteristic_polynomial_verdicts_equal_the_transfer_function_poles(pl
     for dt in (0.02, 0.05, 0.2):
         pd = an.discretize(P, dt)
         fast = an.tde_loop_stability(pd, dt)
+        law = an.controller_tf("tde", dt, {"B": 1.0})               # linear in B (test_tde_law_from_the_declaration)
         for B in np.geomspace(1e-4, 1e-1, 121):
-            loop = an.controller_tf("tde", dt, {"B": B}) * pd
+            loop = B * law * pd
             slow = np.max(np.abs(ct.poles(ct.feedback(loop, 1)))) < 1.0
             assert fast(B) == slow, (dt, B)
 
