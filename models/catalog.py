@@ -1,7 +1,12 @@
 """Diagrams by name, so tools can say `smarobot export VanDerPol`.
 
 A diagram is named by its catalog name, by "package.module:Class", or by
-"path/to/file.py:Class" for a diagram that is not installed.
+"path/to/file.py:Class" for a diagram that is not installed. A block (a Block class, e.g. a
+sampled controller) named the same way is exported alone: `block_diagram` wraps it into a
+one-block Diagram whose inputs and outputs are the block's ports and whose parameters (a sampled
+block's `period` among them) are the FMU's, named `<instance>.<parameter>`. The paper's loop
+blocks are in the catalog under their class names, each instance named as the co-simulation
+master names it (cosim/loop.py), so a parameter has one name: `controller.B`, `reader.V_min`.
 """
 
 from __future__ import annotations
@@ -21,8 +26,47 @@ CATALOG = {
     "BouncingBall": "smarobot.models.examples.bouncing_ball:BouncingBall",
     "Thermostat": "smarobot.models.examples.thermostat:Thermostat",
     "SampledPILoop": "smarobot.models.examples.sampled_pi:SampledPILoop",
+    # the paper's loop, block by block (a block is wrapped by block_diagram)
+    "EstimatedForceController": "smarobot.controllers.estimated_force:EstimatedForceController",
+    "TimeDelayController": "smarobot.controllers.tde:TimeDelayController",
+    "IncrementalPI": "smarobot.controllers.pi:IncrementalPI",
+    "StiffnessSmcRbf": "smarobot.controllers.stiffness:StiffnessSmcRbf",
+    "FlexSensorReader": "smarobot.controllers.sensing:FlexSensorReader",
+    "SelfSensingStiffness": "smarobot.controllers.sensing:SelfSensingStiffness",
+    "StepReference": "smarobot.controllers.references:StepReference",
 }
 DEFAULT = "SoftRobot"
+# The instance name of a block exported alone: the name the master gives it in the loop.
+INSTANCE_NAMES = {"EstimatedForceController": "controller", "TimeDelayController": "controller",
+                  "IncrementalPI": "controller", "StiffnessSmcRbf": "stiffness_controller",
+                  "FlexSensorReader": "reader", "SelfSensingStiffness": "self_sensing", "StepReference": "reference"}
+BLOCK_EXPERIMENT = {"stop_time": 10.0}      # a block alone: its sample period is the default step
+
+
+def block_diagram(block, name: str | None = None, instance: str | None = None) -> Diagram:
+    """A one-block Diagram of `block` (a Block class or instance): the block's inputs and outputs are
+    the diagram's (same names), its parameters the FMU's (`instance.parameter`; default instance
+    name: INSTANCE_NAMES, else "block"). The diagram is named after the class (the FMU's
+    modelIdentifier); a sampled block's period is the default step size."""
+    from .block import Block
+
+    blk = block() if isinstance(block, type) else block
+    if not isinstance(blk, Block):
+        raise ModelError(f"expected a block (a smarobot.models Block), got {type(blk).__name__}")
+    cls = type(blk)
+    instance = instance or INSTANCE_NAMES.get(cls.__name__, "block")
+    both = sorted(set(cls.inputs) & set(cls.outputs))
+    if both:
+        raise ModelError(f"block {cls.__name__}: {both[0]!r} is both an input and an output; a block exported "
+                         f"alone needs distinct port names (they become the FMU's variables)")
+    experiment = dict(BLOCK_EXPERIMENT)
+    if "period" in cls.params:
+        experiment["step_size"] = blk.param_value("period")
+    doc = (cls.__doc__ or "").strip().splitlines()
+    return Diagram(name=name or cls.__name__, blocks={instance: blk},
+                   inputs={p: f"{instance}.{p}" for p in cls.inputs},
+                   outputs={p: f"{instance}.{p}" for p in cls.outputs}, experiment=experiment,
+                   description=f"{cls.__name__} alone: {' '.join(doc[0].split())}" if doc else f"{cls.__name__} alone")
 
 
 def resolve(spec: str | None = None) -> Diagram:
@@ -34,10 +78,14 @@ def resolve(spec: str | None = None) -> Diagram:
                          f"'package.module:Class' or 'file.py:Class'")
     obj = load_object(target, "diagram")
     where, _, attr = target.rpartition(":")
+    from .block import Block
+
     if isinstance(obj, type) and issubclass(obj, Diagram):
         obj = obj()
+    elif isinstance(obj, Block) or isinstance(obj, type) and issubclass(obj, Block):
+        obj = block_diagram(obj)
     if not isinstance(obj, Diagram):
-        raise ModelError(f"{where}:{attr} is not a Diagram (it is {type(obj).__name__})")
+        raise ModelError(f"{where}:{attr} is not a Diagram or a Block (it is {type(obj).__name__})")
     return obj
 
 

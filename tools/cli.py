@@ -1,6 +1,7 @@
 """The `smarobot` command line.
 
     smarobot export [DIAGRAM] [-o FILE.fmu]     build an FMU; its path is the last line printed
+    smarobot export SCENARIO.toml --controller NAME [-o FILE.fmu]   the scenario's whole loop as one FMU
     smarobot simulate FMU [-o DIR] [...]         simulate an FMU with fmpy, write CSV/JSON/PNG
     smarobot figure NAME [-o DIR] [--fmu FILE]   a figure of the plant alone (stiffness: Fig. 3,
                                                  actuator: Fig. 5), with the paper's statements beside
@@ -45,15 +46,25 @@ def _parse_start(items) -> dict:
 
 def cmd_export(args) -> int:
     from smarobot.fmu.build import build_fmu
-    from smarobot.models.catalog import resolve
+    from smarobot.models.catalog import block_diagram, resolve
 
-    diagram = resolve(args.diagram)
+    if args.diagram and args.diagram.endswith(".toml"):
+        return _export_loop(args)
+    if args.controller:
+        raise _CliError("smarobot export: --controller goes with a scenario file (SCENARIO.toml)", 2)
+    from smarobot.controllers import REGISTRY        # a controller by its registry name: the block alone
+
+    diagram = block_diagram(REGISTRY[args.diagram]) if args.diagram in REGISTRY else resolve(args.diagram)
     model = diagram.compile()
     print(f"compiled {model.name}: {len(model.states)} states, {len(model.inputs)} inputs, "
           f"{len(model.outputs)} outputs, {len(model.events)} event indicators, {len(model.params)} parameters")
     path = build_fmu(model, args.output or Path("build") / f"{model.name}.fmu")
     print(path)
     return 0
+
+
+def _export_loop(args) -> int:
+    raise _CliError("smarobot export SCENARIO.toml: not yet", 2)
 
 
 def cmd_simulate(args) -> int:
@@ -148,9 +159,12 @@ def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="smarobot", description="SMA soft-robot co-simulation toolkit")
     p.add_argument("--version", action="version", version=f"smarobot {version('smarobot')}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    e = sub.add_parser("export", help="build the FMU of a diagram")
-    e.add_argument("diagram", nargs="?", help="catalog name, package.module:Class or file.py:Class "
+    e = sub.add_parser("export", help="build the FMU of a diagram, a block or a scenario's whole loop")
+    e.add_argument("diagram", nargs="?", help="catalog name, controller name, package.module:Class or "
+                                              "file.py:Class (a diagram or a block), or SCENARIO.toml "
                                               "(default: the demonstration model)")
+    e.add_argument("--controller", help="with SCENARIO.toml: the controller of the loop (default: the "
+                                        "scenario's first)")
     e.add_argument("-o", "--output", help="FMU file to write (default: build/<Model>.fmu)")
     e.set_defaults(func=cmd_export)
     s = sub.add_parser("simulate", help="simulate an FMU with fmpy and write CSV, JSON and a plot")
