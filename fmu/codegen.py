@@ -233,6 +233,12 @@ class _CPrinter(C99CodePrinter):
             return f"{c_name}({', '.join(self._print(a) for a in expr.args)})"
         return super()._print_Function(expr)
 
+    def _print_BooleanTrue(self, expr):      # a folded condition may hold literal booleans;
+        return "1"                            # C99's true/false need <stdbool.h>
+
+    def _print_BooleanFalse(self, expr):
+        return "0"
+
     def _print_Piecewise(self, expr):
         if expr.args[-1].cond != sp.true:
             raise ValueError(f"Piecewise without a default branch cannot be compiled: {expr}")
@@ -242,18 +248,32 @@ class _CPrinter(C99CodePrinter):
         return text
 
 
+def _node_types(expr) -> set:
+    """The classes of expr's nodes, each shared subtree visited once: expr.has() walks the tree, which
+    for a sampled update with substituted inputs is far larger than the expression's DAG."""
+    seen, kinds, todo = set(), set(), [expr]
+    while todo:
+        e = todo.pop()
+        if id(e) not in seen:
+            seen.add(id(e))
+            kinds.add(type(e))
+            todo.extend(e.args)
+    return {k for t in kinds for k in t.__mro__}
+
+
 def _prepare(expr: sp.Expr) -> sp.Expr:
     """Rewrite what C cannot print: Heaviside (from differentiating Min/Max), DiracDelta."""
     expr = sp.sympify(expr)
-    if expr.has(sp.Derivative):   # of floor/ceiling (quantisers): zero almost everywhere
+    kinds = _node_types(expr)
+    if sp.Derivative in kinds:   # of floor/ceiling (quantisers): zero almost everywhere
         expr = expr.replace(lambda e: isinstance(e, sp.Derivative) and e.expr.func in (sp.floor, sp.ceiling),
                             lambda e: sp.S.Zero)
         expr = expr.replace(lambda e: isinstance(e, sp.Subs), lambda e: e.doit())
         if expr.has(sp.Derivative):
             raise ValueError(f"cannot differentiate for the Jacobian: {expr.atoms(sp.Derivative)}")
-    if expr.has(sp.DiracDelta):
+    if sp.DiracDelta in kinds:
         expr = expr.replace(sp.DiracDelta, lambda *a: sp.S.Zero)
-    if expr.has(sp.Heaviside):
+    if sp.Heaviside in kinds:
         expr = expr.replace(sp.Heaviside, lambda a, *rest: sp.Piecewise((1, a > 0), (0, True)))
     return expr
 
