@@ -3,7 +3,7 @@
 * Eq 31: e'' + (lambda + zeta) e' + lambda zeta e = 0, the error dynamics TDE aims at.
 * The discrete TDE loop: the TDE error recursion eps_k = (1 - gamma) eps_{k-1} + ..., bounded iff
   0 < gamma = B_bar/B < 2; and the sampled-data characteristic polynomial of the TDE law on a
-  zero-order-hold double integrator x'' = u/B (docs/reading.md):
+  zero-order-hold double integrator x'' = u/B (docs/reading.md section 3):
       z (z - 1)^3 + (gamma/2)(z + 1)[(z - 1)^2 + K_D L z (z - 1) + K_P L^2 z^2] = 0,
   with the TDE law taken from its declaration (tde_law; tests check it against this closed form).
 * The plant linearised from its FMU (analysis/linearize.py) on a heating branch, a cooling branch
@@ -30,6 +30,7 @@ import numpy as np
 from smarobot.controllers import REGISTRY, TimeDelayController
 from smarobot.models.errors import SmarobotError
 from smarobot.models.sensors import PwmDriver
+from smarobot.models.soft_robot import IDEAL_INSTRUMENTS
 from smarobot.models.stiffness import N_WIRES, BendingStiffness, StiffnessWires
 
 
@@ -50,12 +51,14 @@ def _check_dt(dt):
 def error_dynamics(lam: float, zeta: float) -> dict:
     """Poles, natural frequency, damping ratio and settling times of Eq 31."""
     sys = ct.tf([lam * zeta], [1.0, lam + zeta, lam * zeta])      # unit DC gain: step settles to 1
-    wn, damping, poles = ct.damp(sys, doprint=False)
+    poles = ct.poles(sys)
+    # of s^2 + 2 zeta w_n s + w_n^2 as a whole (ct.damp would give each real pole its own |p| and damping 1)
+    wn, damping = math.sqrt(lam * zeta), (lam + zeta) / (2 * math.sqrt(lam * zeta))
     info2 = ct.step_info(sys, SettlingTimeThreshold=0.02)
     info5 = ct.step_info(sys, SettlingTimeThreshold=0.05)
     return {"lambda": lam, "zeta": zeta, "K_D": lam + zeta, "K_P": lam * zeta,
-            "poles": [complex(p) for p in poles], "natural_frequency": float(wn[0]),
-            "damping_ratio": float(damping[0]), "settling_time_2pct": float(info2["SettlingTime"]),
+            "poles": [complex(p) for p in poles], "natural_frequency": wn,
+            "damping_ratio": damping, "settling_time_2pct": float(info2["SettlingTime"]),
             "settling_time_5pct": float(info5["SettlingTime"]), "system": sys}
 
 
@@ -115,12 +118,13 @@ def operating_inputs(cls, x_op: float = X_OP, S_b: float = S_B_OP) -> dict:
 
 
 def controller_linearisation(name, dt: float, params: dict | None = None, x_op: float = X_OP,
-                             V_op: float = V_OP, S_b: float = S_B_OP):
+                             V_op: float = V_OP, S_b: float = S_B_OP, plant: dict | None = None):
     """The exact discrete linearisation (analysis/sampled.py) of a position controller at sample
     time dt, about its steady state at x_op with the reference constant and its command held at
     V_op (volts; the memory that the command output reads starts there after the first sample,
-    so an integrating controller sits at V_op with its saturation inactive). Returns
-    (Linearisation, command output, its scale to volts)."""
+    so an integrating controller sits at V_op with its saturation inactive). The command's scale to
+    volts is the one the controller declares to plot (`plots`, a function of the plant's
+    parameters `plant` for PWM). Returns (Linearisation, command output, its scale to volts)."""
     from smarobot.cosim.loop import plots
 
     from .sampled import LinearisationError, equations, linearize
@@ -132,6 +136,7 @@ def controller_linearisation(name, dt: float, params: dict | None = None, x_op: 
     except (LinearisationError, SmarobotError) as e:
         raise AnalysisError(f"controller {name!r}: {e}") from None
     signal, scale, _ = plots(cls)["input"]
+    scale = float(scale(plant or {}) if callable(scale) else scale)
     memory = next((n for n, sym in raw["x"].items() if raw["out"][signal] == sym), None)
     hold = {memory: V_op / scale} if memory is not None else {}
     try:
@@ -310,8 +315,7 @@ def simulate_tde(plant, point, B: float, dt: float, duration: float = 120.0, ste
     x0 = float(point.values["flex.x_f"])
     ref = native(position_reference("step", at=2.0, initial=x0, value=x0 + step_mm), dt)
     tde = native(TimeDelayController, dt, B=B, u_start=point.V)
-    fmus = [fmu_node("plant", plant, start={**(start or {}), **point.values, "flex.adc_bits": 0.0,
-                                            "flex.noise_std": 0.0})]
+    fmus = [fmu_node("plant", plant, start={**(start or {}), **point.values, **IDEAL_INSTRUMENTS})]
     cosim = CoSimulation(dt, fmus, [block_node("reference", ref), block_node("reader", native(FlexSensorReader, dt)),
                                     block_node("controller", tde)])
     r = cosim.run(duration, progress=False)

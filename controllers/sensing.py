@@ -7,6 +7,7 @@ from __future__ import annotations
 import sympy as sp
 
 from smarobot.models import Block, Memory, Param, Port, SampledBlock, clip, elements, vector
+from smarobot.models.functions import maximum, minimum
 from smarobot.models.sensors import FlexSensor
 from smarobot.models.stiffness import N_WIRES, BendingStiffness, StiffnessWires
 
@@ -34,14 +35,17 @@ class FlexSensorReader(Block):
 class SelfSensingStiffness(SampledBlock):
     """S_a = E1 I1 + 4 E3(R3) I3 with E3 = z3 R3^3 + z2 R3^2 + z1 R3 + z0 per branch   (Eqs 35, 10)
 
-    The cubics are fitted to the plant's own R3-E3 data (`calibrated`: cosim/calibration.py; the
-    printed coefficients are not consistent with Table 1: docs/reading.md). The branch is heating
-    while R3 falls and cooling while it rises (by more than `band` per sample), held otherwise;
-    heating before the first sample. E3 is clipped to [E_M, E_A].
+    The cubics are fitted to the plant's R3-E3 data (`calibrated`: cosim/calibration.py, on the
+    measured, noisy R3; the printed coefficients are not consistent with Table 1: docs/reading.md).
+    The branch is heating while R3 falls and cooling while it rises: it switches once R3 has
+    moved back by more than `band` from its extreme since the last switch. With tau > 0 that
+    decision is taken on R3 low-passed over tau (a noisy measurement); E3 is computed from R3
+    itself. Heating before the first sample. E3 is clipped to [E_M, E_A].
 
     The outputs are computed from the input R3 and the memories as they were before the sample
-    (the branch rule is in output(); the update stores R3 and the branch). So a sampled block
-    that reads S_a at the same instant sees this sample's value, as an algebraic block's.
+    (the branch rule is in output(); the update stores the filtered R3, its extreme and the
+    branch). So a sampled block that reads S_a at the same instant sees this sample's value, as
+    an algebraic block's.
     """
 
     params = {
@@ -53,12 +57,16 @@ class SelfSensingStiffness(SampledBlock):
         "E_M": Param(_WIRES["E_M"].value, "Pa", "lower clip of E3: " + _WIRES["E_M"].description, min=0.0),
         "E_A": Param(_WIRES["E_A"].value, "Pa", "upper clip of E3: " + _WIRES["E_A"].description, min=0.0),
         **{k: Param(_BEND[k].value, _BEND[k].unit, _BEND[k].description, _BEND[k].min) for k in ("E1", "I1", "I3")},
-        "band": Param(1e-6, "Ohm", "change of R3 per sample that switches the branch", min=0.0),
+        "band": Param(1e-6, "Ohm", "retreat of the (filtered) R3 from its extreme that switches the branch",
+                      min=0.0),
+        "tau": Param(0.0, "s", "low-pass time constant of R3 for the branch decision (0: none; matched to the "
+                     "R3 measurement noise by the runner)", min=0.0),
     }
     inputs = {"R3": Port("Ohm", "measured resistance R3 of the SMA-3 string")}
     outputs = {"S_a": Port("N.m2", "self-sensed bending stiffness, Eqs 35 and 10"),
                "E3_est": Port("Pa", "self-sensed Young's modulus of SMA-3, Eq 35")}
-    memories = {"r_prev": Memory(0.0, "Ohm", "R3 at the last sample"),
+    memories = {"r_f": Memory(0.0, "Ohm", "R3 low-passed over tau, at the last sample"),
+                "r_ext": Memory(0.0, "Ohm", "extreme of the filtered R3 since the last switch"),
                 "heating": Memory(1.0, "1", "branch of the last sample: 1 heating, 0 cooling"),
                 "started": Memory(0.0, "1", "1 once a sample has been taken")}
 
@@ -66,14 +74,23 @@ class SelfSensingStiffness(SampledBlock):
     plant_settings: dict = {}
 
     @staticmethod
-    def branch(x, u, p, heating, cooling, held):
-        """`heating` while R3 falls, `cooling` while it rises, `held` otherwise and before the
-        first sample: from R3 and the memories before the sample."""
-        return sp.Piecewise((held, x.started < sp.Rational(1, 2)), (heating, u.R3 < x.r_prev - p.band),
-                            (cooling, u.R3 > x.r_prev + p.band), (held, True))
+    def filtered(x, u, p):
+        """R3 low-passed over tau at this sample (R3 itself at the first sample or with tau = 0)."""
+        a = sp.Piecewise((1, p.tau <= 0), (1 - sp.exp(-p.period / maximum(p.tau, 1e-12)), True))
+        return sp.Piecewise((u.R3, x.started < sp.Rational(1, 2)), (x.r_f + a * (u.R3 - x.r_f), True))
+
+    def switches(self, x, u, p):
+        """True where the filtered R3 has moved back by more than band from its extreme."""
+        r_f = self.filtered(x, u, p)
+        back = sp.Piecewise((r_f - x.r_ext, x.heating > sp.Rational(1, 2)), (x.r_ext - r_f, True))
+        return sp.And(x.started > sp.Rational(1, 2), back > p.band)
 
     def update(self, k, x, u, p):
-        return {"r_prev": u.R3, "heating": self.branch(x, u, p, 1, 0, x.heating), "started": 1}
+        r_f, switch = self.filtered(x, u, p), self.switches(x, u, p)
+        extreme = sp.Piecewise((r_f, x.started < sp.Rational(1, 2)),
+                               (minimum(x.r_ext, r_f), x.heating > sp.Rational(1, 2)), (maximum(x.r_ext, r_f), True))
+        return {"r_f": r_f, "r_ext": sp.Piecewise((r_f, switch), (extreme, True)),
+                "heating": sp.Piecewise((1 - x.heating, switch), (x.heating, True)), "started": 1}
 
     def output(self, t, x, u, p):
         r = u.R3
@@ -82,6 +99,6 @@ class SelfSensingStiffness(SampledBlock):
             return ((z[0] * r + z[1]) * r + z[2]) * r + z[3]
 
         e_heat, e_cool = cubic(elements(p, "z_heating")), cubic(elements(p, "z_cooling"))
-        held = sp.Piecewise((e_heat, x.heating > sp.Rational(1, 2)), (e_cool, True))
-        e3 = clip(self.branch(x, u, p, e_heat, e_cool, held), p.E_M, p.E_A)
+        heating = sp.Piecewise((1 - x.heating, self.switches(x, u, p)), (x.heating, True))
+        e3 = clip(sp.Piecewise((e_heat, heating > sp.Rational(1, 2)), (e_cool, True)), p.E_M, p.E_A)
         return {"S_a": p.E1 * p.I1 + N_WIRES * e3 * p.I3, "E3_est": e3}

@@ -18,8 +18,10 @@ Either kind may declare, as class attributes (docs/develop.md, "Adding a control
                                               plant (cosim/calibration.py: n1..m3 of Eq 14,
                                               z_heating, z_cooling of Eq 35)
     plant_settings = {"driver.mode": 1.0}     plant start values the controller needs
-    plots = {"input": (signal, scale, label)} what the figure shows: "input" (required: the
-                                              command, scaled to volts) and "force" (optional)
+    plots = {"input": (signal, scale, label)} what the figure shows: "input" (the command, scaled
+                                              to volts; default the first output) and "force"
+                                              (optional); scale is a number or a function of the
+                                              scenario's plant parameters
 
 Inputs are wired by signal name: x_ref, x_ref_dot, x_ref_ddot (reference), x_meas (Eq 34 reader),
 S_b_est (the stiffness estimate: the runner adds the estimator only for a controller that reads
@@ -116,8 +118,9 @@ def plots(cls) -> dict:
         raise LoopError(f"{cls.__name__}.plots: unknown panel {bad[0]!r} (panels: {', '.join(PLOT_PANELS)})")
     for panel, entry in given.items():
         if not (isinstance(entry, tuple) and len(entry) == 3 and isinstance(entry[0], str)
-                and isinstance(entry[1], (int, float)) and isinstance(entry[2], str)):
-            raise LoopError(f"{cls.__name__}.plots[{panel!r}]: expected (signal, scale, label), got {entry!r}")
+                and (isinstance(entry[1], (int, float)) or callable(entry[1])) and isinstance(entry[2], str)):
+            raise LoopError(f"{cls.__name__}.plots[{panel!r}]: expected (signal, scale, label) with a number or "
+                            f"a function of the plant's parameters as the scale, got {entry!r}")
     return given
 
 
@@ -151,7 +154,7 @@ def controller_class(sc, spec: str) -> type:
     try:
         return resolve(spec, Path(sc.path).parent)
     except LoopError as e:
-        raise _scenario_error(sc, f"controllers: {e}") from None
+        raise _scenario_error(sc, f"controllers[{list(sc.controllers).index(spec)}]: {e}") from None
 
 
 def reads_estimate(sc, spec: str) -> bool:
@@ -160,26 +163,26 @@ def reads_estimate(sc, spec: str) -> bool:
 
 
 def _closed_loop(sc) -> bool:
-    return sc.stiffness["kind"] == "closed_loop"
+    return sc.stiffness.kind == "closed_loop"
 
 
 def plant_settings_for(sc, spec: str) -> dict:
-    """The plant start values the loop's controllers declare (position and, in closed loop, stiffness)."""
+    """The plant start values the loop's controllers declare (position and, in closed loop, stiffness):
+    {variable: (value, the declaring class's name)}."""
     from smarobot.controllers import StiffnessSmcRbf
 
-    out = dict(plant_settings(controller_class(sc, spec)))
-    if _closed_loop(sc):
-        out.update(plant_settings(StiffnessSmcRbf))
-    return out
+    classes = [controller_class(sc, spec)] + ([StiffnessSmcRbf] if _closed_loop(sc) else [])
+    return {name: (value, cls.__name__) for cls in classes for name, value in plant_settings(cls).items()}
 
 
 def _scenario_error(sc, message):
     from .scenario import ScenarioError
 
-    return ScenarioError(f"{sc.path}: {message}")
+    return ScenarioError(f"{sc.key(message)}")
 
 
-def _make(sc, cls, key: str, auto: dict | None = None):
+def make_for(sc, cls, key: str, auto: dict | None = None):
+    """The master block of `cls` in scenario `sc`: `auto` values, then the [controller.KEY] table."""
     values = {**(auto or {}), **sc.controller_parameters.get(key, {})}
     try:
         return make(cls, sc.dt, values, f"controller.{key}")
@@ -202,12 +205,14 @@ def _calibrated(sc, cls, cal: dict | None) -> dict:
 def position_controller(sc, spec: str, cal: dict | None = None):
     """The master block of the scenario's controller `spec`, calibrated and with its overrides."""
     cls = controller_class(sc, spec)
-    return _make(sc, cls, name_of(spec), _calibrated(sc, cls, cal))
+    return make_for(sc, cls, name_of(spec), _calibrated(sc, cls, cal))
 
 
-def blocks(sc, spec: str, cal: dict | None) -> list:
+def blocks(sc, spec: str, cal: dict | None, sensing: dict | None = None, sensing_wiring: dict | None = None) -> list:
     """The Python blocks of the loop around controller `spec`, as master BlockNodes: reference,
-    reader, stiffness schedule or closed stiffness loop, and the controller."""
+    reader, stiffness schedule or closed stiffness loop, and the controller. `sensing` are
+    parameters of the self-sensing that the runner derives from the plant (its R3 filter),
+    `sensing_wiring` its default wiring (the measured R3); the scenario's own tables win."""
     from smarobot.controllers import (FlexSensorReader, SelfSensingStiffness, StiffnessSmcRbf, on_off_stiffness,
                                       position_reference, stiffness_reference)
 
@@ -215,23 +220,24 @@ def blocks(sc, spec: str, cal: dict | None) -> list:
 
     w = sc.wiring
     try:
-        nodes = [block_node("reference", NativeBlock(position_reference(**sc.reference), sc.dt), w.get("reference")),
-                 block_node("reader", _make(sc, FlexSensorReader, "reader"), w.get("reader"))]
+        nodes = [block_node("reference", NativeBlock(position_reference(**sc.reference.parameters()), sc.dt),
+                            w.get("reference")),
+                 block_node("reader", make_for(sc, FlexSensorReader, "reader"), w.get("reader"))]
         ctrl = position_controller(sc, spec, cal)
         wiring = dict(w.get("controller", {}))
         if _closed_loop(sc):
             st = sc.stiffness
             nodes.append(block_node("stiffness_reference", NativeBlock(stiffness_reference(
-                st["segments"], st.get("initial")), sc.dt), w.get("stiffness_reference")))
-            nodes.append(block_node("self_sensing", _make(sc, SelfSensingStiffness, "self_sensing",
-                                                          _calibrated(sc, SelfSensingStiffness, cal)),
-                                    w.get("self_sensing")))
-            nodes.append(block_node("stiffness_controller", _make(sc, StiffnessSmcRbf, "stiffness"),
+                st.segments, st.initial), sc.dt), w.get("stiffness_reference")))
+            auto = {**(sensing or {}), **_calibrated(sc, SelfSensingStiffness, cal)}
+            nodes.append(block_node("self_sensing", make_for(sc, SelfSensingStiffness, "self_sensing", auto),
+                                    {**(sensing_wiring or {}), **(w.get("self_sensing") or {})}))
+            nodes.append(block_node("stiffness_controller", make_for(sc, StiffnessSmcRbf, "stiffness"),
                                     w.get("stiffness_controller")))
             if ESTIMATE in ctrl.inputs:
                 wiring.setdefault(ESTIMATE, "S_a")
         else:
-            nodes.append(block_node("schedule", NativeBlock(on_off_stiffness(sc.stiffness.get("pulses", ())), sc.dt),
+            nodes.append(block_node("schedule", NativeBlock(on_off_stiffness(sc.stiffness.pulses), sc.dt),
                                     w.get("schedule")))
     except SmarobotError as e:
         from .scenario import ScenarioError
@@ -241,19 +247,3 @@ def blocks(sc, spec: str, cal: dict | None) -> list:
         raise _scenario_error(sc, str(e)) from None
     nodes.append(block_node("controller", ctrl, wiring))
     return nodes
-
-
-def check(sc) -> None:
-    """Everything about the scenario's controllers that can be checked before a run."""
-    from smarobot.controllers import FlexSensorReader, SelfSensingStiffness, StiffnessSmcRbf
-
-    for spec in sc.controllers:
-        ctrl = position_controller(sc, spec)
-        bad = set(sc.wiring.get("controller", {})) - set(ctrl.inputs) - set(ctrl.outputs)
-        if bad:
-            raise _scenario_error(sc, f"wiring.controller.{sorted(bad)[0]}: {name_of(spec)} has no such port "
-                                      f"(ports: {', '.join(tuple(ctrl.inputs) + tuple(ctrl.outputs))})")
-    for key, cls in (("stiffness", StiffnessSmcRbf), ("reader", FlexSensorReader),
-                     ("self_sensing", SelfSensingStiffness)):
-        if key in sc.controller_parameters:
-            _make(sc, cls, key)

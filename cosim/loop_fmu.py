@@ -38,6 +38,7 @@ differences at the integrator's tolerance.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import re
 from dataclasses import dataclass, field
@@ -218,36 +219,20 @@ def loop_diagram(sc, controller: str | None = None) -> LoopDiagram:
 def assembled(sc, controller: str):
     """The master's loop of `controller` as `smarobot run` assembles it (cosim/runner.py: plant start
     values, calibration, estimator), not run; its FMUs closed afterwards."""
-    from . import loop
-    from .cache import calibration, fmu_for
-    from .master import WiringError, fmu_node
-    from .plant import FmuPlant
-    from .runner import assemble, plant_start_values
-    from .scenario import ScenarioError
+    from .runner import _calibration, _close, _loop, _open, _open_extras
 
     if sc.fmus:
-        raise LoopFmuError(f"{sc.path}: fmus: the loop FMU compiles the plant's diagram; an [[fmus]] node "
+        raise LoopFmuError(f"{sc.key('fmus')}: the loop FMU compiles the plant's diagram; an [[fmus]] node "
                            f"({sc.fmus[0].fmu}) is an FMU, not a diagram")
-    closed = sc.stiffness["kind"] == "closed_loop"
-    with FmuPlant(fmu_for(sc.plant_fmu, f"{sc.path}: plant.fmu")) as plant:
-        start = plant_start_values(sc, controller, plant)
-        base = plant_start_values(sc, sc.controllers[0], plant)
-        cal = calibration(plant, {k: v for k, v in base.items() if k != "driver.mode"}, closed)
-        extras = []
+    if controller not in sc.controllers:          # a controller the scenario does not list: its loop alone
+        sc = dataclasses.replace(sc, controllers=(controller,))
+    with _open(sc, "plant.fmu", sc.plant.fmu, "plant") as plant:
+        cal = _calibration(sc, plant)
+        extras = _open_extras(sc, check=False)
         try:
-            if not closed and loop.reads_estimate(sc, controller):
-                model = FmuPlant(fmu_for("StiffnessModel", f"{sc.path}"), instance_name="estimator")
-                port = {"i_sma3": "i_sma3", "S_b_est": "S_b_est", **sc.wiring.get("estimator", {})}
-                extras.append(fmu_node("estimator", model, {"i_sma3": port["i_sma3"]}, {"S_b": port["S_b_est"]},
-                                       sc.controller_parameters.get("estimator")))
-            try:
-                cosim = assemble(sc, controller, plant, start, cal, extras)
-            except WiringError as e:
-                raise ScenarioError(f"{sc.path}: {e}") from None
-            yield cosim
+            yield _loop(sc, controller, plant, cal, extras)
         finally:
-            for x in extras:
-                x.plant.close()
+            _close(extras)
 
 
 def translate(sc, controller: str, cosim) -> LoopDiagram:

@@ -8,14 +8,14 @@ from smarobot.cosim.metrics import error as tracking_error
 from smarobot.cosim.results import pyplot, save_figure
 
 
-def plot_runs(sc, runs: list, path: Path) -> Path:
+def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
     """The scenario figure: tracking, error, input, force and stiffness panels, one line per controller."""
     plt = pyplot()
 
     panels = ["tracking", "error", "input"]
     if any("force" in (r.plots or {}) for r in runs):
         panels.append("force")
-    if any("S_d" in r.result.signals for r in runs) or sc.stiffness["kind"] == "open_loop":
+    if any("S_d" in r.result.signals for r in runs) or sc.stiffness.kind == "open_loop":
         panels.append("stiffness")
     fig, axes = plt.subplots(len(panels), 1, sharex=True, figsize=(9, 2.2 * len(panels) + 0.6), squeeze=False)
     ax = dict(zip(panels, axes[:, 0]))
@@ -26,12 +26,13 @@ def plot_runs(sc, runs: list, path: Path) -> Path:
         ax["tracking"].plot(res.time, res["x_meas"], lw=1, label=r.controller)
         ax["error"].plot(res.time, tracking_error(res), lw=1, label=r.controller)
         declared = r.plots or {}                  # what the controller declares (cosim/loop.py plots)
-        signal, scale, label = declared["input"]
-        ax["input"].plot(res.time, res[signal] * scale, lw=0.8, label=f"{r.controller} {label}")
+        for panel in ("input", "force"):
+            if panel in declared and panel in ax:
+                signal, scale, label = declared[panel]
+                scale = scale(sc.plant.parameters) if callable(scale) else scale
+                ax[panel].plot(res.time, res[signal] * scale, lw=0.8 if panel == "input" else 1,
+                               label=f"{r.controller} {label}")
         if "force" in ax:
-            if "force" in declared:
-                signal, scale, label = declared["force"]
-                ax["force"].plot(res.time, res[signal] * scale, lw=1, label=f"{r.controller} {label}")
             ax["force"].plot(res.time, res["F_d"], lw=0.8, alpha=0.7, label=f"{r.controller} measured F_d")
         if "stiffness" in ax:
             ax["stiffness"].plot(res.time, res["S_b"] * 1e6, lw=1, label=f"{r.controller} S_b")
@@ -47,12 +48,12 @@ def plot_runs(sc, runs: list, path: Path) -> Path:
     axes[0, 0].set_title(f"{sc.title}" + (f" (cf. paper {sc.figure})" if sc.figure else ""), fontsize=10)
     fig.tight_layout()
     try:
-        return save_figure(fig, path)
+        return save_figure(fig, path, batch=batch)
     finally:
         plt.close(fig)
 
 
-def plot_simulation(result, units: dict, title: str, path: Path) -> Path:
+def plot_simulation(result, units: dict, title: str, path: Path, batch=None) -> Path:
     """`smarobot simulate`: one panel per recorded signal."""
     plt = pyplot()
 
@@ -66,6 +67,6 @@ def plot_simulation(result, units: dict, title: str, path: Path) -> Path:
     axes[0, 0].set_title(title)
     fig.tight_layout()
     try:
-        return save_figure(fig, path, dpi=120)
+        return save_figure(fig, path, dpi=120, batch=batch)
     finally:
         plt.close(fig)

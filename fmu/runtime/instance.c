@@ -12,7 +12,9 @@
 #include "instance.h"
 
 #define MAX_EVENT_ITERATIONS 100
-#define MAX_STEPS_PER_CALL 10000000UL
+/* Internal step attempts allowed in one fmi2DoStep (docs/fmu.md): at a few microseconds
+ * each, about a second of work; a longer communication step must be split by the importer. */
+#define MAX_STEPS_PER_DOSTEP 1000000UL
 
 /* --- lifecycle ------------------------------------------------------------------------ */
 ModelInstance *instance_new(const ModelInstance *probe) {
@@ -90,10 +92,18 @@ int instance_indicators(ModelInstance *c, double *z) {
     return 0;
 }
 
+/* The relations at the start values. In CS every indicator also gets its hysteresis band:
+ * one that starts on its switching surface (a body at rest on a contact, say) then fires
+ * when it has left it by more than the tolerance can resolve, not at the first rounding
+ * wiggle of the integration; one that starts away from it drops the band after one step. */
 void init_relations(ModelInstance *c) {
     double z[ALLOC_SIZE(N_EVENTS)];
+    int all[ALLOC_SIZE(N_EVENTS)];
     model_indicators(c->d.time, c->d.r + VR_STATE0, c->d.r, z);
-    for (int i = 0; i < N_EVENTS; i++) c->d.cond[i] = z[i] > 0;
+    for (int i = 0; i < N_EVENTS; i++) c->d.cond[i] = z[i] > 0, all[i] = 1;
+    if (c->type == fmi2CoSimulation)
+        solver_set_bands(c->tolerance_defined ? c->tolerance : c->d.r[VR_RTOL], c->d.r[VR_ATOL], c->d.time, c->d.r,
+                         all, c->d.band);
 }
 
 int any_relation_changed(ModelInstance *c) {
@@ -105,26 +115,36 @@ int any_relation_changed(ModelInstance *c) {
 }
 
 /* Modelica-style event iteration: relations that changed fire their updates (if in the
- * event's direction), with pre() values, until no relation changes any more. */
+ * event's direction), with pre() values, until no relation changes any more. An indicator
+ * with a hysteresis band from an earlier event (CS, solver.h) changes its relation only
+ * beyond the band; once changed in this instant it is the plain indicator > 0 until the
+ * iteration ends (so a genuinely chattering model is reported). In CS the indicators that
+ * changed get a new band for the integration that follows. */
 int event_iteration(ModelInstance *c) {
     double z[ALLOC_SIZE(N_EVENTS)];
-    int fired[ALLOC_SIZE(N_EVENTS)];
+    int fired[ALLOC_SIZE(N_EVENTS)], changed[ALLOC_SIZE(N_EVENTS)] = {0}, any_changed = 0;
     for (int iter = 0; iter < MAX_EVENT_ITERATIONS; iter++) {
         int any = 0;
         if (instance_indicators(c, z)) return -1;
         for (int i = 0; i < N_EVENTS; i++) {
-            int now = z[i] > 0;
+            double band = changed[i] ? 0.0 : c->d.band[i];
             fired[i] = 0;
-            if (now != c->d.cond[i]) {
-                int dir = now ? 1 : -1;
+            if (solver_relation_changed(c->d.cond[i], band, z[i])) {
+                int now = !c->d.cond[i], dir = now ? 1 : -1;
                 if (EVENT_DIRECTION[i] == 0 || EVENT_DIRECTION[i] == dir) {
                     fired[i] = any = 1;
                     log_message(c, fmi2OK, LOG_EVENTS, "event %s at t=%.17g", EVENT_NAMES[i], c->d.time);
                 }
                 c->d.cond[i] = now;
+                changed[i] = any_changed = 1;
             }
         }
-        if (!any) return 0;
+        if (!any) {
+            if (any_changed && c->type == fmi2CoSimulation)
+                solver_set_bands(c->tolerance_defined ? c->tolerance : c->d.r[VR_RTOL], c->d.r[VR_ATOL], c->d.time,
+                                 c->d.r, changed, c->d.band);
+            return 0;
+        }
         c->d.n_events++;
         if (model_event_update(c->d.time, c->d.r + VR_STATE0, c->d.r, fired)) c->states_changed = 1;
         c->dirty = 1;
@@ -194,13 +214,31 @@ int event_instant(ModelInstance *c) {
 
 /* --- CoSimulation ---------------------------------------------------------------------- */
 int instance_do_step(ModelInstance *c, double t_end) {
-    double *r = c->d.r;
+    double *r = c->d.r, t = c->d.time;
     SolverRun run;
     run.rtol = c->tolerance_defined ? c->tolerance : r[VR_RTOL];
     run.atol = r[VR_ATOL];
     run.hmax = r[VR_MAX_STEP] > 0 ? r[VR_MAX_STEP] : HUGE_VAL;
-    run.budget = MAX_STEPS_PER_CALL;
+    run.t_begin = t;
+    run.t_finish = t_end;
+    run.max_attempts = MAX_STEPS_PER_DOSTEP;
+    run.attempts = 0;
     run.why[0] = '\0';
+    if (N_STATES > 0 && run.hmax < HUGE_VAL) {   /* a step limit that cannot work: say so before any work */
+        double need = (t_end - t) / run.hmax;
+        if (run.hmax <= 1e-14 * fmax(1.0, fabs(t_end))) {
+            log_message(c, fmi2Error, LOG_ERROR,
+                        "fmi2DoStep: solver.max_step = %g s is below the time resolution at t=%.17g", run.hmax, t_end);
+            return -1;
+        }
+        if (need > (double)MAX_STEPS_PER_DOSTEP) {
+            log_message(c, fmi2Error, LOG_ERROR,
+                        "fmi2DoStep: the communication step of %g s needs at least %.3g internal steps of "
+                        "solver.max_step = %g s; at most %lu are allowed in one fmi2DoStep (raise solver.max_step "
+                        "or shorten the communication step)", t_end - t, need, run.hmax, MAX_STEPS_PER_DOSTEP);
+            return -1;
+        }
+    }
     /* Inputs set since the last step may have switched a relation: handle that first. */
     if (event_instant(c)) return -1;
     while (c->d.time < t_end) {
@@ -209,7 +247,7 @@ int instance_do_step(ModelInstance *c, double t_end) {
         double t_stop = t_end, tn = next_sample_time(c);
         if (tn < t_end - sample_tol(t_end)) t_stop = tn;
         while (c->d.time < t_stop) {
-            SolverResult res = solver_advance(&run, &c->d.solver, &c->d.time, t_stop, r, c->d.cond);
+            SolverResult res = solver_advance(&run, &c->d.solver, &c->d.time, t_stop, r, c->d.cond, c->d.band);
             c->dirty = 1;
             if (res == SOLVER_FAILED) {
                 log_message(c, fmi2Error, LOG_ERROR, "fmi2DoStep: integration failed at t=%.17g: %s", c->d.time,
