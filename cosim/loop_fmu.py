@@ -390,6 +390,8 @@ def export_loop(sc, controller: str | None = None, path=None):
 
     from .cache import BUILD
 
+    if path is not None and Path(path).suffix != ".fmu":      # before the compile, not after it
+        raise LoopFmuError(f"output file {str(path)!r} must end in .fmu")
     loop = loop_diagram(sc, controller)
     model = loop.diagram.compile()
     out = build_fmu(model, path or BUILD / f"{model.name}.fmu")

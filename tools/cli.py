@@ -85,7 +85,28 @@ def cmd_export(args) -> int:
 
 
 def _export_loop(args) -> int:
-    raise _CliError("smarobot export SCENARIO.toml: not yet", 2)
+    """smarobot export SCENARIO.toml [--controller NAME] [-o FILE.fmu]: the scenario's whole loop as one FMU."""
+    from smarobot.cosim.loop_fmu import export_loop
+    from smarobot.cosim.runner import check
+    from smarobot.cosim.scenario import load
+
+    sc = load(args.diagram)
+    if args.controller:
+        from smarobot.cosim.loop import LoopError, resolve
+
+        try:
+            resolve(args.controller, Path(sc.path).parent)
+        except LoopError as e:
+            raise _CliError(f"smarobot export --controller: {e}", 2) from None
+    check(sc)
+    path, loop, model = export_loop(sc, args.controller, args.output)
+    print(f"compiled {model.name}: the loop of {sc.name} with {args.controller or sc.controllers[0]}: "
+          f"{len(model.states)} states, {len(model.clocks)} sampled blocks, {len(model.outputs)} outputs "
+          f"(the recorded signals), {len(model.params)} parameters; communication step {loop.dt:g} s")
+    if loop.start:
+        print("set at run time: " + ", ".join(f"{k} = {v:g}" for k, v in loop.start.items()))
+    print(path)
+    return 0
 
 
 def cmd_simulate(args) -> int:
