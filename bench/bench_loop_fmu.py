@@ -1,0 +1,94 @@
+"""The whole loop as one FMU against the Python master, on the same scenario: fig09 (460 s,
+9200 steps of 50 ms) with one controller. The master: its assembled loop (the plant FMU, the
+estimator FMU where the controller reads it, the native blocks), recording every signal. The
+loop FMU (smarobot export SCENARIO --controller NAME): a bare fmpy loop of fmi2DoStep and
+fmi2GetReal of every output per step, the same recording work. A C loop of the same work
+measured 2.4-3x faster than the master. Prints the ratio; asserts nothing.
+
+    python bench/bench_loop_fmu.py [--controller estimated_force] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from smarobot.cosim.loop_fmu import assembled, export_loop
+from smarobot.cosim.scenario import load
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _fmu_loop(path: Path, outputs: list, start: dict, dt: float, steps: int, repeat: int) -> tuple:
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    refs = [vr[n] for n in outputs]
+    folder = extract(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="loop")
+    fmu.instantiate()
+    best, rec = float("inf"), None
+    for i in range(repeat):
+        if i:
+            fmu.reset()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        if start:
+            fmu.setReal([vr[n] for n in start], list(start.values()))
+        fmu.exitInitializationMode()
+        rec = np.empty((steps + 1, len(refs)))
+        # fmpy's raw entry points with arrays made once (as cosim/plant.py does for the master)
+        n, vrs = len(refs), (ctypes.c_uint * len(refs))(*refs)
+        vals, get, do_step, comp = (ctypes.c_double * n)(), fmu.fmi2GetReal, fmu.fmi2DoStep, fmu.component
+        t0 = time.perf_counter()
+        get(comp, vrs, n, vals)
+        rec[0] = vals[:]
+        for k in range(steps):
+            if do_step(comp, k * dt, dt, 1) > 1 or get(comp, vrs, n, vals) > 1:
+                raise RuntimeError(f"the loop FMU failed at t = {k * dt:g} s")
+            rec[k + 1] = vals[:]
+        best = min(best, time.perf_counter() - t0)
+    fmu.terminate()
+    fmu.freeInstance()
+    return best, rec
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "fig09_step_stiffness.toml"))
+    ap.add_argument("--controller", default="estimated_force")
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs of each; the fastest counts")
+    args = ap.parse_args(argv)
+    sc = load(args.scenario)
+    steps = int(round(sc.duration / sc.dt))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        path, loop, model = export_loop(sc, args.controller, Path(tmp) / "loop.fmu")
+        build = time.perf_counter() - t0
+        with assembled(sc, args.controller) as cosim:
+            cosim.run(10.0, progress=False)                      # warm-up
+            master = float("inf")
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                result = cosim.run(sc.duration, progress=False)
+                master = min(master, time.perf_counter() - t0)
+        fmu, rec = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, args.repeat)
+    x = rec[:, loop.outputs.index("x_meas")]
+    print(f"{sc.name}, {args.controller}: {steps} steps of {sc.dt * 1e3:.0f} ms, {len(loop.outputs)} signals recorded")
+    print(f"  loop FMU build:              {build:8.1f} s (once)")
+    print(f"  Python master:               {master:8.3f} s  ({master / steps * 1e6:6.1f} us/step)")
+    print(f"  loop FMU, bare fmpy loop:    {fmu:8.3f} s  ({fmu / steps * 1e6:6.1f} us/step)")
+    print(f"  ratio master/loop FMU:       {master / fmu:8.2f}x   (a C loop of the same work: 2.4-3x)")
+    print(f"  largest |x_meas| difference: {np.max(np.abs(x - result['x_meas'])):.3g} mm (the plant's 1 kHz noise "
+          f"sits on the 50 ms grid: docs/fmu.md)")
+
+
+if __name__ == "__main__":
+    main()
