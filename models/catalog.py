@@ -5,8 +5,8 @@ A diagram is named by its catalog name, by "package.module:Class", or by
 sampled controller) named the same way is exported alone: `block_diagram` wraps it into a
 one-block Diagram whose inputs and outputs are the block's ports and whose parameters (a sampled
 block's `period` among them) are the FMU's, named `<instance>.<parameter>`. The paper's loop
-blocks are in the catalog under their class names, each instance named as the co-simulation
-master names it (cosim/loop.py), so a parameter has one name: `controller.B`, `reader.V_min`.
+blocks are named by their class names (BLOCKS), each instance named as the co-simulation master
+names it (cosim/loop.py), so a parameter has one name: `controller.B`, `reader.V_min`.
 """
 
 from __future__ import annotations
@@ -26,7 +26,10 @@ CATALOG = {
     "BouncingBall": "smarobot.models.examples.bouncing_ball:BouncingBall",
     "Thermostat": "smarobot.models.examples.thermostat:Thermostat",
     "SampledPILoop": "smarobot.models.examples.sampled_pi:SampledPILoop",
-    # the paper's loop, block by block (a block is wrapped by block_diagram)
+}
+# The paper's loop, block by block (resolve wraps a block with block_diagram; their parameters are
+# documented in docs/controllers.md, the diagrams' in docs/model.md).
+BLOCKS = {
     "EstimatedForceController": "smarobot.controllers.estimated_force:EstimatedForceController",
     "TimeDelayController": "smarobot.controllers.tde:TimeDelayController",
     "IncrementalPI": "smarobot.controllers.pi:IncrementalPI",
@@ -72,10 +75,10 @@ def block_diagram(block, name: str | None = None, instance: str | None = None) -
 def resolve(spec: str | None = None) -> Diagram:
     """The Diagram instance named by spec (default: DEFAULT)."""
     spec = spec or DEFAULT
-    target = CATALOG.get(spec, spec)
+    target = CATALOG.get(spec) or BLOCKS.get(spec, spec)
     if ":" not in target:
-        raise ModelError(f"unknown diagram {spec!r}: expected one of {', '.join(CATALOG)}, "
-                         f"'package.module:Class' or 'file.py:Class'")
+        raise ModelError(f"unknown diagram {spec!r}: expected one of {', '.join(CATALOG)}, a block "
+                         f"({', '.join(BLOCKS)}), 'package.module:Class' or 'file.py:Class'")
     obj = load_object(target, "diagram")
     where, _, attr = target.rpartition(":")
     from .block import Block

@@ -131,3 +131,21 @@ def test_cli_exports_a_controller_by_its_registry_name(tmp_path):
     assert p.returncode == 0, p.stderr
     assert p.stdout.splitlines()[0].startswith("compiled IncrementalPI: 0 states, 3 inputs, 1 outputs")
     assert p.stdout.strip().splitlines()[-1] == str(tmp_path / "pi.fmu") and validate_fmu(str(tmp_path / "pi.fmu")) == []
+
+
+@pytest.mark.parametrize("name", ["EstimatedForceController", "TimeDelayController", "IncrementalPI",
+                                  "StiffnessSmcRbf", "FlexSensorReader", "SelfSensingStiffness", "StepReference"])
+def test_every_block_exports_with_descriptions_and_units(name):
+    """Each block of the loop compiles alone; every FMU variable has a description and a unit
+    (parameters: docs/controllers.md)."""
+    from smarobot.fmu.codegen import FmuLayout
+    from smarobot.models.catalog import BLOCKS
+
+    assert name in BLOCKS
+    d = resolve(name)
+    layout = FmuLayout(d.compile())
+    assert [v.name for v in layout.variables if not (v.description and v.unit)] == []
+    (instance, blk), = d.blocks.items()
+    if "period" in blk.params:                              # a sampled block: its period is a parameter
+        assert layout.by_name[f"{instance}.period"].kind == "parameter"
+        assert d.experiment["step_size"] == blk.param_value("period")
