@@ -74,8 +74,11 @@ V_OP = PwmDriver.params["V_max"].value / 2           # V: a default command insi
 S_B_OP = (BendingStiffness.params["E1"].value * BendingStiffness.params["I1"].value
           + N_WIRES * StiffnessWires.params["E_M"].value * BendingStiffness.params["I3"].value)  # N m2, Eq 10
 COMMAND_INPUT = "x_meas"                             # the loop is closed through the measured position
-# The analysed variants: a registry controller with parameters overridden.
-VARIANTS = {"estimated_force_smc": ("estimated_force", {"alpha": 0.0})}  # the SMC part: no RBF learning
+# The analysed controllers that are a registry controller with parameters overridden. "tde" is the
+# literal Eq 32 (tau_f = 0: no low-pass on x_meas), the law the TDE stability analysis is about
+# (docs/reading.md section 3; simulate_tde runs it); "tde_filtered" the declaration as it runs.
+VARIANTS = {"tde": ("tde", {"tau_f": 0.0}), "tde_filtered": ("tde", {}),
+            "estimated_force_smc": ("estimated_force", {"alpha": 0.0})}  # the SMC part: no RBF learning
 
 
 def controller_params(cls, dt: float, params: dict | None = None) -> SimpleNamespace:
@@ -102,7 +105,7 @@ def _controller_class(name) -> tuple:
     base, params = VARIANTS.get(name, (name, {}))
     if base not in REGISTRY:
         raise AnalysisError(f"no linear model for controller {name!r} (expected one of "
-                            f"{', '.join([*REGISTRY, *VARIANTS])}, or a SampledBlock class)")
+                            f"{', '.join(dict.fromkeys([*REGISTRY, *VARIANTS]))}, or a SampledBlock class)")
     return REGISTRY[base], dict(params)
 
 
@@ -314,7 +317,7 @@ def simulate_tde(plant, point, B: float, dt: float, duration: float = 120.0, ste
     _check_dt(dt)
     x0 = float(point.values["flex.x_f"])
     ref = native(position_reference("step", at=2.0, initial=x0, value=x0 + step_mm), dt)
-    tde = native(TimeDelayController, dt, B=B, u_start=point.V)
+    tde = native(TimeDelayController, dt, B=B, tau_f=0.0, u_start=point.V)   # the literal Eq 32 the analysis models
     fmus = [fmu_node("plant", plant, start={**(start or {}), **point.values, **IDEAL_INSTRUMENTS})]
     cosim = CoSimulation(dt, fmus, [block_node("reference", ref), block_node("reader", native(FlexSensorReader, dt)),
                                     block_node("controller", tde)])

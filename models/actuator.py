@@ -16,7 +16,7 @@ from __future__ import annotations
 import sympy as sp
 
 from .block import RISING, Block, Memory, Param, Port, State, When
-from .functions import maximum, minimum
+from .functions import maximum
 from .sma import branch_gain, clip, cooling_shape, cooling_slope, heating_shape, heating_slope
 
 
@@ -77,7 +77,8 @@ class TendonPhase(Block):
     SMA-2 (Eqs 4-7 for the tendon; docs/reading.md, "SMA-2 tendon and the rig").
 
     theta = T - sigma/C                                       (the b sigma terms of Eqs 4-5)
-    sigma = max(0, E(xi)(eps - eps_L xi) + Theta (T - T_amb)),  E(xi) = xi E_M + (1 - xi) E_A
+    e = E(xi)(eps - eps_L xi) + Theta (T - T_amb),  E(xi) = xi E_M + (1 - xi) E_A   (elastic stress)
+    sigma = (e + sqrt(e^2 + sigma_toe^2))/2                   (e when taut, 0 when slack)
 
     Branches. Eqs 4-5 give the shapes H(theta) = (k_A + 1)/2 (heating, 1 below A_s, 0 above
     A_f) and K(theta) = (k_M + 1)/2 (cooling, 0 above M_s, 1 below M_f). A branch runs from the
@@ -90,7 +91,7 @@ class TendonPhase(Block):
     Kinetics (a "stop" on theta). xi changes only while theta moves in the direction of its
     branch, at the slope F = d xi/d theta of the branch:
 
-        q = dT/dt - s (Theta dT/dt + E deps/dt)/C            (d theta/dt with xi frozen; s = taut)
+        q = dT/dt - s (Theta dT/dt + E deps/dt)/C            (d theta/dt with xi frozen; s = d sigma/d e)
         d xi/dt = F max(q, 0)/(1 + s A_xi F/C)   heating,   F min(q, 0)/(...)   cooling
         A_xi = (E_M - E_A)(eps - eps_L xi) - E eps_L <= 0, F <= 0: the denominator is >= 1
 
@@ -104,12 +105,22 @@ class TendonPhase(Block):
     are pushed as a return point, and the new branch aims at the previous reversal point.
     While theta retreats xi is frozen, so a dip and a restore inside the loop leave xi
     where it was. When theta passes the return point the branch aims at, the minor loop has
-    closed (Madelung's wiping-out): the two points are popped and the branch continues
-    towards the next return point (through the current point, so xi stays continuous).
+    closed (Madelung's wiping-out): xi is set to the return point's (a branch that spans a
+    transformation reaches it exactly; what is left is integration error), the two points are
+    popped and the branch continues towards the next return point from there.
 
-    Taut and slack: s = taut is a memory switched by an event where the elastic stress
-    crosses zero (the rate law changes form there); the stress itself is max(0, elastic),
-    continuous however the event is located.
+    Band ends. Where theta passes an end of an active band (A_s, A_f, M_s, M_f) d xi/dt has a
+    kink; an event there restarts the integration, and at the far end xi is set to the end of
+    its branch (band_ends).
+
+    Taut and slack: the tendon pulls and cannot push. A wire installed just taut is not
+    straight to the micrometre in its guides: near zero load its force rises over a toe before
+    the elastic law holds. The toe is the hyperbola above, sigma_toe wide; its slope
+    s = d sigma/d e goes smoothly from 1 (taut) to 0 (slack). (A max(0, e) with a taut/slack
+    event instead put the robot's rest exactly on the kink, eps = eps_L xi: a piecewise-linear
+    oscillator with its equilibrium at the kink, whose decaying bounce fired an event at every
+    crossing down to 1e-11 mm, the more the tighter the tolerance, and whose taut event left
+    zero tangentially at the onset of the transformation.)
 
     Memory: a stack of STACK_DEPTH reversal points, slot 1 the last reversal, slot 2 the
     current branch's return point, slots 3 and 4 those of the enclosing minor loop; deeper
@@ -137,6 +148,8 @@ class TendonPhase(Block):
                      min=1e-3, max=1e4),
         "R_A": Param(27.2, "Ohm", "SMA-2 resistance in austenite", min=1e-3, max=1e4),
         "reversal_width": Param(1e-3, "K", "retreat of theta that reverses the branch", min=1e-9, max=1.0),
+        "sigma_toe": Param(1e5, "Pa", "stress width of the toe over which the nearly slack wire takes up load",
+                           min=1.0, max=1e8),
         "hold_branch": Param(0.0, "1", "analysis switch: 1 holds the branch (reversible, no reversals)",
                              min=0.0, max=1.0),
     }
@@ -149,8 +162,7 @@ class TendonPhase(Block):
     states = {"xi": State(1.0, "1", "martensite fraction of SMA-2", min=0.0, max=1.0),
               "w": State(0.0, "K", "retreat of theta against the branch since the last reversal", min=0.0)}
     memories = {"branch": Memory(1.0, "1", "1 on a heating branch, 0 on a cooling branch"),
-                "gain": Memory(1.0, "1", "gain g of the current branch through its origin and return point"),
-                "taut": Memory(0.0, "1", "1 while the tendon is taut (switched by an event)")}
+                "gain": Memory(1.0, "1", "gain g of the current branch through its origin and return point")}
     # the stack of reversal points; empty slots as at rest on the heating branch (odd: xi = 1, even: xi = 0)
     for _j in range(1, STACK_DEPTH + 1):
         memories[f"theta_r{_j}"] = Memory(THETA_NONE * (1 if _j % 2 == 0 else -1), "degC",
@@ -158,21 +170,30 @@ class TendonPhase(Block):
         memories[f"xi_r{_j}"] = Memory(0.0 if _j % 2 == 0 else 1.0, "1", f"xi of reversal point {_j}")
     del _j
 
-    def modulus(self, x, p):
-        return x.xi * p.E_M + (1 - x.xi) * p.E_A
+    @staticmethod
+    def modulus(xi, p):
+        return xi * p.E_M + (1 - xi) * p.E_A
 
-    def elastic(self, x, u, p):
-        return self.modulus(x, p) * (u.eps - p.eps_L * x.xi) + p.Theta * (u.T - u.T_amb)
+    def elastic(self, xi, u, p):
+        """The stress of the wire as an elastic body at martensite fraction xi (Eq 7), of either sign."""
+        return self.modulus(xi, p) * (u.eps - p.eps_L * xi) + p.Theta * (u.T - u.T_amb)
 
-    def stress(self, x, u, p):
-        return maximum(self.elastic(x, u, p), 0)
+    def stress(self, xi, u, p):
+        """sigma = (e + sqrt(e^2 + sigma_toe^2))/2 of the elastic stress e: e when taut, 0 when slack."""
+        e = self.elastic(xi, u, p)
+        return (e + sp.sqrt(e**2 + p.sigma_toe**2)) / 2
 
-    def theta(self, x, u, p):
-        return u.T - self.stress(x, u, p) / p.C
+    def tautness(self, xi, u, p):
+        """s = d sigma/d e in (0, 1): 1 taut, 0 slack, continuous across the toe."""
+        e = self.elastic(xi, u, p)
+        return (1 + e / sp.sqrt(e**2 + p.sigma_toe**2)) / 2
+
+    def theta(self, xi, u, p):
+        return u.T - self.stress(xi, u, p) / p.C
 
     def theta_rate(self, x, u, p):
         """q: d theta/dt if xi were frozen."""
-        return u.T_dot - x.taut * (p.Theta * u.T_dot + self.modulus(x, p) * u.eps_dot) / p.C
+        return u.T_dot - self.tautness(x.xi, u, p) * (p.Theta * u.T_dot + self.modulus(x.xi, p) * u.eps_dot) / p.C
 
     @staticmethod
     def shape(theta, heating, p):
@@ -187,7 +208,7 @@ class TendonPhase(Block):
         return getattr(x, f"theta_r{j}"), getattr(x, f"xi_r{j}")
 
     def deriv(self, t, x, u, p):
-        th, q, b, hold = self.theta(x, u, p), self.theta_rate(x, u, p), x.branch, p.hold_branch
+        th, q, b, hold = self.theta(x.xi, u, p), self.theta_rate(x, u, p), x.branch, p.hold_branch
         F = x.gain * (b * heating_slope(th, p.A_s, p.A_f) + (1 - b) * cooling_slope(th, p.M_s, p.M_f))
         # the stop: full slope at the running extreme (w = 0), none once theta is STOP_WIDTH * width behind it
         behind = clip(x.w / (STOP_WIDTH * p.reversal_width), 0, 1)
@@ -195,8 +216,8 @@ class TendonPhase(Block):
         forward = b * maximum(q, 0) + (1 - b) * maximum(-q, 0)          # |d theta/dt| with the branch, xi frozen
         backward = b * maximum(-q, 0) + (1 - b) * maximum(q, 0)         # ... against it
         along = hold * q + (1 - hold) * (2 * b - 1) * forward
-        a_xi = (p.E_M - p.E_A) * (u.eps - p.eps_L * x.xi) - self.modulus(x, p) * p.eps_L
-        den = 1 + x.taut * a_xi * F / p.C
+        a_xi = (p.E_M - p.E_A) * (u.eps - p.eps_L * x.xi) - self.modulus(x.xi, p) * p.eps_L
+        den = 1 + self.tautness(x.xi, u, p) * a_xi * F / p.C
         rate = F * along / den
         # w = |theta_extreme - theta|: grows on a retreat, shrinks as the extreme is approached again
         w_rate = (1 - hold) * (backward - behind * forward / den)
@@ -205,11 +226,11 @@ class TendonPhase(Block):
                 "w": w_rate}
 
     def output(self, t, x, u, p):
-        return {"xi": x.xi, "sigma": self.stress(x, u, p), "R": x.xi * p.R_M + (1 - x.xi) * p.R_A,
-                "theta": self.theta(x, u, p), "theta_rate": self.theta_rate(x, u, p)}
+        return {"xi": x.xi, "sigma": self.stress(x.xi, u, p), "R": x.xi * p.R_M + (1 - x.xi) * p.R_A,
+                "theta": self.theta(x.xi, u, p), "theta_rate": self.theta_rate(x, u, p)}
 
     def events(self, t, x, u, p):
-        th, b, n = self.theta(x, u, p), x.branch, STACK_DEPTH
+        th, b, n = self.theta(x.xi, u, p), x.branch, STACK_DEPTH
         nb = 1 - b
         # reversal: push the extreme (theta_x, xi); the new branch aims at the previous reversal point
         theta_x = th + (2 * b - 1) * x.w
@@ -217,9 +238,12 @@ class TendonPhase(Block):
                 "gain": self.gain(nb, theta_x, x.xi, x.theta_r1, x.xi_r1, p)}
         for j in range(2, n + 1):
             push[f"theta_r{j}"], push[f"xi_r{j}"] = self.slot(x, j - 1)
-        # return point passed: pop it and its origin; aim at the next return point from here
-        target_theta, _ = self.slot(x, 2)
-        pop = {"gain": self.gain(b, th, x.xi, *self.slot(x, 4), p)}
+        # return point passed: the minor loop closes on it. A branch that spans a transformation
+        # (g > 0) ends exactly there, so xi is set to it (what remains is the integration error);
+        # the two points are popped and the branch aims at the next return point from here.
+        target_theta, target_xi = self.slot(x, 2)
+        closed = sp.Piecewise((target_xi, x.gain > 0), (x.xi, True))
+        pop = {"xi": closed, "gain": self.gain(b, th, closed, *self.slot(x, 4), p)}
         for j in range(1, n - 1):
             pop[f"theta_r{j}"], pop[f"xi_r{j}"] = self.slot(x, j + 2)
         for j in (n - 1, n):   # empty slots: even ones hold the branch's own pure phase, odd ones the other
@@ -228,8 +252,32 @@ class TendonPhase(Block):
             pop[f"xi_r{j}"] = 1 - own
         return [When(x.w - p.reversal_width, RISING, push, name="reversal"),
                 When((2 * b - 1) * (th - target_theta), RISING, pop, name="return_point"),
-                # taut <-> slack: the rate law changes form, so the switch is an event (not a kink)
-                When(self.elastic(x, u, p), 0, {"taut": 1 - x.taut}, name="taut")]
+                *self.band_ends(th, x, u, p)]
+
+    def band_ends(self, th, x, u, p):
+        """Events where theta passes an end of an active band in the branch's direction.
+
+        d xi/dt has a kink at each end of a band (the shape's slope is continuous there, its
+        derivative is not): an event restarts the integration there, so no step straddles it.
+        At the far end the branch is complete. One that spans a transformation (g > 0) ends at
+        xi_t + g (S_end - S(theta_t)), the pure phase on the major loop, and xi is set to it:
+        integrated, xi would miss it by the integration error, and a miss towards the band
+        stays for good (the slope is zero beyond it) while one beyond it is clipped, so the
+        error would depend on its sign. The far-end indicator is theta at the completed xi, so
+        that setting xi cannot move theta back across the end and fire the event again
+        (theta at the completed xi is beyond theta at the current one: it crosses later, by
+        the integration error). The ends are those of both branches, independent of the branch
+        memory, so a reversal cannot switch an indicator.
+        """
+        b, theta_t, xi_t = x.branch, x.theta_r2, x.xi_r2
+        heated = clip(xi_t - x.gain * heating_shape(theta_t, p.A_s, p.A_f), 0, 1)          # H(A_f) = 0
+        cooled = clip(xi_t + x.gain * (1 - cooling_shape(theta_t, p.M_s, p.M_f)), 0, 1)    # K(M_f) = 1
+        heated = sp.Piecewise((heated, sp.And(x.gain > 0, b > sp.Rational(1, 2))), (x.xi, True))
+        cooled = sp.Piecewise((cooled, sp.And(x.gain > 0, b < sp.Rational(1, 2))), (x.xi, True))
+        return [When(th - p.A_s, RISING, {}, name="austenite_start"),
+                When(self.theta(heated, u, p) - p.A_f, RISING, {"xi": heated}, name="austenite_finish"),
+                When(p.M_s - th, RISING, {}, name="martensite_start"),
+                When(p.M_f - self.theta(cooled, u, p), RISING, {"xi": cooled}, name="martensite_finish")]
 
 
 class Tendon(Block):
@@ -237,7 +285,8 @@ class Tendon(Block):
 
     n_legs legs of l_leg = L_2/n_legs in parallel; constant-curvature bending shortens each by d beta:
         eps = eps_pre - d beta / l_leg,   F = n_legs A_c sigma,   moment M = F d
-    With eps_pre = eps_L the wire is installed just taut and fully detwinned, robot straight.
+    With eps_pre = eps_L the wire is installed just taut and fully detwinned: at rest it sits in
+    its toe (TendonPhase), whose 0.3 mN bend the robot to x = 0.019 mm.
     The wire's cross-section and length come from TendonHeat: one declaration of the wire.
     """
 
