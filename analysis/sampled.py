@@ -29,7 +29,6 @@ constant inputs until its memories stop changing.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import control as ct
