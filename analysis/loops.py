@@ -74,8 +74,11 @@ V_OP = PwmDriver.params["V_max"].value / 2           # V: a default command insi
 S_B_OP = (BendingStiffness.params["E1"].value * BendingStiffness.params["I1"].value
           + N_WIRES * StiffnessWires.params["E_M"].value * BendingStiffness.params["I3"].value)  # N m2, Eq 10
 COMMAND_INPUT = "x_meas"                             # the loop is closed through the measured position
-# The analysed variants: a registry controller with parameters overridden.
-VARIANTS = {"estimated_force_smc": ("estimated_force", {"alpha": 0.0})}  # the SMC part: no RBF learning
+# The analysed controllers that are a registry controller with parameters overridden. "tde" is the
+# literal Eq 32 (tau_f = 0: no low-pass on x_meas), the law the TDE stability analysis is about
+# (docs/reading.md section 3; simulate_tde runs it); "tde_filtered" the declaration as it runs.
+VARIANTS = {"tde": ("tde", {"tau_f": 0.0}), "tde_filtered": ("tde", {}),
+            "estimated_force_smc": ("estimated_force", {"alpha": 0.0})}  # the SMC part: no RBF learning
 
 
 def controller_params(cls, dt: float, params: dict | None = None) -> SimpleNamespace:
@@ -102,7 +105,7 @@ def _controller_class(name) -> tuple:
     base, params = VARIANTS.get(name, (name, {}))
     if base not in REGISTRY:
         raise AnalysisError(f"no linear model for controller {name!r} (expected one of "
-                            f"{', '.join([*REGISTRY, *VARIANTS])}, or a SampledBlock class)")
+                            f"{', '.join(dict.fromkeys([*REGISTRY, *VARIANTS]))}, or a SampledBlock class)")
     return REGISTRY[base], dict(params)
 
 
@@ -115,11 +118,6 @@ def operating_inputs(cls, x_op: float = X_OP, S_b: float = S_B_OP) -> dict:
         raise AnalysisError(f"{cls.__name__}: no operating point for its input {missing[0]!r} (the analysis "
                             f"knows {', '.join(loop)})")
     return {n: loop[n] for n in cls.inputs}
-
-
-# What the analysis studies unless told otherwise: TDE as Eq 32 prints it (no position filter), the
-# law of the classic stability theory (docs/reading.md section 3); pass {"tau_f": ...} for the filtered one.
-ANALYSED = {"TimeDelayController": {"tau_f": 0.0}}
 
 
 def controller_linearisation(name, dt: float, params: dict | None = None, x_op: float = X_OP,
@@ -145,8 +143,7 @@ def controller_linearisation(name, dt: float, params: dict | None = None, x_op: 
     memory = next((n for n, sym in raw["x"].items() if raw["out"][signal] == sym), None)
     hold = {memory: V_op / scale} if memory is not None else {}
     try:
-        lin = linearize(_block(cls, dt, {**ANALYSED.get(cls.__name__, {}), **variant, **(params or {})}),
-                        operating_inputs(cls, x_op, S_b), hold=hold)
+        lin = linearize(_block(cls, dt, {**variant, **(params or {})}), operating_inputs(cls, x_op, S_b), hold=hold)
     except LinearisationError as e:
         raise AnalysisError(str(e)) from None
     return lin, signal, scale
@@ -178,10 +175,8 @@ def _tde_law_cached(dt: float, params: tuple) -> tuple:
 
 def tde_law(dt: float, params: dict | None = None) -> tuple:
     """(N, D), polynomials in z (highest power first, D monic): the TDE controller of Eq 32 from
-    -x to V is B_bar N(z)/D(z) (linear in B_bar), linearised from its declaration. Unless `params`
-    says otherwise this is Eq 32 as printed (no position filter, tau_f = 0): the law whose theory
-    docs/reading.md section 3 gives and whose stable B_bar the strengthened default stays below."""
-    given = tuple(sorted((k, float(v)) for k, v in {"tau_f": 0.0, **(params or {})}.items() if k != "B"))
+    -x to V is B_bar N(z)/D(z) (linear in B_bar), linearised from its declaration."""
+    given = tuple(sorted((k, float(v)) for k, v in (params or {}).items() if k != "B"))
     return _tde_law_cached(float(dt), given)
 
 

@@ -21,7 +21,7 @@ from smarobot.models.soft_robot import HELD_BRANCH, IDEAL_INSTRUMENTS
 from . import loops as an
 from .linearize import BRANCHES, linearize, operating_point, second_order
 
-CONTROLLERS = ("tde", "estimated_force", "estimated_force_smc", "pi")
+CONTROLLERS = ("tde", "tde_filtered", "estimated_force", "estimated_force_smc", "pi")   # loops.VARIANTS
 DT_GRID = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 L_GRID = (0.001, 0.02, 0.05, 0.1, 0.5, 1.0)
 NO_REVERSALS = HELD_BRANCH   # keeps SMA-2 on its branch: the linearisation holds globally
@@ -78,8 +78,8 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Pr
             pd = an.discretize(P, dt)
             loops[branch] = {}
             for c in CONTROLLERS:     # each linearised from its declaration at this branch's (x, V)
-                ctrl = an.controller_tf(c, dt, tde_params if c == "tde" else None, x_op=op.x, V_op=op.V,
-                                        plant=sc.plant.parameters)
+                own = tde_params if c in ("tde", "tde_filtered") else None
+                ctrl = an.controller_tf(c, dt, own, x_op=op.x, V_op=op.V, plant=sc.plant.parameters)
                 r = an.closed_loop(pd, ctrl)
                 loop_tfs[(branch, c)] = r.pop("loop")
                 loops[branch][c] = r

@@ -71,7 +71,6 @@ def _native_step(name, dt, lin, signal, scale, V_op, step, n=60, k_step=5):
     """The controller run natively (cosim/blocks.py) from its operating point, x_meas stepped by `step`
     at sample k_step: the command (in volts) minus its value at the operating point."""
     cls, params = an._controller_class(name)
-    params = {**an.ANALYSED.get(cls.__name__, {}), **params}      # the law the analysis linearises
     if "u_start" in cls.params:           # TDE takes u(k-1) of its first sample from a parameter
         params["u_start"] = V_op
     c = native(cls(start=lin.memories), dt, **params)
@@ -85,7 +84,7 @@ def _native_step(name, dt, lin, signal, scale, V_op, step, n=60, k_step=5):
     return out - out[0]
 
 
-@pytest.mark.parametrize("name", ["tde", "estimated_force_smc", "estimated_force", "pi"])
+@pytest.mark.parametrize("name", ["tde", "tde_filtered", "estimated_force_smc", "estimated_force", "pi"])
 def test_linearisation_against_simulation(name):
     """A small step on x_meas through the native adapter against the linear model's step response, at
     the operating point (x = 35 mm, the command at 3.5 V), with every saturation as declared (inactive
