@@ -27,6 +27,8 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_step.py
 	$(BIN)/python bench/bench_cosim.py
+	$(BIN)/python bench/bench_loop_fmu.py
+	$(BIN)/python bench/bench_accuracy.py
 	$(BIN)/python bench/bench_sweep.py
 
 clean:
