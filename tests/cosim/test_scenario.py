@@ -8,21 +8,9 @@ from pathlib import Path
 import pytest
 
 from smarobot.cosim.scenario import ScenarioError, load
+from support.scenarios import GOOD
 
 ROOT = Path(__file__).resolve().parents[2]
-GOOD = """
-title = "t"
-duration = 20.0
-dt = 0.05
-controllers = ["tde"]
-[reference]
-kind = "step"
-at = 1.0
-value = 20.0
-[[metrics]]
-kind = "rms_error"
-window = [5, 20]
-"""
 
 
 def write(tmp_path, text, name="s.toml"):

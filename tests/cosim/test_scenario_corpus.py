@@ -8,19 +8,8 @@ import zipfile
 import pytest
 
 from smarobot.tools.cli import main
+from support.scenarios import GOOD
 
-GOOD = """title = "t"
-duration = 20.0
-dt = 0.05
-controllers = ["tde"]
-[reference]
-kind = "step"
-at = 1.0
-value = 20.0
-[[metrics]]
-kind = "rms_error"
-window = [5, 20]
-"""
 
 
 def edit(old, new, base=GOOD):
