@@ -2,12 +2,13 @@
 give (docs/claims.md): the health of every run first, then each claim's orderings and margins,
 then a report (Markdown, PNG, strict JSON).
 
-Health (`health`, `assert_healthy`) is judged from a run's recorded signals alone. The run is
+Health (`health`, `assert_healthy`) is judged from a run's recorded signals alone, on the
+plant's position x where the run records it (else x_meas; `position`). The run is
 cut into windows at every jump of x_ref and of i_sma3 (the open-loop stiffness command): "hold"
 where x_ref and S_d are constant, "track" where either moves. Each window of at least
 `min_window` seconds is judged on its last `tail` fraction:
 
-  finite          every sample of x_meas and of the command is finite
+  finite          every sample of x and of the command is finite
   bounded         |x - x_d| <= bound in the tail, and over the whole of a window begun by
                   a stiffness change (no reference transient there)       (stable)
   settles         hold: |x - x_d| <= band over the whole tail             (settling time finite)
@@ -66,6 +67,13 @@ def _crossings(e: np.ndarray, h: float) -> int:
     return int(np.count_nonzero(s[1:] != s[:-1])) if len(s) > 1 else 0
 
 
+def position(result) -> np.ndarray:
+    """The position health judges: the plant's x where the run records it, else x_meas. The loop's
+    health is the robot's motion; the sensor's quantisation and noise (about 1 mm per 12-bit ADC
+    step at 30 mm) are in x_meas whatever the controller does, and would fail a settled loop."""
+    return result["x"] if "x" in result.signals else result["x_meas"]
+
+
 def command(result) -> tuple:
     """(signal name, samples) of the position controller's output: V_sma2, else PWM_sma2."""
     for name in ("V_sma2", "PWM_sma2"):
@@ -118,7 +126,7 @@ def health(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
     Result); each reason names the check, the window and the value that failed it."""
     result = getattr(run, "result", run)
     t = result.time
-    e = result["x_meas"] - result["x_ref"]
+    e = position(result) - result["x_ref"]
     name, u = command(result)
     lo, hi = criteria.limits or ((0.0, 255.0) if name == "PWM_sma2" else (0.0, 6.0))
     checks = {c: True for c in CHECKS}
@@ -128,8 +136,8 @@ def health(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
         checks[check] = False
         reasons.append(f"{check}: {text}")
 
-    if not (np.all(np.isfinite(result["x_meas"])) and np.all(np.isfinite(u))):
-        fail("finite", "x_meas or the command is not finite")
+    if not (np.all(np.isfinite(e)) and np.all(np.isfinite(u))):
+        fail("finite", "x or the command is not finite")
         return {"healthy": False, "checks": checks, "reasons": reasons, "windows": []}
     dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
     judged = []

@@ -217,6 +217,24 @@ def tde_gamma_range(L: float, params: dict | None = None, gamma_max: float = 3.0
     return (float(gammas[idx[0]]), float(gammas[idx[-1]]))
 
 
+def simc_pi(K: float, tau1: float, tau2: float, dt: float, tau_c: float | None = None) -> dict:
+    """A PI tuned by the SIMC rules (Skogestad 2003) for the plant K/((tau1 s + 1)(tau2 s + 1))
+    sampled at dt: by the half rule a first order with delay, tau = tau1 + tau2/2 and
+    theta = tau2/2 + dt/2 (half the lag dropped, half a sample for the hold); then
+    k_p = tau/(K (tau_c + theta)) and k_i = k_p / min(tau, 4 (tau_c + theta)).
+    tau_c, the closed loop's time constant, is SIMC's one choice; default 3 theta, the smooth
+    end of its range (tau_c = theta, the tight end, hunts by a PWM count on the rig:
+    docs/controllers.md, "PI"). K in output units per input unit (mm per PWM count for Eq 33)."""
+    if not (K > 0 and tau1 > 0 and tau2 >= 0 and dt > 0):
+        raise AnalysisError(f"SIMC needs K, tau1, dt > 0 and tau2 >= 0, got K = {K!r}, tau1 = {tau1!r}, "
+                            f"tau2 = {tau2!r}, dt = {dt!r}")
+    tau, theta = tau1 + tau2 / 2, tau2 / 2 + dt / 2
+    tau_c = 3 * theta if tau_c is None else tau_c
+    kp = tau / (K * (tau_c + theta))
+    tau_i = min(tau, 4 * (tau_c + theta))
+    return {"kp": kp, "ki": kp / tau_i, "tau": tau, "theta": theta, "tau_c": tau_c, "tau_i": tau_i}
+
+
 def reduced(plant) -> ct.TransferFunction:
     """The SISO transfer function V -> x_meas after pole-zero cancellation: states the input does
     not reach (SMA-3) and the martensite fraction's integrator that its zero cancels."""

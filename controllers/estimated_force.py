@@ -24,9 +24,15 @@ class EstimatedForceController(SampledBlock):
 
     Signs: e = x_d - x (docs/reading.md; the printed e = x - x_d with positive gains would be
     positive feedback). de/dt = dx_d/dt - (x(k) - x(k-1))/period (the measured part is 0 at the
-    first sample), so a reference step injects no derivative impulse. The feed-forward branch is
-    heating while the estimated force rises, cooling while it falls (by more than `branch_band`
-    per sample), held otherwise; heating at the first sample. The output is clipped to
+    first sample), so a reference step injects no derivative impulse.
+
+    The Eq 14 branch (docs/controllers.md, "Estimated force"): with `branch_by` = 1 (default) it
+    follows the commanded motion, heating while x_d rises, cooling while it falls (by more than
+    `branch_band_x` per sample), held otherwise; a change of the stiffness then moves F_d along
+    the branch it is on and never jumps the feed-forward between branches. `branch_by` = 0 is the
+    reading of Eq 14 by the estimated force: heating while F_d rises, cooling while it falls (by
+    more than `branch_band` per sample), so each stiffness pulse at a held x_d flips the branch
+    and jumps the feed-forward by n1 - m1. Heating at the first sample. The output is clipped to
     [V_min, V_max], the driver's range; the RBF learns after the output of the sample is formed,
     and not while the output is saturated in the direction of s (anti-windup, `anti_windup` = 1).
     The Eq 14 constants come from the runner's calibration of the plant (`calibrated`).
@@ -55,7 +61,12 @@ class EstimatedForceController(SampledBlock):
         "d": Param(8e-3, "m", "tendon offset d, Eq 10 (Table 1)", min=1e-9),
         "V_min": Param(0.0, "V", "lowest voltage command (the driver's)"),
         "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)"),
-        "branch_band": Param(1e-4, "N", "change of F_d per sample that switches the Eq 14 branch", min=0.0),
+        "branch_by": Param(1.0, "1", "Eq 14 branch chosen by 1: the direction of x_d; 0: the direction of F_d",
+                           min=0.0, max=1.0),
+        "branch_band": Param(1e-4, "N", "change of F_d per sample that switches the Eq 14 branch (branch_by = 0)",
+                             min=0.0),
+        "branch_band_x": Param(1e-6, "mm", "change of x_d per sample that switches the Eq 14 branch (branch_by = 1)",
+                               min=0.0),
         "anti_windup": Param(1.0, "1", "1: no RBF learning while saturated in the direction of s",
                              min=0.0, max=1.0),
     }
@@ -69,6 +80,7 @@ class EstimatedForceController(SampledBlock):
     memories = {"x_prev": Memory(0.0, "mm", "x at the last sample"),
                 "F_prev": Memory(0.0, "N", "F_d at the last sample (the output F_d_est)"),
                 "heating": Memory(1.0, "1", "Eq 14 branch: 1 heating, 0 cooling"),
+                "x_ref_prev": Memory(0.0, "mm", "x_d at the last sample"),
                 **rbf.rbf_memories(),
                 "V": Memory(0.0, "V", "voltage command of the last sample (the output V_sma2)"),
                 "V_ff": Memory(0.0, "V", "feed-forward of the last sample (the output V_ff)")}
@@ -93,7 +105,11 @@ class EstimatedForceController(SampledBlock):
         force = self.bending_angle(u.x_ref, p) * u.S_b_est / (p.L * p.d)                  # Eqs 13, 10
         ff_heat, ff_cool = self.feed_forward(force, p)
         held = sp.Piecewise((ff_heat, x.heating > sp.Rational(1, 2)), (ff_cool, True))
-        rises, falls = force > x.F_prev + p.branch_band, force < x.F_prev - p.branch_band
+        by_x = p.branch_by > sp.Rational(1, 2)
+        rises = sp.Or(sp.And(by_x, u.x_ref > x.x_ref_prev + p.branch_band_x),
+                      sp.And(sp.Not(by_x), force > x.F_prev + p.branch_band))
+        falls = sp.Or(sp.And(by_x, u.x_ref < x.x_ref_prev - p.branch_band_x),
+                      sp.And(sp.Not(by_x), force < x.F_prev - p.branch_band))
         heating = sp.Piecewise((x.heating, first), (1, rises), (0, falls), (x.heating, True))
         v_ff = sp.Piecewise((held, first), (ff_heat, rises), (ff_cool, falls), (held, True))
         e = u.x_ref - u.x_meas
@@ -107,7 +123,7 @@ class EstimatedForceController(SampledBlock):
         saturated = rbf.at_least(v, p.V_max) * rbf.is_positive(s) + rbf.at_least(p.V_min, v) * rbf.is_positive(-s)
         learning = 1 - p.anti_windup * saturated
         W = rbf.learn(W, H, s, p.alpha, p.period, p.rbf_continuous, p.rbf_limit, learning)  # Eq 24
-        return {"x_prev": u.x_meas, "F_prev": force, "heating": heating, **assign("w", W),
+        return {"x_prev": u.x_meas, "F_prev": force, "heating": heating, "x_ref_prev": u.x_ref, **assign("w", W),
                 "V": clip(v, p.V_min, p.V_max), "V_ff": v_ff}
 
     def output(self, t, x, u, p):

@@ -25,19 +25,30 @@ def volts_per_count(plant_parameters: dict | None = None) -> float:
 
 
 class IncrementalPI(SampledBlock):
-    """PWM(k) = PWM(k-1) + k_p e + k_i int(e dt) + k_d de/dt, clamped to [0, 255]      (Eq 33)
+    """The PI(D) of Eq 33 on PWM counts, clamped to [0, 255].
 
-    Implemented as printed (docs/reading.md): the form is incremental, so k_p acts as an
-    integral gain k_p/period. e = x_d - x in mm; int(e dt) is the sum of e period;
-    de/dt = dx_d/dt - (x(k) - x(k-1))/period (the measured part is 0 at the first sample).
+    velocity = 1 (default), the incremental form of a PI as digital control builds it:
+        PWM(k) = PWM(k-1) + k_p (e(k) - e(k-1)) + k_i period e(k) + k_d (D(k) - D(k-1)),
+    the increment of PWM = k_p e + k_i int(e dt) + k_d de/dt, so k_p, k_i, k_d keep their
+    meaning (counts/mm, counts/(mm s), counts s/mm); the clamp on the held PWM is the
+    anti-windup. e(-1) = D(-1) = 0: the first sample gives k_p e + k_i period e + k_d D.
+    velocity = 0, Eq 33 as printed (docs/reading.md):
+        PWM(k) = PWM(k-1) + k_p e + k_i int(e dt) + k_d de/dt,
+    which makes k_p an integral gain k_p/period and k_i a double integrator: it limit-cycles.
+    e = x_d - x in mm; int(e dt) is the sum of e period; D = de/dt = dx_d/dt - (x(k) - x(k-1))/period
+    (the measured part is 0 at the first sample).
     The plant's driver must be in PWM mode (`plant_settings`: driver.mode = 1).
     """
 
     params = {
         "period": Param(0.05, "s", "sample period (the scenario's dt)", min=1e-6),
-        "kp": Param(0.16, "1/mm", "proportional gain k_p in PWM counts per mm, Eq 33 (Table 3)"),
-        "ki": Param(0.01, "1/(mm.s)", "integral gain k_i, Eq 33 (Table 3)"),
+        "kp": Param(1.03, "1/mm", "proportional gain k_p in PWM counts per mm, Eq 33: SIMC on the linearised "
+                                  "heating branch (analysis.loops.simc_pi; Table 3: 0.16)"),
+        "ki": Param(0.234, "1/(mm.s)", "integral gain k_i in PWM counts per mm s, Eq 33: SIMC on the linearised "
+                                       "heating branch (Table 3: 0.01)"),
         "kd": Param(0.0, "s/mm", "derivative gain k_d, Eq 33 (Table 3)"),
+        "velocity": Param(1.0, "1", "1: the velocity form of the PI (the increment of k_p e + k_i int e + k_d de/dt); "
+                                    "0: Eq 33 as printed", min=0.0, max=1.0),
         "pwm_max": Param(float(PWM_FULL_SCALE), "1", "largest PWM count (the driver's full scale)", min=1.0),
     }
     inputs = {"x_ref": Port("mm", "desired position x_d"),
@@ -46,7 +57,9 @@ class IncrementalPI(SampledBlock):
     outputs = {"PWM_sma2": Port("1", "SMA-2 PWM count, Eq 33")}
     memories = {"pwm": Memory(0.0, "1", "PWM(k-1) (the output PWM_sma2)"),
                 "integral": Memory(0.0, "mm.s", "int(e dt)"),
-                "x_prev": Memory(0.0, "mm", "x at the last sample")}
+                "x_prev": Memory(0.0, "mm", "x at the last sample"),
+                "e_prev": Memory(0.0, "mm", "e at the last sample (0 before the first)"),
+                "de_prev": Memory(0.0, "mm/s", "de/dt at the last sample (0 before the first)")}
 
     calibrated = ()
     plant_settings = {"driver.mode": 1.0}
@@ -59,8 +72,11 @@ class IncrementalPI(SampledBlock):
         x_prev = sp.Piecewise((u.x_meas, first), (x.x_prev, True))      # no past sample: de = dx_d/dt
         de = u.x_ref_dot - (u.x_meas - x_prev) / p.period
         integral = x.integral + e * p.period
-        pwm = clip(x.pwm + p.kp * e + p.ki * integral + p.kd * de, 0, p.pwm_max)
-        return {"pwm": pwm, "integral": integral, "x_prev": u.x_meas}
+        velocity = p.kp * (e - x.e_prev) + p.ki * p.period * e + p.kd * (de - x.de_prev)
+        printed = p.kp * e + p.ki * integral + p.kd * de
+        step = sp.Piecewise((velocity, p.velocity > sp.Rational(1, 2)), (printed, True))
+        return {"pwm": clip(x.pwm + step, 0, p.pwm_max), "integral": integral, "x_prev": u.x_meas,
+                "e_prev": e, "de_prev": de}
 
     def output(self, t, x, u, p):
         return {"PWM_sma2": x.pwm}

@@ -104,14 +104,19 @@ def test_linearisation_against_simulation(name):
 
 def test_transfer_functions_in_lowest_terms():
     """Uncontrollable and unobservable memories are cancelled exactly: the estimated-force controller's
-    21 memories (9 RBF weights) leave two poles, 1 (the RBF's integrator) and 0; PI's double pole at 1 is
-    exact; without learning (alpha = 0) the weights drop out."""
+    21 memories (9 RBF weights) leave two poles, 1 (the RBF's integrator) and 0; the PI's pole at 1 (and
+    the printed Eq 33's double pole) is exact; without learning (alpha = 0) the weights drop out."""
     ef = an.controller_tf("estimated_force", 0.05)
     np.testing.assert_allclose(np.squeeze(ef.den[0][0]), [1.0, -1.0, 0.0], atol=1e-15)
     smc = an.controller_tf("estimated_force_smc", 0.05)
     np.testing.assert_allclose(np.squeeze(smc.den[0][0]), [1.0, 0.0], atol=1e-15)
-    pi = an.controller_tf("pi", 0.05)
-    np.testing.assert_allclose(np.squeeze(pi.den[0][0]), [1.0, -2.0, 1.0], atol=1e-15)
+    pi = an.controller_tf("pi", 0.05)       # the velocity form: one integrator, k_p + k_i dt, -k_p
+    np.testing.assert_allclose(np.squeeze(pi.den[0][0]), [1.0, -1.0], atol=1e-15)
+    kp, ki = (an.controller_params("pi", 0.05).kp, an.controller_params("pi", 0.05).ki)
+    num = np.squeeze(pi.num[0][0])                   # in V per mm (V_supply/255 per count)
+    assert num[0] / num[1] == pytest.approx(-(kp + ki * 0.05) / kp, rel=1e-12)
+    printed = an.controller_tf("pi", 0.05, {"velocity": 0.0})     # Eq 33 as printed: a double integrator
+    np.testing.assert_allclose(np.squeeze(printed.den[0][0]), [1.0, -2.0, 1.0], atol=1e-15)
     c = an.controller_params("estimated_force", 0.05)
     # the SMC part of Eq 21 inside the boundary layer with de/dt by a backward difference
     gain = c.psi * (c.q + c.eps / c.delta)
@@ -227,3 +232,20 @@ def test_analyse_writes_report_plots_and_json(tmp_path):
     held = [p for p in data["prediction"] if p["plant"] == "branch held"]
     assert held[0]["predicted_stable"] and held[0]["tail_rms_error"] < 0.05
     assert not held[1]["predicted_stable"] and held[1]["tail_rms_error"] > 5.0
+
+
+def test_pi_defaults_are_the_simc_tuning_of_the_heating_branch(plant, points):
+    """controllers/pi.py's k_p, k_i are SIMC's (tau_c = 3 theta) on the linearised heating branch, in
+    PWM counts: K = K_x V_supply/255; the tight tuning (tau_c = theta) is twice as fast and stiffer."""
+    from smarobot.controllers import IncrementalPI
+    from smarobot.controllers.pi import volts_per_count
+
+    r = second_order(linearize(plant, points["heating"]))
+    simc = an.simc_pi(r["K_x"] * volts_per_count(), r["tau1"], r["tau2"], 0.05)
+    assert simc["theta"] == pytest.approx(0.275, rel=1e-6) and simc["tau_c"] == pytest.approx(0.825, rel=1e-6)
+    assert IncrementalPI.params["kp"].value == pytest.approx(simc["kp"], rel=0.01)
+    assert IncrementalPI.params["ki"].value == pytest.approx(simc["ki"], rel=0.01)
+    tight = an.simc_pi(r["K_x"] * volts_per_count(), r["tau1"], r["tau2"], 0.05, tau_c=simc["theta"])
+    assert tight["kp"] == pytest.approx(2 * simc["kp"], rel=1e-9) and tight["ki"] > 3 * simc["ki"]
+    with pytest.raises(an.AnalysisError, match="SIMC needs K, tau1, dt > 0"):
+        an.simc_pi(0.0, r["tau1"], r["tau2"], 0.05)           # inside a minor loop: no gain to tune on

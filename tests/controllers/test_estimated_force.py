@@ -56,7 +56,7 @@ def test_bending_angle_eq13_in_rad():
 def test_feed_forward_eq14():
     """V_ff for a force of 1.2 N on either branch (heating at the first sample; cooling after a fall)."""
     s_b = 1.2 / force(50.0, 1.0)                 # the stiffness that makes F_d = 1.2 N at x_d = 50 mm
-    c = make()
+    c = make(branch_by=0.0)
     assert c.step(0.0, inp(50.0, 0.0, 50.0, 2 * s_b))["V_ff"] == pytest.approx(4.4 + 5 * (2.4 - 0.806) ** 3,
                                                                                rel=REL)
     assert c.step(0.05, inp(50.0, 0.0, 50.0, s_b))["V_ff"] == pytest.approx(3.7 + 5 * (1.2 - 0.768) ** 3, rel=REL)
@@ -96,18 +96,19 @@ def test_sequence_matches_hand_computation():
         (0.05, 50.0, 0.0, 49.95, S_MIN),     # de = -(0.05/0.05) = -1, force held
         (0.10, 50.5, 1.0, 50.0, S_MIN),      # force rises: heating
         (0.15, 49.0, -2.0, 49.9, S_MIN),     # force falls: cooling, |s/delta| > 1
-        (0.20, 49.0, 0.0, 49.8, 700e-6),     # stiffness rises: heating again
+        (0.20, 49.0, 0.0, 49.8, 700e-6),     # stiffness rises, x_d held: still cooling (branch by x_d)
+        (0.25, 49.5, 0.0, 49.8, 700e-6),     # x_d rises: heating again
     ]
     W = [0.0] * 9
     x_prev = None
     heating = True
-    F_prev = None
+    xr_prev = None
     for t, xr, xrd, xm, sb in seq:
         out = c.step(t, inp(xr, xrd, xm, sb))
         F = force(xr, sb)
-        if F_prev is not None:
-            heating = True if F > F_prev + 1e-4 else False if F < F_prev - 1e-4 else heating
-        F_prev = F
+        if xr_prev is not None:
+            heating = True if xr > xr_prev + 1e-6 else False if xr < xr_prev - 1e-6 else heating
+        xr_prev = xr
         v_ff = v_heat(F) if heating else v_cool(F)
         e = xr - xm
         de = xrd - ((xm - x_prev) / DT if x_prev is not None else 0.0)
@@ -185,8 +186,8 @@ def test_without_anti_windup_learns_while_saturated():
     assert weights(c) == pytest.approx([ALPHA * 350.0 * h for h in hidden(70.0, 0.0)], rel=REL)
 
 
-def test_feed_forward_branch_switch():
-    c = make()
+def test_feed_forward_branch_switch_by_the_force():
+    c = make(branch_by=0.0)
     xs = [50.0, 49.0, 49.001, 48.999, 50.0, 50.002, 49.9995]
     F = [force(x, S_MIN) for x in xs]
     # the small moves change F by less than branch_band = 1e-4 N, the large ones by more
@@ -205,11 +206,31 @@ def test_feed_forward_branch_switch():
 
 
 def test_branch_band_parameter():
-    c = make(branch_band=0.05)
+    c = make(branch_by=0.0, branch_band=0.05)
     F0, F1 = force(50.0, S_MIN), force(49.0, S_MIN)
     assert 1e-4 < F0 - F1 < 0.05
     c.step(0.0, inp(50.0, 0.0, 50.0))
     assert c.step(0.05, inp(49.0, 0.0, 49.0))["V_ff"] == pytest.approx(v_heat(F1), rel=REL)
+
+
+def test_feed_forward_branch_by_the_reference():
+    """The default: the branch follows x_d; a stiffness change at a held x_d moves F_d along the
+    branch it is on (no jump of n1 - m1), a fall of x_d by more than branch_band_x switches."""
+    c = make()
+    S = [S_MIN, 1.3 * S_MIN, S_MIN, S_MIN, S_MIN, 1.3 * S_MIN]
+    xs = [50.0, 50.0, 50.0, 49.0, 49.0 + 5e-7, 49.0]
+    F = [force(x, s) for x, s in zip(xs, S)]
+    expected = [v_heat(F[0]),    # start: heating
+                v_heat(F[1]),    # the stiffness rises, x_d held: the heating branch at the new F_d
+                v_heat(F[2]),    # the stiffness falls back: still heating (branch_by = 0 would cool)
+                v_cool(F[3]),    # x_d falls: cooling
+                v_cool(F[4]),    # x_d rises within branch_band_x = 1e-6 mm: held
+                v_cool(F[5])]    # the stiffness rises at a held x_d: still cooling
+    got = [c.step(0.05 * k, inp(x, 0.0, x, s))["V_ff"] for k, (x, s) in enumerate(zip(xs, S))]
+    assert got == pytest.approx(expected, rel=REL)
+    by_force = make(branch_by=0.0)
+    assert [by_force.step(0.05 * k, inp(x, 0.0, x, s))["V_ff"] for k, (x, s) in enumerate(zip(xs[:3], S[:3]))] == \
+        pytest.approx([v_heat(F[0]), v_heat(F[1]), v_cool(F[2])], rel=REL)
 
 
 def test_reset_restores_initial_state():

@@ -1,4 +1,6 @@
-"""IncrementalPI (a sampled block, through the native adapter), Eq 33: PWM(k) = PWM(k-1) + kp e + ki I + kd de, I = sum e dt, clamped to [0, 255]."""
+"""IncrementalPI (a sampled block, through the native adapter), Eq 33 on PWM counts clamped to [0, 255]:
+the velocity form PWM(k) = PWM(k-1) + kp (e - e_prev) + ki dt e + kd (de - de_prev) by default, and
+the printed PWM(k) = PWM(k-1) + kp e + ki I + kd de, I = sum e dt, with velocity = 0."""
 
 import pytest
 
@@ -12,18 +14,49 @@ def make(dt=0.05, **params):
     return native(IncrementalPI, dt, **params)
 
 
+def printed(dt=0.05, **params):
+    """Eq 33 as printed, with Table 3's gains."""
+    return native(IncrementalPI, dt, **{"velocity": 0.0, "kp": 0.16, "ki": 0.01, **params})
+
+
 def inp(x_ref, x, xd=0.0):
     return {"x_ref": x_ref, "x_ref_dot": xd, "x_meas": x}
 
 
-def test_defaults_are_table3():
+def test_defaults_are_the_simc_tuning():
+    """k_p, k_i from analysis.loops.simc_pi on the linearised heating branch (tests/analysis/test_loops.py
+    checks them against the plant); the velocity form by default."""
     c = make()
     p = c.params
-    assert (p["kp"], p["ki"], p["kd"], p["period"], p["pwm_max"]) == (0.16, 0.01, 0.0, 0.05, 255.0)
+    assert (p["kp"], p["ki"], p["kd"], p["period"], p["pwm_max"], p["velocity"]) == (1.03, 0.234, 0.0, 0.05, 255.0, 1.0)
+
+
+def test_velocity_form_matches_hand_computation():
+    """The increments of the positional PI kp e + ki sum(e dt) + kd de/dt (e_prev = 0 at the start)."""
+    c = make(kp=0.5, ki=0.2, kd=0.0)
+    # k0: e = 30: PWM = 0 + 0.5*30 + 0.2*0.05*30 = 15.3
+    assert c.step(0.0, inp(30.0, 0.0))["PWM_sma2"] == pytest.approx(15.3, rel=REL)
+    # k1: e = 29: PWM = 15.3 + 0.5*(29 - 30) + 0.01*29 = 15.09
+    assert c.step(0.05, inp(30.0, 1.0))["PWM_sma2"] == pytest.approx(15.09, rel=REL)
+    # k2: e = -5: PWM = 15.09 + 0.5*(-34) + 0.01*(-5) = -1.96 -> 0 (clamped; the clamp is the anti-windup)
+    assert c.step(0.10, inp(30.0, 35.0))["PWM_sma2"] == 0.0
+    # k3: e = 2: PWM = 0 + 0.5*7 + 0.02 = 3.52 (from the clamped 0: no wound-up integral)
+    assert c.step(0.15, inp(30.0, 28.0))["PWM_sma2"] == pytest.approx(3.52, rel=REL)
+    assert c.memories()["e_prev"] == 2.0
+
+
+def test_velocity_form_settles_on_a_first_order_plant():
+    """On x(k+1) = 0.9 x(k) + 0.1 G PWM(k) it reaches x_d without offset (integral action)."""
+    c = make(kp=0.5, ki=1.0)
+    x, G = 0.0, 0.5
+    for k in range(4000):
+        pwm = c.step(0.05 * k, inp(40.0, x))["PWM_sma2"]
+        x = 0.9 * x + 0.1 * G * pwm
+    assert x == pytest.approx(40.0, abs=1e-6)
 
 
 def test_sequence_matches_hand_computation():
-    c = make()
+    c = printed()
     # k0: e = 30, I = 1.5,  PWM = 0 + 0.16*30 + 0.01*1.5 = 4.815
     assert c.step(0.0, inp(30.0, 0.0))["PWM_sma2"] == pytest.approx(4.815, rel=REL)
     # k1: e = 29, I = 2.95, PWM = 4.815 + 4.64 + 0.0295 = 9.4845
@@ -35,8 +68,18 @@ def test_sequence_matches_hand_computation():
     assert c.memories()["integral"] == pytest.approx(4.075, rel=REL)
 
 
+def test_velocity_form_derivative_term():
+    c = make(kp=0.0, ki=0.0, kd=2.0)
+    # k0: de = x_ref_dot = 1 (no past sample), de_prev = 0: PWM = 2*1 = 2
+    assert c.step(0.0, inp(20.0, 10.0, 1.0))["PWM_sma2"] == pytest.approx(2.0, rel=REL)
+    # k1: de = 1 - 0.5/0.05 = -9: PWM = 2 + 2*(-10) < 0 -> 0
+    assert c.step(0.05, inp(20.0, 10.5, 1.0))["PWM_sma2"] == 0.0
+    # k2: de = 1: PWM = 0 + 2*(1 + 9) = 20
+    assert c.step(0.10, inp(20.0, 10.5, 1.0))["PWM_sma2"] == pytest.approx(20.0, rel=REL)
+
+
 def test_derivative_term():
-    c = make(kd=2.0)
+    c = printed(kd=2.0)
     # k0: de = x_ref_dot = 1 (no past sample): PWM = 0.16*10 + 0.01*0.5 + 2*1 = 3.605
     assert c.step(0.0, inp(20.0, 10.0, 1.0))["PWM_sma2"] == pytest.approx(3.605, rel=REL)
     # k1: e = 9.5, I = 0.975, de = 1 - 0.5/0.05 = -9: PWM = 3.605 + 1.52 + 0.00975 - 18 < 0 -> 0
@@ -46,14 +89,14 @@ def test_derivative_term():
 
 
 def test_clamped_at_zero():
-    c = make()
+    c = printed()
     assert c.step(0.0, inp(0.0, 10.0))["PWM_sma2"] == 0.0          # e = -10
     # e = 1, I = -0.5 + 0.05 = -0.45: PWM = 0 + 0.16 - 0.0045 = 0.1555 (from 0, not from a negative)
     assert c.step(0.05, inp(11.0, 10.0))["PWM_sma2"] == pytest.approx(0.1555, rel=REL)
 
 
 def test_clamped_at_255():
-    c = make(kp=10.0, ki=0.0)
+    c = printed(kp=10.0, ki=0.0)
     assert c.step(0.0, inp(30.0, 0.0))["PWM_sma2"] == 255.0        # 300 -> 255
     assert c.step(0.05, inp(0.0, 1.0))["PWM_sma2"] == pytest.approx(245.0, rel=REL)
 
@@ -63,7 +106,8 @@ def test_reset_restores_initial_state():
     c = make()
     first = [c.step(0.05 * k, u) for k, u in enumerate(seq)]
     c.reset()
-    assert c.memories() == {"pwm": 0.0, "integral": 0.0, "x_prev": 0.0, "n_samples": 0.0}
+    assert c.memories() == {"pwm": 0.0, "integral": 0.0, "x_prev": 0.0, "e_prev": 0.0, "de_prev": 0.0,
+                            "n_samples": 0.0}
     assert [c.step(0.05 * k, u) for k, u in enumerate(seq)] == first
 
 
