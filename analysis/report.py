@@ -103,6 +103,9 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Pr
         report["prediction"] = [{k: v for k, v in s.items() if k not in ("time", "x_meas", "x_ref", "V_sma2")}
                                 for s in sims]
         report["B_max_heating"] = b_max
+        # the same limit for the TDE as it runs (its low-pass on x_meas: the declaration's tau_f)
+        filtered = {**tde_params, "tau_f": tde_ctrl.tau_f, "filter_u": tde_ctrl.filter_u}
+        report["B_max_heating_filtered"] = an.largest_stable_B(plants["heating"][1], dt, filtered)
 
     bar.update(7, "report and plots")
     write_json(out_dir / "analysis.json", report)
@@ -193,7 +196,9 @@ def _markdown(sc, r) -> str:
     for d in r["stable_B"]["heating"]:
         h, c = r["stable_B"]["heating"][d], r["stable_B"]["cooling"][d]
         lines.append(f"| {d} | {f(h[0])} - {f(h[1])} | {f(c[0])} - {f(c[1])} |")
-    lines += ["", "![stability map](stability_map.png)", "", "## Analysis against simulation", "",
+    lines += ["", f"With the TDE's low-pass on x_meas (its declaration's tau_f) the largest stable B_bar at the "
+              f"heating point is {f(r['B_max_heating_filtered'])} (Eq 32 as printed: {f(r['B_max_heating'])}).",
+              "", "![stability map](stability_map.png)", "", "## Analysis against simulation", "",
               f"The TDE loop closed around the nonlinear FMU at the heating point, a 2 mm reference step, an "
               f"ideal sensor; B_bar at 0.5 and 2 times the largest stable value {f(r['B_max_heating'])}. "
               "\"branch held\" keeps SMA-2 on its heating branch (no reversals), where the linearisation holds; "

@@ -185,8 +185,9 @@ def cmd_analyse(args) -> int:
           f"{', '.join(f'{p.real:g}' for p in r['eq31']['poles'])}")
     for c, x in h.items():
         print(f"  heating branch, {c:20s} {x['status']:9s} spectral radius {x['spectral_radius']:.4f}")
-    print(f"  largest stable TDE B_bar at the heating point: {r['B_max_heating']:.4g} "
-          f"(TDE default: {TimeDelayController.params['B'].value:g}; Table 3: 0.022)")
+    print(f"  largest stable TDE B_bar at the heating point: {r['B_max_heating']:.4g} (Eq 32 as printed), "
+          f"{r['B_max_heating_filtered']:.4g} (with its low-pass; TDE default: "
+          f"{TimeDelayController.params['B'].value:g}; Table 3: 0.022)")
     for name in ("analysis.md", "analysis.json"):
         print(out / name)
     return 0

@@ -227,6 +227,12 @@ def test_analyse_writes_report_plots_and_json(tmp_path):
     assert data["closed_loops"]["heating"]["estimated_force"]["status"] == "stable"
     assert data["closed_loops"]["minor"]["tde"]["status"] == "marginal"
     assert data["B_max_heating"] == pytest.approx(r["B_max_heating"])
+    # the TDE's default B_bar is half the largest stable value of the law as it runs (a 6 dB gain margin)
+    from smarobot.controllers import TimeDelayController
+    assert data["B_max_heating_filtered"] < data["B_max_heating"]               # the low-pass's lag costs margin
+    assert TimeDelayController.params["B"].value == pytest.approx(data["B_max_heating_filtered"] / 2, rel=0.01)
+    filtered = data["closed_loops"]["heating"]["tde_filtered"]
+    assert filtered["status"] == "stable" and filtered["gain_margin_db"] == pytest.approx(6.0, abs=0.2)
     text = (tmp_path / "analysis.md").read_text()
     assert "## Eq 31" in text and "## Analysis against simulation" in text
     held = [p for p in data["prediction"] if p["plant"] == "branch held"]
