@@ -6,14 +6,13 @@ not; only then does it assert the ordering we measure. Where our simulation disa
 paper, the test asserts what we find and says so; docs/reading.md ("Where the simulation
 disagrees with the paper") gives the reasons.
 
-TDE is built as time-delay-control practice builds it (controllers/tde.py: a low-pass on the
-measured position, B_bar below the linearised loop's stability limit); the literal Eq 32 is
-tested as the defect it is on the rig's instruments. The orderings are tested on the rig's
-instruments where both controllers are healthy there (Figs 9, 10), and with the instruments made
-ideal (models.soft_robot.IDEAL_INSTRUMENTS) where the proposed controller is not (Figs 7, 8, 14:
-on the rig's 8-bit PWM, about 7 mm of x per count on the heating branch, it limit-cycles by a few
-mm). The literal PI (Eq 33, incremental as printed) is a double integrator and limit-cycles under
-any instruments.
+The baselines are built as their literature builds them (docs/controllers.md): TDE with a
+low-pass on the measured position and B_bar at half the linearised loop's stability limit; the PI
+in the velocity form, SIMC-tuned on the linearised plant. The literal Eq 32 and Eq 33 are tested as
+the defects they are. The orderings are tested on the rig's instruments where the compared
+controllers are healthy there (Figs 9, 10, 14), and with the instruments made ideal
+(models.soft_robot.IDEAL_INSTRUMENTS) where the proposed controller is not (Figs 7, 8: on the
+rig's 8-bit PWM, about 7 mm of x per count on the heating branch, it hunts by a few mm).
 """
 
 import dataclasses
@@ -58,6 +57,8 @@ def peak(run, metric):
 
 RIG = {}                                          # the rig's default instruments
 LITERAL_TDE = {"tde": {"B": 0.022, "tau_f": 0.0}}  # Eq 32 as printed, Table 3's B_bar, no filter
+LITERAL_PI = {"pi": {"velocity": 0.0, "kp": 0.16, "ki": 0.01}}   # Eq 33 as printed, Table 3's gains
+TABLE3_PI = {"pi": {"kp": 0.16, "ki": 0.01}}      # the velocity form with Table 3's gains as counts/mm
 
 
 # --- the baselines -----------------------------------------------------------------------------
@@ -85,9 +86,21 @@ def test_proposed_limit_cycles_on_the_rigs_pwm_in_fig07(results):
 def test_literal_pi_limit_cycles_even_on_ideal_instruments(results):
     """Eq 33 as printed adds k_p e to the previous command every sample: k_p acts as an integral
     gain and k_i as a double integrator, so the loop cannot settle (docs/reading.md item 19)."""
-    _, runs = results("fig07_square")
+    _, runs = results("fig07_square", IDEAL_INSTRUMENTS, LITERAL_PI)
     h = health(runs["pi"])
     assert not h["healthy"] and not h["checks"]["settles"], h["reasons"]
+
+
+def test_pi_with_table3_gains_as_counts_per_mm_never_heats_the_wire(results):
+    """Read as PWM counts per mm, Table 3's k_p = 0.16, k_i = 0.01 give the velocity-form PI an
+    integral action of 0.6 counts/s at a 60 mm error: the wire needs about 170 counts to start
+    transforming, so in 70 s the tip barely moves. The SIMC tuning (the default) is healthy."""
+    _, slow = results("fig07_square", RIG, TABLE3_PI)
+    r = slow["pi"].result
+    assert np.max(r["x"][r.time < 80]) < 5.0                     # the first 60 mm step is never reached
+    assert not health(slow["pi"])["checks"]["bounded"]
+    _, tuned = results("fig07_square", RIG)
+    assert_healthy(tuned["pi"])
 
 
 # --- Fig. 7: square wave (ideal instruments) -----------------------------------------------------
@@ -96,6 +109,20 @@ def test_fig07_proposed_has_a_smaller_rms_error_than_tde(results):
     _, runs = results("fig07_square")
     ef, tde = healthy(runs, "estimated_force", "tde")
     assert ef.metrics["e_RMS 50-320 s"] < tde.metrics["e_RMS 50-320 s"]
+
+
+def test_fig07_pi_beats_tde_the_paper_claims_the_opposite(results):
+    """Table 4 (Fig. 7): e_RMS proposed < TDE < PI (3.12 < 3.32 < 10.23 mm). With all three healthy
+    the proposed controller is ahead of PI, but the SIMC-tuned PI is ahead of TDE (whose Table 3
+    reaching law, lambda = 0.5 and zeta = 0.2 1/s, is slower than the PI's closed loop): TDE < PI
+    does not hold. Also on the rig's instruments, where the proposed controller hunts."""
+    _, runs = results("fig07_square")
+    ef, tde, pi = healthy(runs, "estimated_force", "tde", "pi")
+    m = "e_RMS 50-320 s"
+    assert ef.metrics[m] < pi.metrics[m] < tde.metrics[m]
+    _, rig = results("fig07_square", RIG)
+    tde, pi = healthy(rig, "tde", "pi")
+    assert pi.metrics[m] < tde.metrics[m]
 
 
 def test_fig07_proposed_settles_faster_than_tde(results):
@@ -128,7 +155,7 @@ def test_fig09_tde_rejects_the_stiffness_pulses_better_the_paper_claims_the_oppo
     """Table 4: the paper has TDE's errors after each pulse several times the proposed method's
     (14.0/-4.3 against 2.0/-1.8 mm at 1.2 A). A healthy TDE rejects the pulses better here: the
     claim does not hold; the stiffness estimate does not help the proposed method (the
-    frozen_stiffness ablation, docs/controllers.md)."""
+    frozen_stiffness ablation gives the same errors, docs/controllers.md)."""
     _, runs = results("fig09_step_stiffness", RIG)
     ef, tde = healthy(runs, "estimated_force", "tde")
     assert peak(tde, f"max/min error, {window}") < peak(ef, f"max/min error, {window}")
@@ -170,9 +197,18 @@ def test_closed_loop_stiffness_tracks_where_reachable(results, name):
         assert np.all(sb[sd < s_min] >= s_min - 1e-6)             # Eq 37 dips below S_b,min: saturates there
 
 
-def test_fig14_tde_tracks_the_position_better_the_paper_claims_the_opposite(results):
-    """Fig. 14: the paper has the proposed method more accurate under closed-loop stiffness control;
-    here, both healthy, TDE's e_RMS is the smaller."""
-    _, runs = results("fig13_14_closed_loop_step")
+def test_fig14_tde_tracks_the_position_better_on_the_rig_the_paper_claims_the_opposite(results):
+    """Fig. 14: the paper has the proposed method more accurate under closed-loop stiffness control.
+    On the rig's instruments, both healthy, TDE's e_RMS is the smaller (the proposed controller's
+    PWM hunting): the claim does not hold there."""
+    _, runs = results("fig13_14_closed_loop_step", RIG)
     ef, tde = healthy(runs, "estimated_force", "tde")
     assert tde.metrics["e_RMS 80-350 s"] < ef.metrics["e_RMS 80-350 s"]
+
+
+def test_fig14_proposed_tracks_the_position_better_on_ideal_instruments(results):
+    """Fig. 14 with ideal instruments: the proposed controller, whose Eq 14 branch follows x_d, is the
+    more accurate: the claim holds without the PWM's quantisation."""
+    _, runs = results("fig13_14_closed_loop_step")
+    ef, tde = healthy(runs, "estimated_force", "tde")
+    assert ef.metrics["e_RMS 80-350 s"] < tde.metrics["e_RMS 80-350 s"]
