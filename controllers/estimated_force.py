@@ -23,8 +23,12 @@ class EstimatedForceController(SampledBlock):
     u_RBF   = W^T H(e, de/dt), W <- W + alpha s H                                  (Eqs 16-19, 24)
 
     Signs: e = x_d - x (docs/reading.md; the printed e = x - x_d with positive gains would be
-    positive feedback). de/dt = dx_d/dt - (x(k) - x(k-1))/period (the measured part is 0 at the
-    first sample), so a reference step injects no derivative impulse.
+    positive feedback). de/dt = dx_d/dt - (xf(k) - xf(k-1))/period (the measured part is 0 at the
+    first sample), so a reference step injects no derivative impulse. xf is x_meas through the
+    same critically damped low-pass as the TDE's (controllers/tde.py: two backward-Euler stages of
+    time constant `tau_f`, a = tau_f/(tau_f + period)); tau_f = 0 is the printed law, xf = x. e
+    uses the unfiltered x. Without it one 12-bit ADC step (0.41 mm at 50 mm) moves de/dt by
+    8 mm/s and the command by psi q 8 = 0.43 V (docs/controllers.md, "Estimated force").
 
     The Eq 14 branch (docs/controllers.md, "Estimated force"): with `branch_by` = 1 (default) it
     follows the commanded motion, heating while x_d rises, cooling while it falls (by more than
@@ -61,6 +65,8 @@ class EstimatedForceController(SampledBlock):
         "d": Param(8e-3, "m", "tendon offset d, Eq 10 (Table 1)", min=1e-9),
         "V_min": Param(0.0, "V", "lowest voltage command (the driver's)"),
         "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)"),
+        "tau_f": Param(0.1, "s", "time constant of each stage of the critically damped low-pass on x_meas for "
+                                 "de/dt (the TDE's); 0: the printed law", min=0.0),
         "branch_by": Param(1.0, "1", "Eq 14 branch chosen by 1: the direction of x_d; 0: the direction of F_d",
                            min=0.0, max=1.0),
         "branch_band": Param(1e-4, "N", "change of F_d per sample that switches the Eq 14 branch (branch_by = 0)",
@@ -77,7 +83,8 @@ class EstimatedForceController(SampledBlock):
     outputs = {"V_sma2": Port("V", "SMA-2 voltage command, Eq 23"),
                "F_d_est": Port("N", "estimated bending force F_d, Eq 10"),
                "V_ff": Port("V", "feed-forward f2, Eq 14")}
-    memories = {"x_prev": Memory(0.0, "mm", "x at the last sample"),
+    memories = {"x_prev": Memory(0.0, "mm", "xf at the last sample (the filtered x_meas)"),
+                "xs": Memory(0.0, "mm", "first stage of the x_meas filter at the last sample"),
                 "F_prev": Memory(0.0, "N", "F_d at the last sample (the output F_d_est)"),
                 "heating": Memory(1.0, "1", "Eq 14 branch: 1 heating, 0 cooling"),
                 "x_ref_prev": Memory(0.0, "mm", "x_d at the last sample"),
@@ -113,8 +120,11 @@ class EstimatedForceController(SampledBlock):
         heating = sp.Piecewise((x.heating, first), (1, rises), (0, falls), (x.heating, True))
         v_ff = sp.Piecewise((held, first), (ff_heat, rises), (ff_cool, falls), (held, True))
         e = u.x_ref - u.x_meas
+        a = p.tau_f / (p.tau_f + p.period)
+        xs = a * sp.Piecewise((u.x_meas, first), (x.xs, True)) + (1 - a) * u.x_meas
         x_prev = sp.Piecewise((u.x_meas, first), (x.x_prev, True))      # no past sample: de = dx_d/dt
-        de = u.x_ref_dot - (u.x_meas - x_prev) / p.period
+        xf = a * x_prev + (1 - a) * xs
+        de = u.x_ref_dot - (xf - x_prev) / p.period
         s = p.c * e + de                                                                   # Eq 22
         W = elements(x, "w")
         H = rbf.hidden(e, de, elements(p, "D_e"), elements(p, "D_de"), p.sigma)
@@ -123,7 +133,7 @@ class EstimatedForceController(SampledBlock):
         saturated = rbf.at_least(v, p.V_max) * rbf.is_positive(s) + rbf.at_least(p.V_min, v) * rbf.is_positive(-s)
         learning = 1 - p.anti_windup * saturated
         W = rbf.learn(W, H, s, p.alpha, p.period, p.rbf_continuous, p.rbf_limit, learning)  # Eq 24
-        return {"x_prev": u.x_meas, "F_prev": force, "heating": heating, "x_ref_prev": u.x_ref, **assign("w", W),
+        return {"x_prev": xf, "xs": xs, "F_prev": force, "heating": heating, "x_ref_prev": u.x_ref, **assign("w", W),
                 "V": clip(v, p.V_min, p.V_max), "V_ff": v_ff}
 
     def output(self, t, x, u, p):

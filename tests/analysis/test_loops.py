@@ -104,11 +104,14 @@ def test_linearisation_against_simulation(name):
 
 def test_transfer_functions_in_lowest_terms():
     """Uncontrollable and unobservable memories are cancelled exactly: the estimated-force controller's
-    21 memories (9 RBF weights) leave two poles, 1 (the RBF's integrator) and 0; the PI's pole at 1 (and
+    memories (9 RBF weights) leave the RBF's integrator at 1 and the low-pass's double pole (0 without it); the PI's pole at 1 (and
     the printed Eq 33's double pole) is exact; without learning (alpha = 0) the weights drop out."""
+    a = 0.1 / (0.1 + 0.05)                     # the two stages of the low-pass on x_meas for de/dt
     ef = an.controller_tf("estimated_force", 0.05)
-    np.testing.assert_allclose(np.squeeze(ef.den[0][0]), [1.0, -1.0, 0.0], atol=1e-15)
-    smc = an.controller_tf("estimated_force_smc", 0.05)
+    np.testing.assert_allclose(np.squeeze(ef.den[0][0]), np.polymul([1.0, -1.0], [1.0, -2 * a, a * a]), atol=1e-12)
+    printed = an.controller_tf("estimated_force", 0.05, {"tau_f": 0.0})
+    np.testing.assert_allclose(np.squeeze(printed.den[0][0]), [1.0, -1.0, 0.0], atol=1e-15)
+    smc = an.controller_tf("estimated_force_smc", 0.05, {"tau_f": 0.0})
     np.testing.assert_allclose(np.squeeze(smc.den[0][0]), [1.0, 0.0], atol=1e-15)
     pi = an.controller_tf("pi", 0.05)       # the velocity form: one integrator, k_p + k_i dt, -k_p
     np.testing.assert_allclose(np.squeeze(pi.den[0][0]), [1.0, -1.0], atol=1e-15)

@@ -90,7 +90,7 @@ def test_learning_happens_after_the_output():
 
 
 def test_sequence_matches_hand_computation():
-    c = make()
+    c = make(tau_f=0.0)                           # the printed law: de/dt from the raw x_meas
     seq = [  # t, x_ref, x_ref_dot, x_meas, S_b
         (0.00, 50.0, 0.0, 49.9, S_MIN),
         (0.05, 50.0, 0.0, 49.95, S_MIN),     # de = -(0.05/0.05) = -1, force held
@@ -127,7 +127,7 @@ def test_sequence_matches_hand_computation():
 
 def test_explicit_second_sample():
     """The second sample written out: de from the measured motion, u_RBF = alpha s0 H0 . H1."""
-    c = make()
+    c = make(tau_f=0.0)
     c.step(0.0, inp(50.0, 0.0, 49.9))
     out = c.step(0.05, inp(50.0, 0.0, 49.95))
     s0 = 5.0 * 0.1
@@ -138,6 +138,25 @@ def test_explicit_second_sample():
     F = force(50.0, S_MIN)
     v = 4.4 + 5.0 * (F - 0.806) ** 3 + 1.458e-2 * (u_rbf + 3.7 * s1 + 0.01 * (s1 / 4.0))
     assert out["V_sma2"] == pytest.approx(v, rel=REL)
+
+
+def test_de_from_the_filtered_position():
+    """The default: de/dt from x_meas through two backward-Euler stages (a = tau_f/(tau_f + dt)),
+    started at the first measurement; e from the raw x_meas."""
+    c = make()
+    a = 0.1 / (0.1 + DT)
+    c.step(0.0, inp(50.0, 0.0, 49.9))                   # xs = xf = 49.9
+    out = c.step(DT, inp(50.0, 0.0, 50.31))             # one 12-bit ADC step up
+    xs = a * 49.9 + (1 - a) * 50.31
+    xf = a * 49.9 + (1 - a) * xs
+    de = -(xf - 49.9) / DT
+    assert de == pytest.approx(-8.2 * (1 - a) ** 2, rel=1e-9)     # the raw difference, -8.2 mm/s, times (1-a)^2
+    s0, e1 = 5.0 * 0.1, 50.0 - 50.31
+    s1 = 5.0 * e1 + de
+    u_rbf = 0.01 * s0 * dot(hidden(0.1, 0.0), hidden(e1, de))
+    v = v_heat(force(50.0, S_MIN)) + PSI * (u_rbf + Q * s1 + EPS * sat(s1 / DELTA))
+    assert out["V_sma2"] == pytest.approx(v, rel=REL)
+    assert c.memories()["x_prev"] == pytest.approx(xf, rel=REL)
 
 
 def test_sign_function_saturates_beyond_delta():
