@@ -17,8 +17,12 @@ where x_ref and S_d are constant, "track" where either moves. Each window of at 
                   mean at most twice those of x_ref and S_d, plus 4
   not_pinned      the command at V_min/V_max (PWM 0/255) in at most `pinned` of the tail
 
-A claim is counted as holding in a configuration only where every controller it compares is
-healthy there; a configuration with an unhealthy controller is reported as such, never as a win.
+A claim is counted in a configuration only where every baseline it compares (TDE, PI) is healthy
+there; a configuration with an unhealthy baseline is reported as such, never as a win. The
+proposed controller's own health does not gate a claim: its hunting or drift is in its metrics,
+and excluding the configurations where it is unhealthy would hide exactly its failures. Each
+counted outcome records whether the proposed controller was healthy, and the report says how
+many held or failed with it unhealthy.
 """
 
 from __future__ import annotations
@@ -369,22 +373,26 @@ CLAIMS = (
 
 def evaluate(claim: Claim, result: dict) -> dict:
     """A claim in one configuration: {"outcome": holds|fails|unhealthy|error, "margin", "comparisons",
-    "unhealthy": [...]} from the study's task result."""
+    "unhealthy": [the unhealthy baselines], "proposed_healthy": bool | None} from the study's task
+    result; "unhealthy" (not counted) only for an unhealthy baseline."""
     if "error" in result:
-        return {"outcome": "error", "margin": None, "comparisons": [], "unhealthy": [], "error": result["error"]}
+        return {"outcome": "error", "margin": None, "comparisons": [], "unhealthy": [], "proposed_healthy": None,
+                "error": result["error"]}
     runs = result["runs"]
     missing = [c for c in claim.controllers if c not in runs]
     if missing:
-        return {"outcome": "error", "margin": None, "comparisons": [], "unhealthy": [],
+        return {"outcome": "error", "margin": None, "comparisons": [], "unhealthy": [], "proposed_healthy": None,
                 "error": f"the study ran no {', '.join(missing)}"}
-    sick = [c for c in claim.controllers if not runs[c]["health"]["healthy"]]
+    sick = [c for c in claim.controllers if c != PROPOSED and not runs[c]["health"]["healthy"]]
+    proposed = bool(runs[PROPOSED]["health"]["healthy"]) if PROPOSED in claim.controllers else None
     comparisons = [(label, float(m)) for label, m in claim.compare(runs)]
     margin = min((m for _, m in comparisons), default=math.nan)
     if sick:
         outcome = "unhealthy"
     else:
         outcome = "holds" if all(m > 0 for _, m in comparisons) else "fails"
-    return {"outcome": outcome, "margin": margin, "comparisons": comparisons, "unhealthy": sick}
+    return {"outcome": outcome, "margin": margin, "comparisons": comparisons, "unhealthy": sick,
+            "proposed_healthy": proposed}
 
 
 # -- the unknowns the paper does not give ----------------------------------------------------
@@ -627,6 +635,8 @@ def summary(st: ClaimsStudy) -> dict:
         evals = [evaluate(c, r[c.study]) for r in st.results]
         counts = {o: sum(e["outcome"] == o for e in evals) for o in ("holds", "fails", "unhealthy", "error")}
         counted = counts["holds"] + counts["fails"]
+        sick_proposed = {o: sum(e["outcome"] == o and e["proposed_healthy"] is False for e in evals)
+                         for o in ("holds", "fails")}
         labels = [lab for e in evals for lab, _ in e["comparisons"]]
         per = {}
         for lab in dict.fromkeys(labels):
@@ -635,12 +645,13 @@ def summary(st: ClaimsStudy) -> dict:
         nom = evaluate(c, st.nominal[c.study])
         claims[c.id] = {
             "figure": c.figure, "statement": c.statement, "study": c.study, "controllers": list(c.controllers),
-            "unit": c.unit, "counts": counts, "n": len(evals),
+            "unit": c.unit, "counts": counts, "n": len(evals), "proposed_unhealthy": sick_proposed,
             "fraction_holds": counts["holds"] / len(evals) if evals else math.nan,
             "fraction_holds_where_counted": counts["holds"] / counted if counted else math.nan,
             "margin": _quantiles([e["margin"] for e in evals if e["outcome"] in ("holds", "fails")]),
             "comparisons": per,
             "per_configuration": [{"outcome": e["outcome"], "margin": e["margin"], "unhealthy": e["unhealthy"],
+                                   "proposed_healthy": e["proposed_healthy"],
                                    **({"error": e["error"]} if "error" in e else {})} for e in evals],
             "nominal": nom,
         }
@@ -687,13 +698,14 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
         f"{st.samples} configurations drawn with seed {st.seed} (numpy.random.default_rng), each running "
         f"{len(st.studies)} studies ({', '.join(st.studies)}): {st.samples * len(st.studies)} scenario runs plus "
         f"the nominal ones, in {st.wall_time:.0f} s on {st.workers} Dask worker(s).",
-        "A claim is counted in a configuration only where every controller it compares is healthy there "
-        "(stable, no limit cycle, settles, not pinned at a voltage limit: docs/claims.md); an unhealthy "
-        "baseline is never counted as a win.", "",
+        "A claim is counted in a configuration only where every baseline it compares (TDE, PI) is healthy "
+        "there (stable, no limit cycle, settles, not pinned at a voltage limit: docs/claims.md); an unhealthy "
+        "baseline is never counted as a win. The proposed controller's health does not gate a claim (that "
+        "would hide its failures); \"proposed unhealthy\" counts the holds and fails in which it was.", "",
         "## Claims", "",
-        "| claim | figure | statement | holds | fails | not counted: unhealthy | errors | holds where counted | "
-        "margin median [5 %, 95 %] |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| claim | figure | statement | holds | fails | not counted: a baseline unhealthy | errors | "
+        "holds where counted | proposed unhealthy (holds, fails) | margin median [5 %, 95 %] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for cid, c in summ["claims"].items():
         n, k, m = c["n"], c["counts"], c["margin"]
@@ -702,7 +714,8 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
         if m["n_infinite"]:
             margin += f" ({m['n_infinite']} infinite)"
         lines.append(f"| {cid} | {c['figure']} | {c['statement']} | {k['holds']}/{n} ({100 * k['holds'] / n:.0f} %) | "
-                     f"{k['fails']}/{n} | {k['unhealthy']}/{n} | {k['error']}/{n} | {where} | {margin} |")
+                     f"{k['fails']}/{n} | {k['unhealthy']}/{n} | {k['error']}/{n} | {where} | "
+                     f"{c['proposed_unhealthy']['holds']}, {c['proposed_unhealthy']['fails']} | {margin} |")
     lines += ["", "Per comparison (positive where counted):", ""]
     for cid, c in summ["claims"].items():
         parts = [f"{lab}: {p['positive']}/{p['counted']}" for lab, p in c["comparisons"].items()]

@@ -131,6 +131,16 @@ def test_an_unhealthy_baseline_is_never_a_win():
     assert r["outcome"] == "unhealthy" and r["unhealthy"] == ["tde"]
 
 
+def test_an_unhealthy_proposed_controller_is_counted_with_its_metrics():
+    """Its hunting is in its metrics: the configuration counts (a win or a loss), flagged."""
+    loses = C.evaluate(FIG07, summaries({"e_RMS 50-320 s": 9.0}, {"e_RMS 50-320 s": 5.0}, {"e_RMS 50-320 s": 10.0},
+                                        healthy=("tde", "pi")))
+    assert loses["outcome"] == "fails" and loses["proposed_healthy"] is False and loses["unhealthy"] == []
+    wins = C.evaluate(FIG07, summaries({"e_RMS 50-320 s": 3.0}, {"e_RMS 50-320 s": 5.0}, {"e_RMS 50-320 s": 10.0},
+                                       healthy=("tde", "pi")))
+    assert wins["outcome"] == "holds" and wins["proposed_healthy"] is False
+
+
 def test_pulse_windows_compare_max_and_min_separately():
     names = ["max/min error, 1.2 A pulse", "max/min error, 0.8 A pulse", "max/min error, 0.6 A pulse"]
     ef = {n: [1.0, -1.0] for n in names}
@@ -215,16 +225,17 @@ def test_claims_writes_markdown_png_and_strict_json(claims_run):
         assert f"| {cid} | {c['figure']} |" in md and f"{k['holds']}/2" in md
 
 
-def test_claims_count_only_healthy_configurations(claims_run):
+def test_claims_count_only_configurations_with_healthy_baselines(claims_run):
     _, out = claims_run
     doc = json.loads((out / "claims.json").read_text())
     for cid, c in doc["claims"].items():
         for config, e in zip(doc["configurations"], c["per_configuration"]):
             runs = config["studies"][c["study"]].get("runs", {})
-            healthy = [runs[k]["health"]["healthy"] for k in c["controllers"] if k in runs]
+            baselines = [runs[k]["health"]["healthy"] for k in c["controllers"] if k in runs and k != "estimated_force"]
             if e["outcome"] in ("holds", "fails"):
-                assert all(healthy), (cid, e)
+                assert all(baselines), (cid, e)
+                assert e["proposed_healthy"] == runs["estimated_force"]["health"]["healthy"], (cid, e)
             if e["outcome"] == "unhealthy":
-                assert not all(healthy) and e["unhealthy"]
+                assert not all(baselines) and e["unhealthy"]
             if e["outcome"] == "holds":
                 assert e["margin"] > 0
