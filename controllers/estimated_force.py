@@ -26,8 +26,8 @@ class EstimatedForceController(SampledBlock):
     positive feedback). de/dt = dx_d/dt - (xf(k) - xf(k-1))/period (the measured part is 0 at the
     first sample), so a reference step injects no derivative impulse. xf is x_meas through the
     same critically damped low-pass as the TDE's (controllers/tde.py: two backward-Euler stages of
-    time constant `tau_f`, a = tau_f/(tau_f + period)); tau_f = 0 is the printed law, xf = x. e
-    uses the unfiltered x. Without it one 12-bit ADC step (0.41 mm at 50 mm) moves de/dt by
+    time constant `tau_f`, a = tau_f/(tau_f + period)), as long as the loop keeps a 6 dB gain
+    margin (0.05 s); tau_f = 0 is the printed law, xf = x. e uses the unfiltered x. Without it one 12-bit ADC step (0.41 mm at 50 mm) moves de/dt by
     8 mm/s and the command by psi q 8 = 0.43 V (docs/controllers.md, "The estimated-force
     controller as built here").
 
@@ -66,8 +66,9 @@ class EstimatedForceController(SampledBlock):
         "d": Param(8e-3, "m", "tendon offset d, Eq 10 (Table 1)", min=1e-9),
         "V_min": Param(0.0, "V", "lowest voltage command (the driver's)"),
         "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)"),
-        "tau_f": Param(0.1, "s", "time constant of each stage of the critically damped low-pass on x_meas for "
-                                 "de/dt (the TDE's); 0: the printed law", min=0.0),
+        "tau_f": Param(0.05, "s", "time constant of each stage of the critically damped low-pass on x_meas for "
+                                  "de/dt (the TDE's filter): a 6 dB gain margin on the linearised heating loop "
+                                  "kept, as for TDE's B_bar; 0: the printed law", min=0.0),
         "branch_by": Param(1.0, "1", "Eq 14 branch chosen by 1: the direction of x_d; 0: the direction of F_d",
                            min=0.0, max=1.0),
         "branch_band": Param(1e-4, "N", "change of F_d per sample that switches the Eq 14 branch (branch_by = 0)",

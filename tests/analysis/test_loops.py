@@ -106,7 +106,7 @@ def test_transfer_functions_in_lowest_terms():
     """Uncontrollable and unobservable memories are cancelled exactly: the estimated-force controller's
     memories (9 RBF weights) leave the RBF's integrator at 1 and the low-pass's double pole (0 without it); the PI's pole at 1 (and
     the printed Eq 33's double pole) is exact; without learning (alpha = 0) the weights drop out."""
-    a = 0.1 / (0.1 + 0.05)                     # the two stages of the low-pass on x_meas for de/dt
+    a = 0.05 / (0.05 + 0.05)                   # the two stages of the low-pass on x_meas for de/dt
     ef = an.controller_tf("estimated_force", 0.05)
     np.testing.assert_allclose(np.squeeze(ef.den[0][0]), np.polymul([1.0, -1.0], [1.0, -2 * a, a * a]), atol=1e-12)
     printed = an.controller_tf("estimated_force", 0.05, {"tau_f": 0.0})

@@ -144,7 +144,7 @@ def test_de_from_the_filtered_position():
     """The default: de/dt from x_meas through two backward-Euler stages (a = tau_f/(tau_f + dt)),
     started at the first measurement; e from the raw x_meas."""
     c = make()
-    a = 0.1 / (0.1 + DT)
+    a = 0.05 / (0.05 + DT)
     c.step(0.0, inp(50.0, 0.0, 49.9))                   # xs = xf = 49.9
     out = c.step(DT, inp(50.0, 0.0, 50.31))             # one 12-bit ADC step up
     xs = a * 49.9 + (1 - a) * 50.31

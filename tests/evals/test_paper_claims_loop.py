@@ -144,12 +144,17 @@ def test_fig08_proposed_has_the_smallest_peak_error(results, instruments):
 
 
 # --- Fig. 9: step and open-loop stiffness pulses ---------------------------------------------------
-@pytest.mark.parametrize("instruments", ["rig", "ideal"])
-def test_fig09_proposed_settles_faster_after_the_step(results, instruments):
-    """Fig. 9: settling after the step, proposed 40 s against TDE 70 s. Holds with both instruments."""
-    _, runs = results("fig09_step_stiffness", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
-    ef, tde = healthy(runs, "estimated_force", "tde")
-    assert ef.metrics["settling after the step"] < tde.metrics["settling after the step"]
+def test_fig09_proposed_settles_faster_after_the_step_with_ideal_instruments(results):
+    """Fig. 9: settling after the step, proposed 40 s against TDE 70 s. Holds with ideal instruments;
+    on the rig's ADC the proposed controller's reading leaves the 1 mm band now and then for much
+    longer than TDE's (it hunts by about an ADC step): the claim does not hold there."""
+    m = "settling after the step"
+    _, ideal = results("fig09_step_stiffness")
+    ef, tde = healthy(ideal, "estimated_force", "tde")
+    assert ef.metrics[m] < 0.6 * tde.metrics[m]
+    _, rig = results("fig09_step_stiffness", RIG)
+    ef, tde = healthy(rig, "estimated_force", "tde")
+    assert tde.metrics[m] < ef.metrics[m]
 
 
 @pytest.mark.parametrize("instruments", ["rig", "ideal"])
@@ -179,16 +184,16 @@ def test_fig09_estimated_force_tracks_the_measured_bending_force(results):
 
 
 # --- Fig. 10: sine and stiffness pulses -------------------------------------------------------------
-def test_fig10_tde_is_ahead_on_the_rig_the_paper_claims_the_opposite(results):
+def test_fig10_tde_is_ahead_on_the_rig_the_proposed_with_ideal_instruments(results):
     """Table 4 (Fig. 10): the paper has the proposed method ahead in every window. On the rig's
-    instruments, TDE's largest error is the smaller in two windows of three and the proposed
-    method's is never smaller by more than 0.5 mm: the claim does not hold."""
-    sc, runs = results("fig10_sine_stiffness", RIG)
-    tde, = healthy(runs, "tde")
-    ef = runs["estimated_force"]
-    ahead = [peak(tde, m.name) < peak(ef, m.name) for m in sc.metrics]
-    assert sum(ahead) >= 2
-    assert all(peak(ef, m.name) > peak(tde, m.name) - 0.5 for m in sc.metrics)
+    instruments TDE's largest error is the smaller in two windows of three: the claim does not
+    hold. With ideal instruments the proposed method's is the smaller in every window: it holds."""
+    sc, rig = results("fig10_sine_stiffness", RIG)
+    ef, tde = healthy(rig, "estimated_force", "tde")
+    assert sum(peak(tde, m.name) < peak(ef, m.name) for m in sc.metrics) >= 2
+    _, ideal = results("fig10_sine_stiffness")
+    ef, tde = healthy(ideal, "estimated_force", "tde")
+    assert all(peak(ef, m.name) < peak(tde, m.name) for m in sc.metrics)
 
 
 # --- Figs 13-16: closed-loop stiffness ----------------------------------------------------------------
@@ -207,25 +212,23 @@ def test_closed_loop_stiffness_tracks_where_reachable(results, name):
         assert np.all(sb[sd < s_min] >= s_min - 1e-6)             # Eq 37 dips below S_b,min: saturates there
 
 
-def test_fig14_is_a_tie_on_the_rig_and_holds_on_ideal_instruments(results):
-    """Fig. 14: the paper has the proposed method more accurate under closed-loop stiffness control.
-    On the rig's instruments both e_RMS are within 25 % of each other (about one ADC step of
-    hunting each): no claim either way. With ideal instruments the proposed method's is less than
-    half TDE's: the claim holds there."""
+@pytest.mark.parametrize("name", ["fig13_14_closed_loop_step", "fig15_16_closed_loop_sine"])
+def test_figs14_16_tde_is_ahead_on_the_rig_the_proposed_with_ideal_instruments(results, name):
+    """Figs 14 and 16: the paper has the proposed method more accurate (and oscillating less) under
+    closed-loop stiffness control. On the rig's instruments TDE's e_RMS is the smaller: the claims
+    do not hold. With ideal instruments the proposed method's is the smaller: they hold."""
     m = "e_RMS 80-350 s"
-    _, rig = results("fig13_14_closed_loop_step", RIG)
+    _, rig = results(name, RIG)
     ef, tde = healthy(rig, "estimated_force", "tde")
-    assert 0.8 < ef.metrics[m] / tde.metrics[m] < 1.25
+    assert tde.metrics[m] < ef.metrics[m]
+    _, ideal = results(name)
+    ef, tde = healthy(ideal, "estimated_force", "tde")
+    assert ef.metrics[m] < tde.metrics[m]
+
+
+def test_fig14_holds_by_a_factor_two_on_ideal_instruments(results):
+    """With ideal instruments Fig. 14's proposed e_RMS is less than half TDE's."""
+    m = "e_RMS 80-350 s"
     _, ideal = results("fig13_14_closed_loop_step")
     ef, tde = healthy(ideal, "estimated_force", "tde")
     assert ef.metrics[m] < 0.5 * tde.metrics[m]
-
-
-def test_fig16_tde_tracks_the_sine_better_the_paper_claims_the_opposite(results):
-    """Fig. 16: the paper has the proposed method oscillating less under closed-loop stiffness
-    control on a sine. TDE's e_RMS is the smaller with both instruments: the claim does not hold."""
-    m = "e_RMS 80-350 s"
-    for plant in (RIG, IDEAL_INSTRUMENTS):
-        _, runs = results("fig15_16_closed_loop_sine", plant)
-        tde, = healthy(runs, "tde")
-        assert tde.metrics[m] < runs["estimated_force"].metrics[m]
