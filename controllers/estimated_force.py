@@ -27,12 +27,11 @@ class EstimatedForceController(SampledBlock):
     first sample), so a reference step injects no derivative impulse. xf is x_meas through the
     same critically damped low-pass as the TDE's (controllers/tde.py: two backward-Euler stages of
     time constant `tau_f`, a = tau_f/(tau_f + period)), as long as the loop keeps a 6 dB gain
-    margin (0.05 s); tau_f = 0 is the printed law, xf = x. e uses the unfiltered x. Without it one 12-bit ADC step (0.41 mm at 50 mm) moves de/dt by
-    8 mm/s and the command by psi q 8 = 0.43 V (docs/controllers.md, "The estimated-force
-    controller as built here").
+    margin (0.05 s); tau_f = 0 is the printed law, xf = x. e uses the unfiltered x. Without the
+    filter one 12-bit ADC step (0.41 mm at 50 mm) moves de/dt by 8 mm/s and the command by
+    psi q 8 = 0.43 V (docs/controllers.md, "The estimated-force controller as built here").
 
-    The Eq 14 branch (same section): with `branch_by` = 1 (default) it
-    follows the commanded motion, heating while x_d rises, cooling while it falls (by more than
+    The Eq 14 branch (same section): with `branch_by` = 1 (default) it follows the commanded motion, heating while x_d rises, cooling while it falls (by more than
     `branch_band_x` per sample), held otherwise; a change of the stiffness then moves F_d along
     the branch it is on and never jumps the feed-forward between branches. `branch_by` = 0 is the
     reading of Eq 14 by the estimated force: heating while F_d rises, cooling while it falls (by

@@ -236,6 +236,8 @@ def test_analyse_writes_report_plots_and_json(tmp_path):
     assert TimeDelayController.params["B"].value == pytest.approx(data["B_max_heating_filtered"] / 2, rel=0.01)
     filtered = data["closed_loops"]["heating"]["tde_filtered"]
     assert filtered["status"] == "stable" and filtered["gain_margin_db"] == pytest.approx(6.0, abs=0.2)
+    # the estimated-force controller's low-pass keeps the same 6 dB (docs/controllers.md)
+    assert 6.0 < data["closed_loops"]["heating"]["estimated_force"]["gain_margin_db"] < 9.0
     text = (tmp_path / "analysis.md").read_text()
     assert "## Eq 31" in text and "## Analysis against simulation" in text
     held = [p for p in data["prediction"] if p["plant"] == "branch held"]
@@ -258,3 +260,15 @@ def test_pi_defaults_are_the_simc_tuning_of_the_heating_branch(plant, points):
     assert tight["kp"] == pytest.approx(2 * simc["kp"], rel=1e-9) and tight["ki"] > 3 * simc["ki"]
     with pytest.raises(an.AnalysisError, match="SIMC needs K, tau1, dt > 0"):
         an.simc_pi(0.0, r["tau1"], r["tau2"], 0.05)           # inside a minor loop: no gain to tune on
+
+
+def test_estimated_force_filter_is_the_largest_that_keeps_6_db(plant, points):
+    """tau_f = 0.05 s keeps a 6 dB gain margin on the linearised heating loop; the TDE's 0.1 s does not."""
+    op = points["heating"]
+    pd = an.discretize(linearize(plant, op), 0.05)
+
+    def margin(tau_f):
+        c = an.controller_tf("estimated_force", 0.05, {"tau_f": tau_f}, x_op=op.x, V_op=op.V)
+        return an.closed_loop(pd, c)["gain_margin_db"]
+    assert margin(0.05) > 6.0 > margin(0.075) > margin(0.1)
+    assert margin(0.0) > margin(0.05)                      # the filter costs margin: it is sized, not free
