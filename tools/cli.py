@@ -9,7 +9,7 @@
     smarobot analyse [SCENARIO] [-o DIR]         loop analysis with python-control: report, plots, JSON
     smarobot sweep SCENARIO --param NAME=LO:HI:N  a scenario over many overrides, on Dask
     smarobot claims [-o DIR] [--samples N]       the paper's claims over a sample of the unknowns, on Dask
-    smarobot list                                the diagrams the catalog knows
+    smarobot list                                the diagrams, the loop's blocks and the controllers
 
 Every error is one line on stderr and a non-zero exit status; never a traceback.
 """
@@ -204,11 +204,20 @@ def cmd_claims(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from smarobot.models.catalog import CATALOG, DEFAULT, resolve
+    from smarobot.models.catalog import BLOCKS, CATALOG, DEFAULT, resolve
 
+    print("diagrams:")
     for name in CATALOG:
         mark = " (default)" if name == DEFAULT else ""
-        print(f"{name:16s} {resolve(name).description}{mark}")
+        print(f"  {name:26s} {resolve(name).description}{mark}")
+    print("blocks of the loop, exported alone:")
+    for name in BLOCKS:
+        print(f"  {name:26s} {resolve(name).description.removeprefix(f'{name} alone: ')}")
+    from smarobot.controllers import REGISTRY
+
+    print("controllers by registry name (smarobot export NAME; a scenario's controllers):")
+    for name, cls in REGISTRY.items():
+        print(f"  {name:26s} {cls.__name__}")
     return 0
 
 
@@ -270,7 +279,7 @@ def parser() -> argparse.ArgumentParser:
         q.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=cmd_sweep)
     c.set_defaults(func=cmd_claims)
-    ls = sub.add_parser("list", help="list the diagrams of the catalog")
+    ls = sub.add_parser("list", help="list the diagrams, the loop's blocks and the controllers")
     ls.set_defaults(func=cmd_list)
     return p
 

@@ -114,3 +114,15 @@ def test_a_bug_is_not_reported_as_a_one_line_error(monkeypatch):
     monkeypatch.setattr(cli, "cmd_list", broken)
     with pytest.raises(KeyError):
         main(["list"])
+
+
+def test_list_shows_diagrams_blocks_and_controllers(capsys):
+    """`smarobot list`: every name `smarobot export` takes, in three groups."""
+    from smarobot.controllers import REGISTRY
+    from smarobot.models.catalog import BLOCKS, CATALOG
+
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    names = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
+    assert names == [*CATALOG, *BLOCKS, *REGISTRY]
+    assert "SoftRobot                  SMA soft robot" in out and "(default)" in out
