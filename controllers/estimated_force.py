@@ -27,7 +27,7 @@ class EstimatedForceController(SampledBlock):
     first sample), so a reference step injects no derivative impulse. xf is x_meas through the
     same critically damped low-pass as the TDE's (controllers/tde.py: two backward-Euler stages of
     time constant `tau_f`, a = tau_f/(tau_f + period)), as long as the loop keeps a 6 dB gain
-    margin (0.05 s); tau_f = 0 is the printed law, xf = x. e uses the unfiltered x. Without the
+    margin (0.075 s); tau_f = 0 is the printed law, xf = x. e uses the unfiltered x. Without the
     filter one 12-bit ADC step (0.41 mm at 50 mm) moves de/dt by 8 mm/s and the command by
     psi q 8 = 0.43 V (docs/controllers.md, "The estimated-force controller as built here").
 
@@ -61,11 +61,14 @@ class EstimatedForceController(SampledBlock):
         "c": Param(5.0, "1/s", "sliding-surface slope c, Eq 22 (Table 3)"),
         "alpha": Param(0.01, "1", "RBF learning rate alpha, Eq 24 (Table 3)"),
         **rbf.rbf_params("mm", "mm/s"),
+        # Eq 24 is printed as a rate, dW/dt = alpha s H: integrated by Euler (docs/controllers.md)
+        "rbf_continuous": Param(1.0, "1", "Eq 24 learning: 1 the rate dW/dt = alpha s H times the period "
+                                          "(as printed), 0 once per sample", min=0.0, max=1.0),
         "L": Param(0.1, "m", "backbone length L, Eq 10 (Table 1)", min=1e-9),
         "d": Param(8e-3, "m", "tendon offset d, Eq 10 (Table 1)", min=1e-9),
         "V_min": Param(0.0, "V", "lowest voltage command (the driver's)"),
         "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)"),
-        "tau_f": Param(0.05, "s", "time constant of each stage of the critically damped low-pass on x_meas for "
+        "tau_f": Param(0.075, "s", "time constant of each stage of the critically damped low-pass on x_meas for "
                                   "de/dt (the TDE's filter): a 6 dB gain margin on the linearised heating loop "
                                   "kept, as for TDE's B_bar; 0: the printed law", min=0.0),
         "branch_by": Param(1.0, "1", "Eq 14 branch chosen by 1: the direction of x_d; 0: the direction of F_d",

@@ -20,7 +20,9 @@ S_MIN = 662.7e-6       # S_b with all SMA-3 martensite [N m^2]
 
 
 def make(dt=DT, **params):
-    return native(EstimatedForceController, dt, **params)
+    """The block with Eq 24 learning once per sample (W <- W + alpha s H), which the hand
+    computations below write out; the default, the rate times dt, is test_default_learning_is_the_rate."""
+    return native(EstimatedForceController, dt, **{"rbf_continuous": 0.0, **params})
 
 
 def weights(c):
@@ -144,7 +146,7 @@ def test_de_from_the_filtered_position():
     """The default: de/dt from x_meas through two backward-Euler stages (a = tau_f/(tau_f + dt)),
     started at the first measurement; e from the raw x_meas."""
     c = make()
-    a = 0.05 / (0.05 + DT)
+    a = 0.075 / (0.075 + DT)
     c.step(0.0, inp(50.0, 0.0, 49.9))                   # xs = xf = 49.9
     out = c.step(DT, inp(50.0, 0.0, 50.31))             # one 12-bit ADC step up
     xs = a * 49.9 + (1 - a) * 50.31
@@ -267,5 +269,13 @@ def test_reset_restores_initial_state():
 
 def test_continuous_update_mode():
     c = make(rbf_continuous=1.0)
+    c.step(0.0, inp(30.0, 0.0, 29.0))
+    assert weights(c) == pytest.approx([ALPHA * 5.0 * DT * h for h in hidden(1.0, 0.0)], rel=REL)
+
+
+def test_default_learning_is_the_rate():
+    """Eq 24 is printed as dW/dt = alpha s H: by default the update is that rate times the period."""
+    c = native(EstimatedForceController, DT)
+    assert c.params["rbf_continuous"] == 1.0
     c.step(0.0, inp(30.0, 0.0, 29.0))
     assert weights(c) == pytest.approx([ALPHA * 5.0 * DT * h for h in hidden(1.0, 0.0)], rel=REL)

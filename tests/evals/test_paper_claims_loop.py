@@ -77,11 +77,12 @@ def test_literal_tde_is_not_healthy_on_the_rigs_instruments(results):
     assert_healthy(strong["tde"])
 
 
-def test_printed_proposed_law_hunts_on_the_rigs_adc(results):
-    """Eq 23 with de/dt from the raw x_meas (tau_f = 0): one 12-bit ADC step moves the command by
-    psi q dx/dt, about 0.43 V, and the loop hunts by several mm after Fig. 7's steps; with the
-    TDE's low-pass on x_meas (the default) it settles."""
-    _, printed = results("fig07_square", RIG, {"estimated_force": {"tau_f": 0.0}})
+def test_first_reading_of_the_proposed_law_hunts_on_the_rigs_adc(results):
+    """Eq 23 with de/dt from the raw x_meas (tau_f = 0) and Eq 24 learning once per sample (the
+    first port's reading): one 12-bit ADC step moves the command by psi q dx/dt, about 0.43 V,
+    the per-sample RBF integrates it fast, and the loop hunts by several mm after Fig. 7's steps;
+    with Eq 24 as the printed rate and the low-pass on x_meas (the defaults) it settles."""
+    _, printed = results("fig07_square", RIG, {"estimated_force": {"tau_f": 0.0, "rbf_continuous": 0.0}})
     assert not health(printed["estimated_force"])["checks"]["settles"]
     _, default = results("fig07_square", RIG)
     assert_healthy(default["estimated_force"])
@@ -120,13 +121,15 @@ def test_fig07_proposed_beats_pi_which_beats_tde_the_paper_has_tde_before_pi(res
     assert ef.metrics[m] < pi.metrics[m] < tde.metrics[m]
 
 
-def test_fig07_proposed_settles_faster_than_tde(results):
+def test_fig07_tde_settles_first_the_paper_claims_the_opposite(results):
     """Section 3.3: after the step down at 80 s the proposed method settles first (12 s vs 30 s).
-    Holds with ideal instruments (a 1 mm band). On the rig's ADC both readings leave the 1 mm band
-    now and then until the window ends, so the metric is the sensor's, not the loop's."""
+    With ideal instruments TDE enters the 1 mm band first: the proposed controller's last
+    millimetre is removed by its RBF integrator, which Eq 24's rate makes slow. On the rig's ADC
+    both readings leave the 1 mm band now and then until the window ends, so the metric is the
+    sensor's, not the loop's. The claim does not hold."""
     _, runs = results("fig07_square")
     ef, tde = healthy(runs, "estimated_force", "tde")
-    assert ef.metrics["settling after 80 s"] < tde.metrics["settling after 80 s"]
+    assert tde.metrics["settling after 80 s"] < ef.metrics["settling after 80 s"]
     _, rig = results("fig07_square", RIG)
     assert min(r.metrics["settling after 80 s"] for r in healthy(rig, "estimated_force", "tde")) > 60.0
 
@@ -144,17 +147,14 @@ def test_fig08_proposed_has_the_smallest_peak_error(results, instruments):
 
 
 # --- Fig. 9: step and open-loop stiffness pulses ---------------------------------------------------
-def test_fig09_proposed_settles_faster_after_the_step_with_ideal_instruments(results):
-    """Fig. 9: settling after the step, proposed 40 s against TDE 70 s. Holds with ideal instruments;
-    on the rig's ADC the proposed controller's reading leaves the 1 mm band now and then for much
-    longer than TDE's (it hunts by about an ADC step): the claim does not hold there."""
+@pytest.mark.parametrize("instruments", ["rig", "ideal"])
+def test_fig09_proposed_settles_faster_after_the_step(results, instruments):
+    """Fig. 9: settling after the step, proposed 40 s against TDE 70 s. Holds with both instruments
+    (the force feed-forward puts the tip near x_d at once)."""
     m = "settling after the step"
-    _, ideal = results("fig09_step_stiffness")
-    ef, tde = healthy(ideal, "estimated_force", "tde")
-    assert ef.metrics[m] < 0.6 * tde.metrics[m]
-    _, rig = results("fig09_step_stiffness", RIG)
-    ef, tde = healthy(rig, "estimated_force", "tde")
-    assert tde.metrics[m] < ef.metrics[m]
+    _, runs = results("fig09_step_stiffness", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
+    ef, tde = healthy(runs, "estimated_force", "tde")
+    assert ef.metrics[m] < tde.metrics[m]
 
 
 @pytest.mark.parametrize("instruments", ["rig", "ideal"])
@@ -212,23 +212,27 @@ def test_closed_loop_stiffness_tracks_where_reachable(results, name):
         assert np.all(sb[sd < s_min] >= s_min - 1e-6)             # Eq 37 dips below S_b,min: saturates there
 
 
-@pytest.mark.parametrize("name", ["fig13_14_closed_loop_step", "fig15_16_closed_loop_sine"])
-def test_figs14_16_tde_is_ahead_on_the_rig_the_proposed_with_ideal_instruments(results, name):
-    """Figs 14 and 16: the paper has the proposed method more accurate (and oscillating less) under
-    closed-loop stiffness control. On the rig's instruments TDE's e_RMS is the smaller: the claims
-    do not hold. With ideal instruments the proposed method's is the smaller: they hold."""
+def test_fig14_holds_on_the_rig_and_is_a_tie_with_ideal_instruments(results):
+    """Fig. 14: the paper has the proposed method more accurate under closed-loop stiffness control.
+    On the rig's instruments its e_RMS is the smaller: the claim holds. With ideal instruments both
+    are within 25 % of each other (about 0.1 mm): no claim either way."""
     m = "e_RMS 80-350 s"
-    _, rig = results(name, RIG)
+    _, rig = results("fig13_14_closed_loop_step", RIG)
     ef, tde = healthy(rig, "estimated_force", "tde")
-    assert tde.metrics[m] < ef.metrics[m]
-    _, ideal = results(name)
-    ef, tde = healthy(ideal, "estimated_force", "tde")
     assert ef.metrics[m] < tde.metrics[m]
-
-
-def test_fig14_holds_by_a_factor_two_on_ideal_instruments(results):
-    """With ideal instruments Fig. 14's proposed e_RMS is less than half TDE's."""
-    m = "e_RMS 80-350 s"
     _, ideal = results("fig13_14_closed_loop_step")
     ef, tde = healthy(ideal, "estimated_force", "tde")
-    assert ef.metrics[m] < 0.5 * tde.metrics[m]
+    assert 0.8 < ef.metrics[m] / tde.metrics[m] < 1.25
+
+
+def test_fig16_tde_is_ahead_on_the_rig_the_proposed_with_ideal_instruments(results):
+    """Fig. 16: the paper has the proposed method oscillating less under closed-loop stiffness
+    control on a sine. On the rig's instruments TDE's e_RMS is the smaller: the claim does not hold.
+    With ideal instruments the proposed method's is: it holds."""
+    m = "e_RMS 80-350 s"
+    _, rig = results("fig15_16_closed_loop_sine", RIG)
+    ef, tde = healthy(rig, "estimated_force", "tde")
+    assert tde.metrics[m] < ef.metrics[m]
+    _, ideal = results("fig15_16_closed_loop_sine")
+    ef, tde = healthy(ideal, "estimated_force", "tde")
+    assert ef.metrics[m] < tde.metrics[m]
