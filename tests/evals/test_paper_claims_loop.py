@@ -212,27 +212,28 @@ def test_closed_loop_stiffness_tracks_where_reachable(results, name):
         assert np.all(sb[sd < s_min] >= s_min - 1e-6)             # Eq 37 dips below S_b,min: saturates there
 
 
+def closed_loop_rms(results, name) -> dict:
+    """{instruments: (proposed, TDE) e_RMS 80-350 s} of a closed-loop stiffness scenario, both healthy."""
+    out = {}
+    for label, plant in (("rig", RIG), ("ideal", IDEAL_INSTRUMENTS)):
+        _, runs = results(name, plant)
+        out[label] = tuple(r.metrics["e_RMS 80-350 s"] for r in healthy(runs, "estimated_force", "tde"))
+    return out
+
+
 def test_fig14_holds_on_the_rig_and_is_a_tie_with_ideal_instruments(results):
     """Fig. 14: the paper has the proposed method more accurate under closed-loop stiffness control.
     On the rig's instruments its e_RMS is the smaller: the claim holds. With ideal instruments both
     are within 25 % of each other (about 0.1 mm): no claim either way."""
-    m = "e_RMS 80-350 s"
-    _, rig = results("fig13_14_closed_loop_step", RIG)
-    ef, tde = healthy(rig, "estimated_force", "tde")
-    assert ef.metrics[m] < tde.metrics[m]
-    _, ideal = results("fig13_14_closed_loop_step")
-    ef, tde = healthy(ideal, "estimated_force", "tde")
-    assert 0.8 < ef.metrics[m] / tde.metrics[m] < 1.25
+    e = closed_loop_rms(results, "fig13_14_closed_loop_step")
+    assert e["rig"][0] < e["rig"][1]
+    assert 0.8 < e["ideal"][0] / e["ideal"][1] < 1.25
 
 
 def test_fig16_tde_is_ahead_on_the_rig_the_proposed_with_ideal_instruments(results):
     """Fig. 16: the paper has the proposed method oscillating less under closed-loop stiffness
     control on a sine. On the rig's instruments TDE's e_RMS is the smaller: the claim does not hold.
     With ideal instruments the proposed method's is: it holds."""
-    m = "e_RMS 80-350 s"
-    _, rig = results("fig15_16_closed_loop_sine", RIG)
-    ef, tde = healthy(rig, "estimated_force", "tde")
-    assert tde.metrics[m] < ef.metrics[m]
-    _, ideal = results("fig15_16_closed_loop_sine")
-    ef, tde = healthy(ideal, "estimated_force", "tde")
-    assert ef.metrics[m] < tde.metrics[m]
+    e = closed_loop_rms(results, "fig15_16_closed_loop_sine")
+    assert e["rig"][1] < e["rig"][0]
+    assert e["ideal"][0] < e["ideal"][1]
