@@ -152,6 +152,12 @@ def points(plant):
     return {b: operating_point(plant, 35.0, b) for b in ("heating", "cooling", "minor")}
 
 
+@pytest.fixture(scope="module")
+def heating(plant, points):
+    """The plant linearised at the heating point, V_sma2 -> x_meas."""
+    return linearize(plant, points["heating"])
+
+
 def test_operating_points_sit_on_their_branches(points):
     h, c, m = points["heating"], points["cooling"], points["minor"]
     assert h.x == pytest.approx(35.0, abs=0.05) and c.x == pytest.approx(35.0, abs=0.05)
@@ -178,9 +184,9 @@ def test_operating_point_outside_the_range(plant):
         operating_point(plant, 90.0, "heating")
 
 
-def test_analysis_predicts_simulation(plant, points):
+def test_analysis_predicts_simulation(plant, points, heating):
     """B_bar at half the largest stable value converges; at twice it the loop runs away (held on its branch)."""
-    P = linearize(plant, points["heating"])
+    P = heating
     b_max = an.largest_stable_B(P, 0.05)
     assert 0.002 < b_max < 0.05
     pd = an.discretize(P, 0.05)
@@ -193,9 +199,9 @@ def test_analysis_predicts_simulation(plant, points):
     assert bad["tail_rms_error"] > 5.0 or bad["tail_voltage_peak_to_peak"] > 1.0
 
 
-def test_characteristic_polynomial_verdicts_equal_the_transfer_function_poles(plant, points):
+def test_characteristic_polynomial_verdicts_equal_the_transfer_function_poles(heating):
     """The fast stability verdict (two fixed polynomials) against ct.feedback's poles on 121 gains."""
-    P = linearize(plant, points["heating"])
+    P = heating
     for dt in (0.02, 0.05, 0.2):
         pd = an.discretize(P, dt)
         fast = an.tde_loop_stability(pd, dt)
@@ -245,13 +251,13 @@ def test_analyse_writes_report_plots_and_json(tmp_path):
     assert not held[1]["predicted_stable"] and held[1]["tail_rms_error"] > 5.0
 
 
-def test_pi_defaults_are_the_simc_tuning_of_the_heating_branch(plant, points):
+def test_pi_defaults_are_the_simc_tuning_of_the_heating_branch(heating):
     """controllers/pi.py's k_p, k_i are SIMC's (tau_c = 3 theta) on the linearised heating branch, in
     PWM counts: K = K_x V_supply/255; the tight tuning (tau_c = theta) is twice as fast and stiffer."""
     from smarobot.controllers import IncrementalPI
     from smarobot.controllers.pi import volts_per_count
 
-    r = second_order(linearize(plant, points["heating"]))
+    r = second_order(heating)
     simc = an.simc_pi(r["K_x"] * volts_per_count(), r["tau1"], r["tau2"], 0.05)
     assert simc["theta"] == pytest.approx(0.275, rel=1e-6) and simc["tau_c"] == pytest.approx(0.825, rel=1e-6)
     assert IncrementalPI.params["kp"].value == pytest.approx(simc["kp"], rel=0.01)
@@ -262,10 +268,10 @@ def test_pi_defaults_are_the_simc_tuning_of_the_heating_branch(plant, points):
         an.simc_pi(0.0, r["tau1"], r["tau2"], 0.05)           # inside a minor loop: no gain to tune on
 
 
-def test_estimated_force_filter_keeps_6_db(plant, points):
+def test_estimated_force_filter_keeps_6_db(points, heating):
     """tau_f = 0.075 s keeps a 6 dB gain margin on the linearised heating loop; the TDE's 0.1 s does not."""
     op = points["heating"]
-    pd = an.discretize(linearize(plant, op), 0.05)
+    pd = an.discretize(heating, 0.05)
 
     def margin(tau_f):
         c = an.controller_tf("estimated_force", 0.05, {"tau_f": tau_f}, x_op=op.x, V_op=op.V)
