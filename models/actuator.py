@@ -1,7 +1,7 @@
 """The SMA-2 tendon actuator: the forward model the paper does not give (it only gives
 its inverse, Eq 14); docs/reading.md, "SMA-2 tendon and the rig", says why it is built so.
 
-    V ─► TendonHeat ─► T, dT/dt ─► TendonPhase ─► xi, sigma ─► Tendon ─► moment on the backbone
+   V2 ─► TendonHeat ─► T, dT/dt ─► TendonPhase ─► xi, sigma ─► Tendon ─► moment on the backbone
        T_sma3 ─┘ ▲          R(xi) ◄──┘    ▲  strain, strain rate ◄──┘ ◄── beta, d beta/dt
 
 The stress and the martensite fraction depend on each other instantaneously (Liang-Rogers:
@@ -23,7 +23,10 @@ from .sma import branch_gain, clip, cooling_shape, cooling_slope, heating_shape,
 class TendonHeat(Block):
     """Lumped temperature of the SMA-2 wire under a voltage (docs/reading.md, "SMA-2 tendon and the rig").
 
-    m c dT/dt = V^2/R(xi) - h A (T - T_env),  m = rho pi d^2 L/4,  A = pi d L
+    m c dT/dt = V2/R(xi) - h A (T - T_env),  m = rho pi d^2 L/4,  A = pi d L
+
+    V2 is the mean square voltage across the wire (models/sensors.PwmDriver: V V_supply for the
+    rig's switched PWM stage).
     T_env = T_amb + k_sma3 (T_sma3 - T_amb)
 
     One convection coefficient h for heating and cooling. (Switching h by the sign of dT/dt
@@ -43,11 +46,11 @@ class TendonHeat(Block):
         "L": Param(0.6, "m", "SMA-2 wire length L_2 (Table 1)", min=1e-3, max=10.0),
         "rho": Param(6450.0, "kg/m3", "SMA-2 density (Dynalloy Flexinol)", min=1e3, max=2e4),
         "c": Param(837.0, "J/(kg.K)", "SMA-2 specific heat (Dynalloy: 0.2 cal/(g K))", min=10.0, max=1e4),
-        "h": Param(45.5, "W/(m2.K)", "convection coefficient of the wire in its guides", min=0.0, max=1e4),
+        "h": Param(62.0, "W/(m2.K)", "convection coefficient of the wire in its guides (calibrated with the bands)", min=0.0, max=1e4),
         "k_sma3": Param(0.01, "1", "share of the SMA-3 overtemperature in the tendon's surroundings",
                         min=0.0, max=1.0),
     }
-    inputs = {"V": Port("V", "voltage across the wire"), "R": Port("Ohm", "wire resistance"),
+    inputs = {"V2": Port("V2", "mean square voltage across the wire"), "R": Port("Ohm", "wire resistance"),
               "T_amb": Port("degC", "ambient temperature"),
               "T_sma3": Port("degC", "temperature of the SMA-3 wires in the same body")}
     outputs = {"T": Port("degC", "SMA-2 temperature"), "T_dot": Port("K/s", "dT/dt of SMA-2"),
@@ -58,7 +61,7 @@ class TendonHeat(Block):
         mass = p.rho * sp.pi * p.d**2 * p.L / 4
         area = sp.pi * p.d * p.L
         t_env = u.T_amb + p.k_sma3 * (u.T_sma3 - u.T_amb)
-        return (u.V**2 / u.R - p.h * area * (x.T - t_env)) / (mass * p.c)
+        return (u.V2 / u.R - p.h * area * (x.T - t_env)) / (mass * p.c)
 
     def deriv(self, t, x, u, p):
         return {"T": self.rate(x, u, p)}
@@ -133,11 +136,11 @@ class TendonPhase(Block):
     """
 
     params = {
-        "A_s": Param(68.0, "degC", "SMA-2 austenite start (Flexinol LT)", min=-50.0, max=200.0),
-        "A_f": Param(78.0, "degC", "SMA-2 austenite finish (Flexinol LT)", min=-50.0, max=200.0),
-        "M_s": Param(66.2, "degC", "SMA-2 martensite start (calibrated: Eq 14 cooling inflection m1 = 3.7 V)",
+        "A_s": Param(50.0, "degC", "SMA-2 austenite start of the lumped wire (calibrated: Eq 14 n1, n2)", min=-50.0, max=200.0),
+        "A_f": Param(98.0, "degC", "SMA-2 austenite finish of the lumped wire (calibrated: Eq 14 n1, n2)", min=-50.0, max=200.0),
+        "M_s": Param(92.0, "degC", "SMA-2 martensite start of the lumped wire (calibrated: Eq 14 m1, m2)",
                      min=-50.0, max=200.0),
-        "M_f": Param(56.2, "degC", "SMA-2 martensite finish (calibrated with M_s, Flexinol LT width 10 K)",
+        "M_f": Param(42.0, "degC", "SMA-2 martensite finish of the lumped wire (calibrated: Eq 14 m1, m2)",
                      min=-50.0, max=200.0),
         "C": Param(10.3e6, "Pa/K", "stress influence coefficient C_A = C_M", min=1e5, max=1e8),
         "E_M": Param(28e9, "Pa", "SMA-2 Young's modulus in martensite", min=1e9, max=2e11),

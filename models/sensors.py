@@ -103,10 +103,15 @@ class PwmDriver(Block):
 
     mode 0: the input V_cmd is a voltage command, saturated to [0, V_max];
     mode 1: the input pwm is a PWM count, saturated to [0, 255]: V = V_supply pwm/255
-    (the paper's 8-bit interface, Eq 33; the effective DC voltage of a filtered PWM stage:
-    power V^2/R; docs/reading.md).
+    (the paper's 8-bit interface, Eq 33).
     The microcontroller sets whole counts: in both modes the voltage is rounded to a multiple
     of V_supply/pwm_levels (pwm_levels = 0: an ideal driver, no rounding).
+
+    V is the mean voltage across the wire, the paper's V_SMA-2 (Eqs 14, 33). What heats the
+    wire is its mean square, V2 (docs/model.md, "The SMA-2 driver"): a switched PWM stage
+    (switched = 1, a transistor between the supply and the wire, the way a microcontroller
+    drives an SMA wire) applies V_supply for the duty cycle D = V/V_supply, so the mean power
+    is D V_supply^2/R = V V_supply/R, linear in V; a linear (DC) stage (switched = 0) gives V^2/R.
     """
 
     params = {
@@ -115,12 +120,16 @@ class PwmDriver(Block):
         "V_supply": Param(6.0, "V", "voltage at PWM 255", min=1e-3, max=100.0),
         "pwm_levels": Param(255.0, "1", "PWM steps from 0 to V_supply (0: ideal, unquantised driver)",
                             min=0.0, max=65535.0),
+        "switched": Param(1.0, "1", "1: switched PWM stage (mean power V V_supply/R); 0: linear stage (V^2/R)",
+                          min=0.0, max=1.0),
     }
     inputs = {"V_cmd": Port("V", "SMA-2 voltage command (saturated to [0, V_max])", min=-100.0, max=100.0),
               "pwm": Port("1", "SMA-2 PWM count (saturated to [0, 255])", min=-1e4, max=1e4)}
-    outputs = {"V": Port("V", "voltage across the SMA-2 wire")}
+    outputs = {"V": Port("V", "mean voltage across the SMA-2 wire"),
+               "V2": Port("V2", "mean square voltage across the SMA-2 wire (what heats it)")}
 
     def output(self, t, x, u, p):
         v = sp.Piecewise((p.V_supply * clip(u.pwm, 0, PWM_FULL_SCALE) / PWM_FULL_SCALE, p.mode > 0.5), (clip(u.V_cmd, 0, p.V_max), True))
         lsb = p.V_supply / maximum(p.pwm_levels, 1)          # (unused with pwm_levels = 0)
-        return {"V": sp.Piecewise((v, p.pwm_levels < 0.5), (minimum(quantised(v, lsb), p.V_max), True))}
+        v = sp.Piecewise((v, p.pwm_levels < 0.5), (minimum(quantised(v, lsb), p.V_max), True))
+        return {"V": v, "V2": p.switched * v * p.V_supply + (1 - p.switched) * v**2}

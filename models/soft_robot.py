@@ -67,7 +67,7 @@ class SoftRobot(StiffnessModel):
         ("stiffness_heat.T", "tendon_heat.T_sma3"), ("stiffness_wires.R", "r3_meter.R"),
         ("stiffness.S_b", "bend.S_b"),
         # SMA-2: voltage -> temperature -> phase and stress -> tendon force -> bending
-        ("driver.V", "tendon_heat.V"), ("tendon_phase.R", "tendon_heat.R"),
+        ("driver.V2", "tendon_heat.V2"), ("tendon_phase.R", "tendon_heat.R"),
         ("tendon_heat.T", "tendon_phase.T"), ("tendon_heat.T_dot", "tendon_phase.T_dot"),
         ("tendon.eps", "tendon_phase.eps"), ("tendon.eps_dot", "tendon_phase.eps_dot"),
         ("tendon_phase.sigma", "tendon.sigma"), ("tendon.M", "bend.M"),
