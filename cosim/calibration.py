@@ -2,7 +2,8 @@
 
 quasi_static_loop: a slow 0 -> V_max -> 0 voltage triangle; the V-F_d hysteresis of Fig. 5.
 fit_eq14: V = n1 + n2 (F - n3)^3 on one branch (Eq 14), fitted on the transformation
-(2-98 % of the largest force), so n1 is the voltage of the steepest change.
+(2-98 % of the largest force), so n1 is the voltage of the steepest change; eq14_every_sample
+fits every sample with F > 0 instead, and fit_offset only n3 with Table 3's n1, n2.
 """
 
 from __future__ import annotations
@@ -43,6 +44,32 @@ def fit_eq14(V, F) -> tuple:
     on = (F > 0.02 * top) & (F < 0.98 * top)
     popt, _ = curve_fit(eq14, F[on], V[on], p0=(float(np.median(V[on])), 1.0, 0.5 * top))
     return tuple(float(p) for p in popt)
+
+
+def fit_eq14_every_sample(V, F) -> tuple:
+    """(n1, n2, n3) of Eq 14 fitted on every sample with F > 0, plateaus included (as the paper's
+    Fig. 5 data likely were)."""
+    V, F = np.asarray(V), np.asarray(F)
+    on = F > 0.02 * F.max()
+    popt, _ = curve_fit(eq14, F[on], V[on], p0=(float(np.median(V[on])), 1.0, 0.5 * F.max()), maxfev=20000)
+    return tuple(float(p) for p in popt)
+
+
+def eq14_every_sample(loop: dict) -> dict:
+    """The Eq 14 constants of both branches of a quasi_static_loop, fitted on every sample."""
+    up, down = loop["rising"], ~loop["rising"]
+    n1, n2, n3 = fit_eq14_every_sample(loop["V"][up], loop["F_d"][up])
+    m1, m2, m3 = fit_eq14_every_sample(loop["V"][down], loop["F_d"][down])
+    return {"n1": n1, "n2": n2, "n3": n3, "m1": m1, "m2": m2, "m3": m3}
+
+
+def fit_offset(V, F, a, b) -> float:
+    """n3 of Eq 14 with n1 = a and n2 = b fixed (Table 3's), fitted on the transformation: the curve the
+    paper's printed constants give on this plant."""
+    V, F = np.asarray(V), np.asarray(F)
+    on = (F > 0.02 * F.max()) & (F < 0.98 * F.max())
+    popt, _ = curve_fit(lambda f, c: eq14(f, a, b, c), F[on], V[on], p0=(0.5 * F.max(),))
+    return float(popt[0])
 
 
 def calibrate_actuator(plant: FmuPlant, **loop_args) -> dict:

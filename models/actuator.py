@@ -16,8 +16,9 @@ from __future__ import annotations
 import sympy as sp
 
 from .block import RISING, Block, Memory, Param, Port, State, When
-from .functions import maximum
-from .sma import branch_gain, clip, cooling_shape, cooling_slope, heating_shape, heating_slope
+from .functions import maximum, minimum, unit_step
+from .sma import (branch_gain, clip, cooling_inverse, cooling_shape, cooling_slope, heating_inverse, heating_shape,
+                  heating_slope)
 
 
 class TendonHeat(Block):
@@ -112,6 +113,17 @@ class TendonPhase(Block):
     transformation reaches it exactly; what is left is integration error), the two points are
     popped and the branch continues towards the next return point from there.
 
+    Engagement. The lumped wire's martensite band overlaps its austenite band (its temperature
+    is not uniform, docs/model.md "SMA-2: calibrated to Eq 14"), but each part of the wire keeps its
+    own hysteresis: after a reversal no part transforms back until theta has retreated towards the
+    other major branch. The new branch engages at theta_o, the fraction `minor_gap` of the way
+    from the reversal to the major branch of its kind at the reversal's xi (1: where it meets that
+    branch, so minor loops inside the major loop are flat; 0: at once), and never more than half-way
+    to its return point, so that it reaches that point; it is the affine image of its shape
+    through (theta_o, xi) and the return point. Until theta passes theta_o, xi is frozen (an event
+    there restarts the integration). The branch resumed after a return point engages where the
+    branch from its own reversal point does (at once if theta is already past it).
+
     Band ends. Where theta passes an end of an active band (A_s, A_f, M_s, M_f) d xi/dt has a
     kink; an event there restarts the integration, and at the far end xi is set to the end of
     its branch (band_ends).
@@ -155,6 +167,9 @@ class TendonPhase(Block):
                            min=1.0, max=1e8),
         "hold_branch": Param(0.0, "1", "analysis switch: 1 holds the branch (reversible, no reversals)",
                              min=0.0, max=1.0),
+        "minor_gap": Param(1.0, "1", "where a reversed branch engages: the fraction of the way to the other "
+                                     "major branch (1: minor loops flat inside the major loop; 0: at once)",
+                           min=0.0, max=1.0),
     }
     inputs = {"T": Port("degC", "SMA-2 temperature"), "T_dot": Port("K/s", "dT/dt of SMA-2"),
               "eps": Port("1", "tendon strain"), "eps_dot": Port("1/s", "tendon strain rate"),
@@ -165,7 +180,8 @@ class TendonPhase(Block):
     states = {"xi": State(1.0, "1", "martensite fraction of SMA-2", min=0.0, max=1.0),
               "w": State(0.0, "K", "retreat of theta against the branch since the last reversal", min=0.0)}
     memories = {"branch": Memory(1.0, "1", "1 on a heating branch, 0 on a cooling branch"),
-                "gain": Memory(1.0, "1", "gain g of the current branch through its origin and return point")}
+                "gain": Memory(1.0, "1", "gain g of the current branch through its origin and return point"),
+                "theta_o": Memory(-THETA_NONE, "degC", "theta at which the current branch engages (+-1000: engaged)")}
     # the stack of reversal points; empty slots as at rest on the heating branch (odd: xi = 1, even: xi = 0)
     for _j in range(1, STACK_DEPTH + 1):
         memories[f"theta_r{_j}"] = Memory(THETA_NONE * (1 if _j % 2 == 0 else -1), "degC",
@@ -215,7 +231,9 @@ class TendonPhase(Block):
         F = x.gain * (b * heating_slope(th, p.A_s, p.A_f) + (1 - b) * cooling_slope(th, p.M_s, p.M_f))
         # the stop: full slope at the running extreme (w = 0), none once theta is STOP_WIDTH * width behind it
         behind = clip(x.w / (STOP_WIDTH * p.reversal_width), 0, 1)
-        F = F * (hold + (1 - hold) * (1 - behind))
+        # engaged once theta has passed the branch's engagement point theta_o in its direction
+        engaged = unit_step((2 * b - 1) * (th - x.theta_o))
+        F = F * (hold + (1 - hold) * (1 - behind) * engaged)
         forward = b * maximum(q, 0) + (1 - b) * maximum(-q, 0)          # |d theta/dt| with the branch, xi frozen
         backward = b * maximum(-q, 0) + (1 - b) * maximum(q, 0)         # ... against it
         along = hold * q + (1 - hold) * (2 * b - 1) * forward
@@ -237,8 +255,9 @@ class TendonPhase(Block):
         nb = 1 - b
         # reversal: push the extreme (theta_x, xi); the new branch aims at the previous reversal point
         theta_x = th + (2 * b - 1) * x.w
-        push = {"branch": nb, "w": 0, "theta_r1": theta_x, "xi_r1": x.xi,
-                "gain": self.gain(nb, theta_x, x.xi, x.theta_r1, x.xi_r1, p)}
+        theta_o = self.engagement(nb, theta_x, x.xi, x.theta_r1, p)
+        push = {"branch": nb, "w": 0, "theta_r1": theta_x, "xi_r1": x.xi, "theta_o": theta_o,
+                "gain": self.gain(nb, theta_o, x.xi, x.theta_r1, x.xi_r1, p)}
         for j in range(2, n + 1):
             push[f"theta_r{j}"], push[f"xi_r{j}"] = self.slot(x, j - 1)
         # return point passed: the minor loop closes on it. A branch that spans a transformation
@@ -246,16 +265,32 @@ class TendonPhase(Block):
         # the two points are popped and the branch aims at the next return point from here.
         target_theta, target_xi = self.slot(x, 2)
         closed = sp.Piecewise((target_xi, x.gain > 0), (x.xi, True))
-        pop = {"xi": closed, "gain": self.gain(b, th, closed, *self.slot(x, 4), p)}
+        # the branch resumed is the one from reversal point 3 towards point 4: engaged at once if theta is
+        # past its engagement point, else it engages there
+        theta_or = self.engagement(b, *self.slot(x, 3), x.theta_r4, p)
+        passed = unit_step((2 * b - 1) * (th - theta_or))
+        origin = passed * th + (1 - passed) * theta_or
+        pop = {"xi": closed, "gain": self.gain(b, origin, closed, *self.slot(x, 4), p),
+               "theta_o": passed * (1 - 2 * b) * THETA_NONE + (1 - passed) * theta_or}
         for j in range(1, n - 1):
             pop[f"theta_r{j}"], pop[f"xi_r{j}"] = self.slot(x, j + 2)
         for j in (n - 1, n):   # empty slots: even ones hold the branch's own pure phase, odd ones the other
             own = b if j % 2 == 0 else nb          # 1: the empty point is a maximum (xi = 0 at +THETA_NONE)
             pop[f"theta_r{j}"] = THETA_NONE * (2 * own - 1)
             pop[f"xi_r{j}"] = 1 - own
-        return [When(x.w - p.reversal_width, RISING, push, name="reversal"),
+        engage = When((2 * b - 1) * (th - x.theta_o), RISING, {"theta_o": (1 - 2 * b) * THETA_NONE}, name="engage")
+        return [When(x.w - p.reversal_width, RISING, push, name="reversal"), engage,
                 When((2 * b - 1) * (th - target_theta), RISING, pop, name="return_point"),
                 *self.band_ends(th, x, u, p)]
+
+    @staticmethod
+    def engagement(heating, theta_x, xi, theta_t, p):
+        """theta_o of a branch of kind `heating` reversed at (theta_x, xi) that aims at theta_t (an
+        empty slot's +-THETA_NONE engages at the major branch or half-way, either beyond any theta)."""
+        major = heating * heating_inverse(xi, p.A_s, p.A_f) + (1 - heating) * cooling_inverse(xi, p.M_s, p.M_f)
+        sign = 2 * heating - 1
+        gap = minimum(p.minor_gap * maximum(sign * (major - theta_x), 0), maximum(sign * (theta_t - theta_x), 0) / 2)
+        return theta_x + sign * gap
 
     def band_ends(self, th, x, u, p):
         """Events where theta passes an end of an active band in the branch's direction.

@@ -96,6 +96,16 @@ def cooling_slope(theta, M_s, M_f):
     return dxi_cooling(theta, 0, M_s, M_f)
 
 
+def heating_inverse(xi, A_s, A_f):
+    """theta at which the major heating branch H has fraction xi (A_s at xi = 1, A_f at xi = 0)."""
+    return A_s + (A_f - A_s) * sp.acos(clip(2 * xi - 1, -1, 1)) / sp.pi
+
+
+def cooling_inverse(xi, M_s, M_f):
+    """theta at which the major cooling branch K has fraction xi (M_s at xi = 0, M_f at xi = 1)."""
+    return M_f + (M_s - M_f) * sp.acos(clip(2 * xi - 1, -1, 1)) / sp.pi
+
+
 def branch_gain(xi_o, shape_o, xi_t, shape_t):
     """Gain g of the branch xi = xi_t + g (S(theta) - S(theta_t)) through an origin and a target.
 
@@ -104,5 +114,5 @@ def branch_gain(xi_o, shape_o, xi_t, shape_t):
     points on the same flat part of S) gives a flat branch, g = 0. g >= 0 on both kinds.
     """
     ds = shape_o - shape_t
-    spans = sp.Abs(ds) > SHAPE_TINY
+    spans = maximum(ds, -ds) > SHAPE_TINY          # |ds| (Abs of an acos-bearing ds prints as conjugate)
     return sp.Piecewise((maximum((xi_o - xi_t) / sp.Piecewise((ds, spans), (1, True)), 0), spans), (0, True))

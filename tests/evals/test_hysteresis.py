@@ -2,7 +2,8 @@
 Python reference simulator of the same diagram).
 
 A shape-memory wire on a bench: a reversal of its effective temperature theta, however slow,
-freezes the martensite fraction until the other branch is reached, so a dip and a restore inside
+freezes the martensite fraction until the other major branch is reached (tendon_phase.minor_gap = 1;
+the lumped wire's bands overlap, docs/model.md "SMA-2: calibrated to Eq 14"), so a dip and a restore inside
 the loop leave the tip where it was; minor loops close on their return points and nest; monotone
 heating never raises xi2; fast switching that barely moves the temperature barely moves the tip.
 The tests use an ideal driver (driver.pwm_levels = 0) where they dip by less than one PWM step.
@@ -21,7 +22,7 @@ from smarobot.models.soft_robot import SoftRobot
 DT = 0.05
 IDEAL_DRIVER = {"driver.pwm_levels": 0.0}
 RECORD = ["x", "xi2", "T2", "tendon_phase.theta", "tendon_phase.branch"]
-M_S2 = 66.2          # SMA-2 martensite start: theta above it, a cooling branch is flat
+COOLING_AT = 65.0    # theta of the major cooling branch at the heating branch's xi at 4.3 V: above it a reversal is flat
 
 
 @pytest.fixture(scope="module")
@@ -75,15 +76,15 @@ def on_the_heating_branch(plant, V=4.3, start=None):
 
 @pytest.mark.parametrize("dip_seconds", [0.05, 10.0, 300.0])
 def test_a_dip_and_restore_inside_the_loop_leaves_x_unchanged(plant, dip_seconds):
-    """0.01 V less (theta -0.23 K, still above M_s: the cooling branch is flat) and back, as a step,
-    over 10 s and over 300 s (3e-5 V/s: dT2/dt ~ 1e-3 K/s, far below any rate band). Measured:
-    x returns to within 0.0011 mm of 35.49 mm at every rate; during the dip xi2 never rises. (The
+    """0.01 V less (theta -0.12 K, still far from the major cooling branch: the reversed branch is flat)
+    and back, as a step, over 10 s and over 300 s (3e-5 V/s: dT2/dt ~ 1e-3 K/s, far below any rate band).
+    x returns to 42.24 mm; during the dip xi2 never rises. (The
     rate-band rule retraced the heating branch: x fell 2.7 mm and came back only on the way up.)"""
     b = on_the_heating_branch(plant)
     x0, k = b.x, b.mark()
     b.ramp(4.29, dip_seconds).hold(30.0).ramp(4.3, dip_seconds).hold(100.0)
     tr = b.trace(k)
-    assert tr["tendon_phase.theta"].min() > M_S2
+    assert tr["tendon_phase.theta"].min() > COOLING_AT
     assert np.all(np.diff(tr["xi2"]) <= 1e-9)            # frozen on the way down, no transformation back
     assert abs(b.x - x0) < 0.05
     assert abs(tr["x"].min() - x0) < 0.05                 # only the elastic compliance moves x meanwhile
@@ -122,18 +123,18 @@ def test_the_reversal_width_is_the_only_threshold(plant, dV, reverses):
 
 
 def test_nested_minor_loops_close_on_their_return_points(plant):
-    """Heat to P1 (4.36 V), cool to P2 (3.55 V), heat to P3 (4.30 V), cool to P4 (3.75 V), heat
-    through P3 and P1 again, and on to 4.45 V. The inner loop closes at P3 and the outer at P1
-    (measured 0.0006 and 0.0007 mm), and beyond P1 the tip is where a path straight from cold to
-    4.45 V puts it (wiping-out; measured 1.1e-6 mm)."""
+    """Heat to P1 (4.9 V), cool to P2 (3.2 V), heat to P3 (4.6 V), cool to P4 (3.5 V), heat
+    through P3 and P1 again, and on to 5.2 V. The inner loop closes at P3 and the outer at P1,
+    and beyond P1 the tip is where a path straight from cold to 5.2 V puts it (wiping-out)."""
     b = Bench(plant)
     at = {}
-    for name, V in (("P1", 4.36), ("P2", 3.55), ("P3", 4.30), ("P4", 3.75), ("P3 again", 4.30),
-                    ("P1 again", 4.36), ("beyond", 4.45)):
+    for name, V in (("P1", 4.9), ("P2", 3.2), ("P3", 4.6), ("P4", 3.5), ("P3 again", 4.6),
+                    ("P1 again", 4.9), ("beyond", 5.2)):
         b.ramp(V, 100.0 * abs(V - b.v)).hold(100.0)
         at[name] = b.x
-    straight = Bench(plant).ramp(4.36, 36.0).hold(100.0).ramp(4.45, 9.0).hold(100.0).x
-    assert at["P1"] - at["P3"] > 10.0 and at["P4"] - at["P2"] > 10.0        # two real loops
+    straight = Bench(plant).ramp(4.9, 49.0).hold(100.0).ramp(5.2, 30.0).hold(100.0).x
+    assert at["P1"] - at["P3"] > 5.0 and at["P4"] - at["P2"] > 5.0          # two real loops
+    assert at["P3"] - at["P4"] > 2.0                                          # the inner one transforms too
     assert abs(at["P3 again"] - at["P3"]) < 0.01
     assert abs(at["P1 again"] - at["P1"]) < 0.01
     assert abs(at["beyond"] - straight) < 0.01
@@ -142,7 +143,9 @@ def test_nested_minor_loops_close_on_their_return_points(plant):
 @pytest.mark.parametrize("path", ["ramp 600 s", "ramp 60 s", "steps"])
 def test_monotone_heating_never_raises_xi2_and_cooling_never_lowers_it(plant, path):
     """V non-decreasing 0 -> 6 V, then non-increasing 6 -> 0 V (i_sma3 = 0): xi2 moves one way per
-    half, through the whole transformation (1 -> 0 -> 1)."""
+    half, through the whole transformation (1 -> 0 -> 1). At 6 V the calibrated wire stops 0.3 % short
+    of pure austenite (theta 96 degC against A_f = 98 degC; Table 3's Eq 14 itself reaches the
+    largest force only at 6.5 V)."""
     b = Bench(plant)
     if path == "steps":
         for V in np.arange(0.5, 6.01, 0.5):
@@ -156,20 +159,21 @@ def test_monotone_heating_never_raises_xi2_and_cooling_never_lowers_it(plant, pa
         k = b.mark()
         b.ramp(0.0, seconds).hold(60.0)
     up, down = b.trace()["xi2"][:k], b.trace(k)["xi2"]
-    assert np.max(np.diff(up)) <= 1e-9 and up.min() < 1e-3
+    assert np.max(np.diff(up)) <= 1e-9 and up.min() < 0.01
     assert np.min(np.diff(down)) >= -1e-9 and down[-1] > 0.99
 
 
 def test_fast_switching_that_barely_moves_the_temperature_barely_moves_the_tip(plant):
-    """From the heating branch at 4.3 V, V alternates 0/6 V every 50 ms for 60 s (the same mean
-    power within 3 %): T2 ripples by 0.54 K and x stays within 0.05 mm (the rate-band rule swung
-    x between 10.2 and 26.9 mm). No step raises xi2 by more than 1e-6 while T2 rises."""
+    """From the heating branch at 4.3 V, V alternates 2.5/5.85 V every 50 ms for 60 s (the same mean
+    power within 3 %, the switched driver's power being linear in V): T2 ripples by 0.3 K and x stays
+    within 0.05 mm (the rate-band rule swung x between 10.2 and 26.9 mm). No step raises xi2 by more
+    than 1e-6 while T2 rises."""
     b = on_the_heating_branch(plant)
     x0, k = b.x, b.mark()
     for j in range(int(60.0 / DT)):
-        b._step(6.0 if j % 2 else 0.0, 0.0)
+        b._step(5.85 if j % 2 else 2.5, 0.0)
     tr = b.trace(k)
-    assert 0.3 < np.ptp(tr["T2"][-200:]) < 1.0
+    assert 0.2 < np.ptp(tr["T2"][-200:]) < 1.0
     assert np.max(np.abs(tr["x"] - x0)) < 0.05
     rising = np.diff(tr["T2"]) > 0
     assert np.all(np.diff(tr["xi2"])[rising] <= 1e-6)
@@ -228,8 +232,9 @@ def test_long_random_run_stays_inside_every_declared_range(plant):
     assert np.all(r["tendon_phase.gain"] >= 0)
     against = r["der(tendon_phase.xi)"] * (2 * r["tendon_phase.branch"] - 1)     # heating: d xi <= 0
     assert np.all(against <= 1e-12)
-    # the run explored the loop: both pure phases and minor loops (filled stack slots)
-    assert r["tendon_phase.xi"].min() < 0.01 and r["tendon_phase.xi"].max() > 0.99
+    # the run explored the loop: both pure phases (within 5 %: 6 V stops 0.3 % short of austenite and the
+    # random drive holds it only seconds) and minor loops (filled stack slots)
+    assert r["tendon_phase.xi"].min() < 0.05 and r["tendon_phase.xi"].max() > 0.99
     assert np.any(np.abs(r["tendon_phase.theta_r3"]) < 1000.0)
 
 

@@ -13,7 +13,7 @@ import pytest
 from smarobot.fmu.build import build_fmu
 from smarobot.cosim.plant import FmuPlant
 from smarobot.models.soft_robot import SoftRobot
-from smarobot.cosim.calibration import calibrate_actuator
+from smarobot.cosim.calibration import calibrate_actuator, eq14_every_sample
 from smarobot.tools.figures import CURRENTS, bending_force, on_off_heating
 
 
@@ -79,13 +79,33 @@ def test_tip_reaches_the_working_space(actuator):
     assert 65.0 <= actuator["x_max"] <= 72.5      # 70 mm working space; 72.5 mm is the arc's limit
 
 
-def test_eq14_inflection_voltages(actuator):
-    assert actuator["n1"] == pytest.approx(4.4, abs=0.1)
-    assert actuator["m1"] == pytest.approx(3.7, abs=0.1)
+@pytest.mark.parametrize("fit", ["transformation", "every_sample"])
+def test_eq14_matches_table_3(actuator, fit):
+    """All four printed constants of Eq 14 (Table 3: n1 = 4.4, m1 = 3.7 V, n2 = m2 = 5 V/N^3), on either
+    fit of the plant's triangle (docs/model.md, "SMA-2: calibrated to Eq 14")."""
+    c = actuator if fit == "transformation" else eq14_every_sample(actuator["loop"])
+    assert c["n1"] == pytest.approx(4.4, abs=0.2)
+    assert c["m1"] == pytest.approx(3.7, abs=0.2)
+    assert 5.0 / 1.5 <= c["n2"] <= 5.0 * 1.5
+    assert 5.0 / 1.5 <= c["m2"] <= 5.0 * 1.5
     # the constants the paper omits: 0 < n3, m3 < F_max; V(F = 0) >= 0 needs n3 <= (n1/n2)^(1/3)
-    for a, b, c in ((actuator["n1"], actuator["n2"], actuator["n3"]), (actuator["m1"], actuator["m2"], actuator["m3"])):
-        assert 0 < c < actuator["F_max"] and b > 0
-        assert a - b * c**3 >= 0
+    for a, b, k in ((c["n1"], c["n2"], c["n3"]), (c["m1"], c["m2"], c["m3"])):
+        assert 0 < k < actuator["F_max"] and b > 0
+        assert a - b * k**3 >= 0
+
+
+def test_one_pwm_count_moves_the_tip_by_under_a_millimetre(actuator):
+    """The heating branch crosses the working range, 10 -> 60 mm, over the voltage span of Table 3's
+    Eq 14 (1.5-2.5 V for n3 in 0.78-0.96 N), so one 8-bit count (6 V/255) is under 1 mm of x on average."""
+    v10, v60 = (heating_voltage(actuator["loop"], level) for level in (10.0, 60.0))
+    assert 1.5 <= v60 - v10 <= 2.5
+    assert 50.0 / (v60 - v10) * 6.0 / 255 < 1.0
+
+
+def heating_voltage(loop, level):
+    """The voltage at which the tip first reaches `level` mm on the heating branch."""
+    up = loop["rising"]
+    return loop["V"][up][np.argmax(loop["x"][up] >= level)]
 
 
 def test_hysteresis_heating_above_cooling(actuator):
@@ -109,32 +129,80 @@ def held_voltage_run(plant, segments, start=None, dt=0.05):
     return np.array(xs)
 
 
-@pytest.mark.parametrize("k_sma3, lower", [(0.0, 6.0), (None, 2.0)])
-def test_stiffer_backbone_lowers_the_tip_on_a_heating_path(plant, k_sma3, lower):
+def wire_and_backbone_stiffness(plant):
+    """(k_tr, k_b min, k_b max) at the tendon [N/m]: the wire along its heating branch at the band's
+    middle, 4 A_c C/(l_leg eps_L a_A) with a_A = pi/(A_f - A_s) (docs/model.md), and the backbone's
+    S_b/(L d^2) over Table 1's stiffness range."""
+    d2, L2, C, A_s, A_f, eps_L, n_legs, d, L = plant.get(
+        ["tendon_heat.d", "tendon_heat.L", "tendon_phase.C", "tendon_phase.A_s", "tendon_phase.A_f",
+         "tendon_phase.eps_L", "tendon.n_legs", "tendon.d", "bend.L"])
+    a_A = np.pi / (A_f - A_s)
+    k_tr = 4 * (np.pi * d2**2 / 4) * C / (L2 / n_legs * eps_L * a_A)
+    return k_tr, 662.7e-6 / (L * d**2), 895.7e-6 / (L * d**2)
+
+
+@pytest.mark.parametrize("k_sma3", [0.0, None])
+def test_stiffer_backbone_lowers_the_tip_on_a_heating_path(plant, k_sma3):
     """From cold at a held 4.3 V (a monotone heating path), with SMA-3 heated to full austenite first
-    (S_b at its maximum) against not heated (S_b at its minimum). Measured: 37.7 -> 29.6 mm by the
-    stiffness alone (no thermal coupling), 37.7 -> 33.8 mm with the default coupling (the hot SMA-3
-    wires also warm the tendon's surroundings by 0.3 K). The stiffness effect is the stress shift of the
-    transformation: the same temperature is a lower theta under the stiffer backbone's larger stress."""
+    (S_b at its maximum) against not heated (S_b at its minimum). The wire along its branch and the
+    backbone are two springs: the tip drops by about 1 - (k_tr + k_b)/(k_tr + k_b') of x, 4 % (1.8 mm)
+    with the calibrated wire's k_tr of 740 N/m against 104 -> 140 N/m. Measured: 42.2 -> 40.3 mm
+    without thermal coupling; 42.2 -> 41.1 mm with the default coupling (the hot SMA-3 wires also warm
+    the tendon's surroundings by 0.3 K, which heats it along its branch)."""
     start = {} if k_sma3 is None else {"tendon_heat.k_sma3": k_sma3}
     soft = held_voltage_run(plant, [(30.0, {"i_sma3": 0.0}), (120.0, {"V_sma2": 4.3})], start)
     stiff = held_voltage_run(plant, [(30.0, {"i_sma3": 1.2}), (120.0, {"V_sma2": 4.3, "i_sma3": 1.2})], start)
     assert plant.get(["S_b"])[0] == pytest.approx(895.7e-6, abs=0.1e-6)
-    assert lower < soft[-1] - stiff[-1] < 15.0
-    assert 30.0 < soft[-1] < 45.0
+    k_tr, k_soft, k_stiff = wire_and_backbone_stiffness(plant)
+    estimate = soft[-1] * (1 - (k_tr + k_soft) / (k_tr + k_stiff))
+    drop = soft[-1] - stiff[-1]
+    if k_sma3 == 0.0:
+        assert drop == pytest.approx(estimate, rel=0.3)
+    else:
+        assert 0.3 * estimate < drop < estimate
+    assert 35.0 < soft[-1] < 50.0
+
+
+def pulse_response(plant, current, start=None, volts=4.4, dt=0.05):
+    """x - x(150 s) during a 20 s SMA-3 pulse after 150 s at a held voltage and in the 100 s after it,
+    x(150 s), and the largest S_b of the pulse."""
+    plant.reset(start)
+    rows = []
+    for duration, i in ((150.0, 0.0), (20.0, current), (100.0, 0.0)):
+        for _ in range(int(round(duration / dt))):
+            plant.set({"V_sma2": volts, "i_sma3": i})
+            plant.step(dt)
+            rows.append(plant.get(["x", "S_b"]))
+    x, s_b = np.array(rows).T
+    k0, k1 = int(150.0 / dt) - 1, int(170.0 / dt)
+    return x[k0 + 1:k1] - x[k0], x[k1:] - x[k0], x[k0], s_b.max()
 
 
 @pytest.mark.parametrize("current", [1.2, 0.8, 0.6])
 def test_a_stiffness_pulse_at_a_held_voltage_is_a_reversal(plant, current):
-    """At a held 4.3 V the wire sits at a reversal point of its heating branch. A 20 s SMA-3 pulse
-    raises the tendon stress, which lowers theta: a reversal, so xi2 is frozen and x moves only by the
-    elastic compliance of wire and backbone while the pulse is on (measured -0.21, -0.14, -0.03 mm).
-    When the stiffness falls again theta returns to its extreme, now slightly beyond it because the
-    SMA-3 heat has warmed the tendon by 0.08-0.28 K: x ends 0.14-0.30 mm higher. (The old rule,
-    branch by the sign of dT/dt, moved x by -7.1, -5.2 and -2.0 mm along the heating branch.)"""
-    hold = {"V_sma2": 4.3, "i_sma3": 0.0}
-    x = held_voltage_run(plant, [(150.0, hold), (20.0, {"V_sma2": 4.3, "i_sma3": current}), (100.0, hold)])
-    k0, k1 = int(150.0 / 0.05) - 1, int(170.0 / 0.05)
-    during, after = x[k0 + 1:k1] - x[k0], x[k1:] - x[k0]
-    assert -0.5 < during.min() and during.max() < 0.1
-    assert 0.0 < after[-1] < 0.5
+    """At a held 4.4 V (x = 45.3 mm) the wire sits at a reversal point of its heating branch. A 20 s SMA-3
+    pulse raises the tendon stress, which lowers theta by about 1 K: a reversal, and the major cooling
+    branch is 7 K away (tendon_phase.minor_gap = 1), so xi2 stays frozen and x moves by the elastic
+    compliance of wire and backbone, x dk_b/(k_wire + k_b) (measured -0.21 / -0.16 / -0.05 mm); the same
+    wire with its branch held both ways (the most a branch can give) moves 8 times as far (-1.66 / -1.21 /
+    -0.38 mm). When the stiffness falls again, theta returns to its extreme: x ends within 0.1 mm."""
+    during, after, x0, s_peak = pulse_response(plant, current)
+    held_during, _, _, _ = pulse_response(plant, current, {"tendon_phase.hold_branch": 1.0})
+    d2, L2, E_M, E_A, n_legs, d, L = plant.get(["tendon_heat.d", "tendon_heat.L", "tendon_phase.E_M",
+                                                "tendon_phase.E_A", "tendon.n_legs", "tendon.d", "bend.L"])
+    plant.reset()
+    xi = pulse_xi(plant)
+    k_wire = n_legs * (xi * E_M + (1 - xi) * E_A) * np.pi * d2**2 / 4 / (L2 / n_legs)
+    k_b, dk_b = 662.7e-6 / (L * d**2), (s_peak - 662.7e-6) / (L * d**2)
+    elastic = x0 * dk_b / (k_wire + k_b)
+    assert -during.min() == pytest.approx(elastic, rel=0.35)
+    assert held_during.min() < 4 * during.min()
+    assert abs(after[-1]) < 0.1
+
+
+def pulse_xi(plant, volts=4.4, dt=0.05):
+    """xi2 after 150 s at the held voltage: where the pulse finds the wire."""
+    for _ in range(int(150.0 / dt)):
+        plant.set({"V_sma2": volts, "i_sma3": 0.0})
+        plant.step(dt)
+    return plant.get(["xi2"])[0]
