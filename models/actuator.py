@@ -148,8 +148,8 @@ class TendonPhase(Block):
     """
 
     params = {
-        "A_s": Param(50.0, "degC", "SMA-2 austenite start of the lumped wire (calibrated: Eq 14 n1, n2)", min=-50.0, max=200.0),
-        "A_f": Param(98.0, "degC", "SMA-2 austenite finish of the lumped wire (calibrated: Eq 14 n1, n2)", min=-50.0, max=200.0),
+        "A_s": Param(52.0, "degC", "SMA-2 austenite start of the lumped wire (calibrated: Eq 14 n1, n2)", min=-50.0, max=200.0),
+        "A_f": Param(95.0, "degC", "SMA-2 austenite finish of the lumped wire (calibrated: Eq 14 n1, n2)", min=-50.0, max=200.0),
         "M_s": Param(92.0, "degC", "SMA-2 martensite start of the lumped wire (calibrated: Eq 14 m1, m2)",
                      min=-50.0, max=200.0),
         "M_f": Param(42.0, "degC", "SMA-2 martensite finish of the lumped wire (calibrated: Eq 14 m1, m2)",

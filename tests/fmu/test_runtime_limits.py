@@ -106,7 +106,7 @@ def test_loosest_tolerances_stay_physical_and_in_bounds(plant):
     assert run["x"].min() >= -0.5 and run["x"].max() <= 73.0
     for name in ("xi2", "tendon_phase.xi", "xi3"):                   # declared [0, 1]: exactly
         assert run[name].min() >= 0.0 and run[name].max() <= 1.0, name
-    assert run["xi2"].min() < 0.01 and run["x"].max() > 60            # the run went through the transformation
+    assert run["xi2"].min() < 0.05 and run["x"].max() > 60            # the run went through the transformation
     events = [text for _, _, text in inst.messages if text.startswith("event ")]
     # measured 286 (239 at rtol 1e-3, 238 at 1e-6 and at 1e-9: the extra ones at 1e-2 are SMA-2 reversals on
     # integration noise); with a taut/slack event 364, 3453 at atol 1e-4 (the SMA-2 reversal state w is then
@@ -115,9 +115,10 @@ def test_loosest_tolerances_stay_physical_and_in_bounds(plant):
 
 
 def test_bounded_state_is_exactly_in_range_at_default_tolerances(plant):
-    """Without projection xi2 left [0, 1] by up to 1.8e-7 on this schedule (issue 8)."""
+    """Without projection xi2 left [0, 1] by up to 1.8e-7 on this schedule (issue 8). (The calibrated wire
+    reaches pure martensite on it, not pure austenite: at most 6 V held for seconds.)"""
     _, run = random_run(plant, {}, seed=4, stop=600.0, names=["tendon_phase.xi"])
-    assert run["tendon_phase.xi"].min() == 0.0 and run["tendon_phase.xi"].max() == 1.0
+    assert run["tendon_phase.xi"].min() >= 0.0 and run["tendon_phase.xi"].max() == 1.0
 
 
 def test_model_exchange_reports_a_bounded_state_inside_its_range(plant):
@@ -183,10 +184,10 @@ def test_crossings_are_exact_and_never_chatter(tmp_path):
 
 def test_the_same_events_at_every_tolerance_and_the_error_falls_with_it(plant):
     """500 s of random inputs (seed 1) at rtol 1e-4, 1e-6 and 1e-9 (atol 1e-3 rtol) against 1e-11:
-    the same events in the same order (measured 131; none chatters at a loose tolerance, none is
+    the same events in the same order (measured 169; none chatters at a loose tolerance, none is
     resolved only by a tight one: with the taut/slack event of the tendon the benchmark fired 142,
-    196 and 282), at times within 1e-4 s and 2e-7 s of the reference at rtol 1e-4 and 1e-6
-    (measured 9.6e-5 and 1.6e-7 s), and the error of x falls about a decade per decade (measured
+    196 and 282), at times within 1e-4 s and 1e-6 s of the reference at rtol 1e-4 and 1e-6
+    (engagements aside, below; measured 5.0e-7 s at 1e-6), and the error of x falls about a decade per decade (measured
     2.7e-4, 2.0e-6 and 2.4e-9 mm)."""
     runs = {}
     for rtol in (1e-11, 1e-4, 1e-6, 1e-9):
@@ -195,10 +196,15 @@ def test_the_same_events_at_every_tolerance_and_the_error_falls_with_it(plant):
         events = [text.split() for _, _, text in inst.messages if text.startswith("event ")]
         runs[rtol] = (run["x"], [e[1] for e in events], np.array([float(e[3][2:]) for e in events]))
     x_ref, names_ref, times_ref = runs[1e-11]
-    assert len(names_ref) > 100 and "tendon_phase.austenite_finish" in names_ref
-    for rtol, dt in ((1e-4, 1e-4), (1e-6, 2e-7), (1e-9, 1e-8)):
+    assert len(names_ref) > 100
+    assert {"tendon_phase.engage", "tendon_phase.return_point", "tendon_phase.martensite_finish"} <= set(names_ref)
+    # an engagement is often met where theta creeps towards an equilibrium near theta_o: its indicator
+    # crosses slowly, so a small error in theta is a larger one in time (measured up to 1.8e-3, 5.3e-5 s)
+    engage = np.array([n == "tendon_phase.engage" for n in names_ref])
+    for rtol, dt, dt_engage in ((1e-4, 1e-4, 1e-2), (1e-6, 1e-6, 2e-4), (1e-9, 1e-8, 1e-6)):
         assert runs[rtol][1] == names_ref, rtol
-        assert np.max(np.abs(runs[rtol][2] - times_ref)) < dt, rtol
+        error = np.abs(runs[rtol][2] - times_ref)
+        assert np.max(error[~engage]) < dt and np.max(error[engage]) < dt_engage, rtol
     err = {rtol: np.max(np.abs(runs[rtol][0] - x_ref)) for rtol in (1e-4, 1e-6, 1e-9)}
     assert err[1e-4] < 1e-3 and err[1e-4] / err[1e-6] > 30 and err[1e-6] / err[1e-9] > 300, err
 
@@ -220,7 +226,7 @@ def test_a_completed_transformation_ends_exactly_at_its_pure_phase(plant, rtol):
     assert inst.get("x") == pytest.approx(0.018608073801384, rel=1e-12)
     assert [text.split()[1] for _, _, text in inst.messages if text.startswith("event ")] == [
         "tendon_phase.austenite_start", "tendon_phase.austenite_finish", "tendon_phase.reversal",
-        "tendon_phase.martensite_start", "tendon_phase.martensite_finish"]
+        "tendon_phase.engage", "tendon_phase.martensite_start", "tendon_phase.martensite_finish"]
 
 # --- the state at an event ---------------------------------------------------------------------------
 class Kink(Block):

@@ -28,7 +28,7 @@ DERIVATIVES = [f"der({s})" for s in STATES]
 INPUTS = ["V_sma2", "PWM_sma2", "i_sma3", "V_sma3"]
 OUTPUTS = ["x", "V_sensor", "F_d", "beta", "S_b", "E3", "R3", "T3", "xi3", "T2", "xi2", "sigma2"]
 MEMORIES = ["stiffness_heat.heating", "stiffness_heat.T_max", "stiffness_phase.branch", "stiffness_phase.xi_M",
-            "stiffness_phase.xi_A", "stiffness_phase.xi_r", "tendon_phase.branch", "tendon_phase.gain"] + [f"tendon_phase.{v}{j}" for j in range(1, 5) for v in ("theta_r", "xi_r")]
+            "stiffness_phase.xi_A", "stiffness_phase.xi_r", "tendon_phase.branch", "tendon_phase.gain", "tendon_phase.theta_o"] + [f"tendon_phase.{v}{j}" for j in range(1, 5) for v in ("theta_r", "xi_r")]
 
 T_AMB = 25.0
 S_B_MIN = 56e9 * 6.359e-15 + 4 * 25e9 * 3.066e-15     # E1 I1 + 4 E_M I3 = 662.7e-6 N m^2 (all martensite)
@@ -103,7 +103,9 @@ def test_validates_without_problems(plant):
 # states <= 4e-11; ME (CVODE, rtol 1e-10) 1.5e-6 for bend.omega, <= 2.2e-7 for the other states;
 # libcosim as fmpy CS. bend.omega is a small (|omega| <= 0.12 rad/s), fast, lightly damped
 # oscillation excited by every input step, so CVODE's error there is relatively the largest: 1e-5.
-ME_BOUND = {s: 1e-6 for s in STATES} | {"bend.omega": 1e-5}
+# tendon_phase.w lives on the scale of the reversal width (1 mK): CVODE's absolute error of 4e-8 K in it
+# (measured, where the SMA-3 pulse's stress makes theta retreat) is 4e-5 of its largest value.
+ME_BOUND = {s: 1e-6 for s in STATES} | {"bend.omega": 1e-5, "tendon_phase.w": 1e-4}
 
 
 @pytest.mark.parametrize("fmi_type", ["CoSimulation", "ModelExchange"])
@@ -161,13 +163,13 @@ def test_result_does_not_depend_on_the_communication_step(plant, tolerances, bou
 
 # --- 4. directional derivatives ---------------------------------------------------------------------------
 # Operating points: input segments from rest, then the inputs held at the point.
-V_HOT, V_WARM = 4.3, 3.7
+V_HOT, V_WARM = 4.3, 3.0
 OPERATING_POINTS = {
     # (a) everything at ambient, all inputs 0
     "rest": [],
-    # (b) SMA-2 on its heating branch, theta = 72.4 degC inside [A_s, A_f] = [68, 78]
-    "sma2_heating": [(60.0, {"V_sma2": V_HOT})],
-    # (c) SMA-2 on its cooling branch, theta = 62.1 degC inside [M_f, M_s] = [56.2, 66.2]
+    # (b) SMA-2 on its heating branch, still heating 6 s after the step, theta inside [A_s, A_f] = [52, 95]
+    "sma2_heating": [(6.0, {"V_sma2": V_HOT})],
+    # (c) SMA-2 on its cooling branch (engaged), theta inside [M_f, M_s] = [42, 92]
     "sma2_cooling": [(60.0, {"V_sma2": V_HOT}), (8.0, {"V_sma2": V_WARM})],
     # (d) SMA-3 heating at 0.8 A, T3 = 33.0 degC inside [A_s, A_f] = [26.7, 45] (SMA-2 transforming too)
     "sma3_heating": [(10.0, {"V_sma2": V_HOT}), (5.0, {"i_sma3": 0.8})],
@@ -182,19 +184,24 @@ OPERATING_POINTS = {
 #   the bending rate (q = dT2/dt - s E deps/dt/C with the toe's tautness s = 1/2 at rest); the Jacobian
 #   takes the side of a retreat, q < 0: T2 above ambient (forward), T3 below it and omega < 0, the tendon
 #   stretching (backward).
-# * At rest V_sma2 = 0 is the lower end of the driver's clip; the power is clip(V)^2/R, so the derivative
-#   is 0 on both sides, but the central difference carries the O(h) error c h/2 of the one-sided
-#   parabola: compared with the backward difference (V < 0: exactly flat).
+# * At rest V_sma2 = 0 is the lower end of the driver's clip; the switched driver's power is
+#   clip(V) V_supply/R, so the derivative is V_supply/(R m c) above it and 0 below: the Jacobian takes
+#   the side inside the range, forward.
 # * Where SMA-2 transforms, theta is at its running extreme: w = 0, the lower end of the stop
 #   clip(w/(STOP_WIDTH reversal_width), 0, 1) in der(tendon_phase.xi) and der(tendon_phase.w). w >= 0, so
 #   the Jacobian takes the one side there is: the forward difference.
 # Every other entry at every point is smooth: the points sit away from the ends of the transformations
 # (the clip() kinks), from Min(N2 x_f/x_s, 1.5) and from the |beta| < 1e-4 series switch of x (beta is
 # 0.16-0.74 rad at (b)-(e), 3.7e-4 rad at rest, where the slack tendon sits in its smooth toe).
-KINKS = {"rest": {("der(tendon_heat.T)", "V_sma2"): "backward", ("der(tendon_phase.w)", "tendon_heat.T"): "forward",
+KINKS = {"rest": {("der(tendon_heat.T)", "V_sma2"): "forward", ("der(tendon_phase.w)", "tendon_heat.T"): "forward",
                   ("der(tendon_phase.w)", "stiffness_heat.T"): "backward",
                   ("der(tendon_phase.w)", "bend.omega"): "backward"}}
 AT_EXTREME = {(r, "tendon_phase.w"): "forward" for r in ("der(tendon_phase.xi)", "der(tendon_phase.w)")}
+# A corner, not checked: at rest der(tendon_phase.w) by V_sma2 sits on the driver's clip (V = 0) and on the
+# stop's retreat (q = 0) at once. Both sides are flat (below V = 0 the clip holds the power; above it theta
+# advances, no retreat), while the Jacobian takes the inside of the clip and the retreat side (-V_supply/(R m c)),
+# a combination that no one-sided difference reaches.
+CORNERS = {"rest": {("der(tendon_phase.w)", "V_sma2")}}
 KINKS.update({name: AT_EXTREME for name in OPERATING_POINTS if name != "rest"})
 FD_STEP = 1e-6
 FD_SCALE = {"tendon_phase.w": 1e-3}   # w lives on the scale of reversal_width (1 mK), not of 1 K
@@ -269,9 +276,11 @@ def check_branch(name, inst):
         assert g["theta"] == pytest.approx(T_AMB - inst.get("sigma2") / 10.3e6, abs=1e-12)
         assert 0 < T_AMB - g["theta"] < 0.01
     elif name == "sma2_heating":
-        assert g["branch2"] == 1 and 68 < g["theta"] < 78 and g["dxi2"] < 0
+        a_s, a_f = inst.get("tendon_phase.A_s", "tendon_phase.A_f")
+        assert g["branch2"] == 1 and a_s < g["theta"] < a_f and g["dxi2"] < 0
     elif name == "sma2_cooling":
-        assert g["branch2"] == 0 and 56.2 < g["theta"] < 66.2 and g["dxi2"] > 0
+        m_s, m_f = inst.get("tendon_phase.M_s", "tendon_phase.M_f")
+        assert g["branch2"] == 0 and m_f < g["theta"] < m_s and g["dxi2"] > 0
     elif name == "sma3_heating":
         assert g["heating3"] == 1 and g["branch3"] == 1 and 26.7 < g["T3"] < 45 and g["dT3"] > 0
     elif name == "sma3_minor_cooling":
@@ -310,6 +319,8 @@ def test_directional_derivatives_match_finite_differences(plant, name):
         assert abs(forward[i, j] - backward[i, j]) > 0.1 * scale or \
             abs(central[i, j] - one_sided) > 0.1 * abs(central[i, j]) > 0, f"{r}/{c} is not a kink"
         assert abs(J[i, j] - one_sided) <= JAC_RTOL * abs(one_sided) + floor[i, 0], (r, c, J[i, j], one_sided)
+    for r, c in CORNERS.get(name, ()):
+        smooth[rows.index(r), cols.index(c)] = False
     bad = smooth & (np.abs(J - central) > JAC_RTOL * np.abs(central) + floor)
     assert not bad.any(), [(rows[i], cols[j], J[i, j], central[i, j]) for i, j in zip(*np.nonzero(bad))]
     # the Jacobian is not trivially zero where the point is active
@@ -367,8 +378,9 @@ def test_long_run_is_finite_and_in_range(long_run):
         assert np.all(np.isfinite(long_run[name])), name
     assert first_violation(long_run, "T2", long_run["T2"] >= T_AMB - 0.01) == ""
     assert first_violation(long_run, "x", (long_run["x"] >= -0.5) & (long_run["x"] <= 73.0)) == ""
-    # the inputs explored the plant: the tendon transformed fully, SMA-3 went through its major loop
-    assert long_run["xi2"].min() < 0.01 and long_run["x"].max() > 60 and long_run["xi3"].max() > 0.99
+    # the inputs explored the plant: the tendon transformed (within 5 %: random holds at 6 V last seconds),
+    # SMA-3 went through its major loop
+    assert long_run["xi2"].min() < 0.05 and long_run["x"].max() > 60 and long_run["xi3"].max() > 0.99
     assert long_run["T2"].max() > 100 and long_run["T3"].max() > 50
 
 
