@@ -107,16 +107,18 @@ def actuator(plant: FmuPlant, out_dir: Path) -> list[str]:
         a.grid(alpha=0.3)
     fig.suptitle("Quasi-static loop of SMA-2 (0-6-0 V in 1200 s), cf. paper Fig. 5")
     fig.tight_layout()
+    # The table first: a failure in it must not leave a figure without its numbers behind.
+    table3 = {k: EstimatedForceController.params[k].value for k in ("n1", "n2", "m1", "m2")}   # Table 3's Eq 14
+    reader = {k: FlexSensorReader.params[k].value for k in ("N1", "N2", "x_s")}
+    x_max = reader["x_s"] * math.atan(reader["N1"]) / reader["N2"]   # Eq 34 at V_nor = 1: the paper's ~70 mm
+    lines = [f"{'':8s} {'ours':>8s} {'paper':>8s}",
+             f"{'n1 [V]':8s} {c['n1']:8.3f} {table3['n1']:8.3f}", f"{'n2':8s} {c['n2']:8.3f} {table3['n2']:8.3f}",
+             f"{'n3 [N]':8s} {c['n3']:8.3f} {'(none)':>8s}",
+             f"{'m1 [V]':8s} {c['m1']:8.3f} {table3['m1']:8.3f}", f"{'m2':8s} {c['m2']:8.3f} {table3['m2']:8.3f}",
+             f"{'m3 [N]':8s} {c['m3']:8.3f} {'(none)':>8s}",
+             f"{'x_max':8s} {c['x_max']:8.1f} {f'~{x_max:.0f} mm':>8s}"]
     path = save_figure(fig, prepare_folder(out_dir) / "fig05_actuator.png")
     plt.close(fig)
-    table3 = EstimatedForceController()            # its defaults are Table 3's Eq 14 constants
-    x_max = FlexSensorReader()(FlexSensorReader.V_max)    # the sensor's span (Eq 34): the paper's ~70 mm
-    return [f"{'':8s} {'ours':>8s} {'paper':>8s}",
-            f"{'n1 [V]':8s} {c['n1']:8.3f} {table3.n1:8.3f}", f"{'n2':8s} {c['n2']:8.3f} {table3.n2:8.3f}",
-            f"{'n3 [N]':8s} {c['n3']:8.3f} {'(none)':>8s}",
-            f"{'m1 [V]':8s} {c['m1']:8.3f} {table3.m1:8.3f}", f"{'m2':8s} {c['m2']:8.3f} {table3.m2:8.3f}",
-            f"{'m3 [N]':8s} {c['m3']:8.3f} {'(none)':>8s}",
-            f"{'x_max':8s} {c['x_max']:8.1f} {f'~{x_max:.0f} mm':>8s}", str(path)]
-
+    return lines + [str(path)]
 
 FIGURES = {"stiffness": stiffness, "actuator": actuator}

@@ -126,3 +126,16 @@ def test_list_shows_diagrams_blocks_and_controllers(capsys):
     names = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
     assert names == [*CATALOG, *BLOCKS, *REGISTRY]
     assert "SoftRobot                  SMA soft robot" in out and "(default)" in out
+
+
+def test_figure_actuator_runs_and_writes_its_png(tmp_path):
+    """Fig. 5 through the entry point: it once crashed after writing the PNG (issue 15, item 6)."""
+    code, out, err = run("figure", "actuator", "-o", str(tmp_path))
+    assert code == 0, err
+    lines = out.strip().splitlines()
+    png = tmp_path / "fig05_actuator.png"
+    assert Path(lines[-1]) == png and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = {line.split()[0]: line.split()[-2:] for line in lines[1:-1]}      # name: [ours, paper]
+    assert (float(rows["n1"][1]), float(rows["m1"][1]), float(rows["n2"][1])) == (4.4, 3.7, 5.0)   # Table 3
+    assert lines[-2].split()[-2:] == ["~70", "mm"]                            # Eq 34 at V_nor = 1
+    assert abs(float(rows["n1"][0]) - 4.4) < 0.3 and 0 < float(lines[-2].split()[1]) < 75
