@@ -22,7 +22,7 @@ from . import loop
 from .cache import calibration, fmu_for
 from .ablations import ABLATIONS, applies, variant
 from .master import BlockFailure, CoSimulation, WiringError, fmu_node
-from .metrics import EQ10_VARIABLES, compute_metrics
+from .metrics import EQ10_VARIABLES, compute_metrics, tie_bands
 from .plant import FmuError, FmuPlant
 from .scenario import MAX_VALUES, Scenario, ScenarioError, join
 
@@ -40,6 +40,7 @@ class Run:
     fmu: Path                   # the plant FMU it ran
     guid: str
     plots: dict = None          # what the controller declares to plot (cosim/loop.py plots)
+    ties: dict = None           # per position metric, the band a comparison of it cannot resolve (metrics.tie_bands)
 
 
 def loop_blocks(sc: Scenario, controller: str) -> dict:
@@ -427,7 +428,7 @@ def _run_controllers(sc: Scenario, progress: bool) -> list:
                 except BlockFailure as e:
                     raise _block_failure(sc, name, e) from None
                 runs.append(Run(name, result, compute_metrics(sc, result, plant), plant_path, plant.md.guid,
-                                loop.plots(loop.controller_class(sc, c))))
+                                loop.plots(loop.controller_class(sc, c)), tie_bands(sc, result, plant)))
         finally:
             _close(extras)
     return runs

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from smarobot.cosim.metrics import error as tracking_error
+from smarobot.cosim.metrics import error as tracking_error, position
 from smarobot.cosim.results import pyplot, save_figure
 
 
@@ -23,7 +23,7 @@ def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
     ax["tracking"].plot(first.time, first["x_ref"], "k--", lw=1, label="x_d")
     for r in runs:
         res = r.result
-        ax["tracking"].plot(res.time, res["x_meas"], lw=1, label=r.controller)
+        ax["tracking"].plot(res.time, position(res), lw=1, label=r.controller)      # what the metrics score
         ax["error"].plot(res.time, tracking_error(res), lw=1, label=r.controller)
         declared = r.plots or {}                  # what the controller declares (cosim/loop.py plots)
         for panel in ("input", "force"):

@@ -211,7 +211,8 @@ def test_sweep_files(sweeps, tmp_path):
     csv_path, json_path = write_sweep(one, tmp_path, "tiny_sweep")
     rows = list(csv.reader(open(csv_path)))
     assert rows[0] == ["config", "plant.parameters.flex.noise_std", "controller.tde.B", "controller", "healthy",
-                       "e_RMS 12-24 s", "max/min 2-24 s max", "max/min 2-24 s min", "note"]
+                       "e_RMS 12-24 s", "e_RMS 12-24 s (x_meas)", "max/min 2-24 s max", "max/min 2-24 s min",
+                       "max/min 2-24 s (x_meas) max", "max/min 2-24 s (x_meas) min", "note"]
     assert len(rows) == 1 + 4 * 2
     assert [r[3] for r in rows[1:3]] == ["estimated_force", "tde"]
     doc = json.loads(json_path.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON {c}"))

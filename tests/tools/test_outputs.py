@@ -136,7 +136,8 @@ def test_run_results_are_strict_json_with_never(tiny, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", str(tiny), "-o", str(out), "--quiet"]) == 0
     meta = _strict((out / "tiny_tde.json").read_text())
-    assert meta["metrics"] == {"settling_time 0.5-1 s": "never"}    # 1 cm band, 0.5 s after a 20 mm step
+    # 1 cm band, 0.5 s after a 20 mm step: never, on the true position and on the reading
+    assert meta["metrics"] == {"settling_time 0.5-1 s": "never", "settling_time 0.5-1 s (x_meas)": "never"}
     assert meta["scenario_sha256"] and meta["duration"] == 1.0
     assert sorted(p.name for p in out.iterdir()) == ["tiny.png", "tiny_tde.csv", "tiny_tde.json"]
     assert "never" in capsys.readouterr().out
