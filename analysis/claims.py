@@ -2,20 +2,15 @@
 give (docs/claims.md): the health of every run first, then each claim's orderings and margins,
 then a report (Markdown, PNG, strict JSON).
 
-Health (`health`, `assert_healthy`) is judged from a run's recorded signals alone, on the
-plant's position x where the run records it (else x_meas; `position`). The run is
-cut into windows at every jump of x_ref and of i_sma3 (the open-loop stiffness command): "hold"
-where x_ref and S_d are constant, "track" where either moves. Each window of at least
-`min_window` seconds is judged on its last `tail` fraction:
+Health (`health`, `assert_healthy`: analysis/health.py) is judged from a run's recorded signals
+alone, on the plant's true position x. Every metric a claim reads is on x too (cosim/metrics.py).
 
-  finite          every sample of x and of the command is finite
-  bounded         |x - x_d| <= bound in the tail, and over the whole of a window begun by
-                  a stiffness change (no reference transient there)       (stable)
-  settles         hold: |x - x_d| <= band over the whole tail             (settling time finite)
-  no_limit_cycle  hold: not (peak-to-peak > 2 band with >= 3 crossings of +-osc_band);
-                  track: crossings of +-osc_band by the error minus its `detrend` moving
-                  mean at most twice those of x_ref and S_d, plus 4
-  not_pinned      the command at V_min/V_max (PWM 0/255) in at most `pinned` of the tail
+Each comparison is judged against its tie band (cosim/metrics.py tie_bands: one ADC step of the
+flex-sensor reading where the metric is read, at least 0.1 mm): a margin above the band holds,
+below minus the band fails, inside it is a tie. A settling-time comparison holds (fails) where
+its ordering is the same at the stated tolerance and at that tolerance -+ the band, the same for
+both controllers; else it is a tie. A claim fails where any of its
+comparisons fails, is a tie where none fails and one ties, and holds where all hold.
 
 A claim is counted in a configuration only where every baseline it compares (TDE, PI) is healthy
 there; a configuration with an unhealthy baseline is reported as such, never as a win. The
@@ -36,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smarobot.cosim.metrics import TIE_FLOOR
 from smarobot.models.errors import SmarobotError
 
 PROPOSED, TDE, PI = "estimated_force", "tde", "pi"
@@ -45,162 +41,9 @@ class ClaimsError(SmarobotError, ValueError):
     """A claims study that cannot run (a missing scenario, an unknown whose variable does not exist)."""
 
 
-# -- health -----------------------------------------------------------------------------------
+# -- health (analysis/health.py) and the tie bands (cosim/metrics.py tie_bands) --------------------
 
-@dataclass(frozen=True)
-class HealthCriteria:
-    band: float = 2.0          # mm: settled (twice a 10-bit ADC step at mid-range, about 1 mm)
-    bound: float = 25.0        # mm: bounded error (the paper's largest is 14 mm; a tip dropped to rest is 50)
-    tail: float = 0.25         # the judged last fraction of each window
-    min_window: float = 30.0   # s: shorter windows (the 20 s stiffness pulses) are not judged
-    osc_band: float = 1.5      # mm: hysteresis of a crossing
-    pinned: float = 0.05       # largest fraction of the tail at a command limit
-    jump: float = 0.5          # mm: a reference change by more than this in one sample starts a window
-    detrend: float = 10.0      # s: tracking windows count crossings of the error minus its moving mean
-    limits: tuple = ()         # (lo, hi) of the command; default V 0-6 or PWM 0-255
-
-
-CHECKS = ("finite", "bounded", "settles", "no_limit_cycle", "not_pinned")
-
-
-def _crossings(e: np.ndarray, h: float) -> int:
-    """Sign changes of e counted with hysteresis: e must go from above +h to below -h or back."""
-    above, below = e > h, e < -h
-    state = np.where(above, 1, np.where(below, -1, 0))
-    s = state[state != 0]
-    return int(np.count_nonzero(s[1:] != s[:-1])) if len(s) > 1 else 0
-
-
-def position(result) -> np.ndarray:
-    """The position health judges: the plant's x where the run records it, else x_meas. The loop's
-    health is the robot's motion; the sensor's quantisation and noise (about 1 mm per 12-bit ADC
-    step at 30 mm) are in x_meas whatever the controller does, and would fail a settled loop."""
-    return result["x"] if "x" in result.signals else result["x_meas"]
-
-
-def command(result) -> tuple:
-    """(signal name, samples) of the position controller's output: V_sma2, else PWM_sma2."""
-    for name in ("V_sma2", "PWM_sma2"):
-        if name in result.signals:
-            return name, result[name]
-    raise KeyError("the run records neither V_sma2 nor PWM_sma2")
-
-
-def windows(result, criteria: HealthCriteria = HealthCriteria()) -> list:
-    """[(a, b, kind, cause)], sample index ranges: the run cut at every jump of x_ref and of
-    i_sma3 (the open-loop stiffness command); kind "hold" where x_ref and S_d (if recorded) are
-    constant, else "track"; cause "start", "reference" or "stiffness", what began the window.
-    The part before the reference first jumps (the robot at rest) is dropped."""
-    r = result["x_ref"]
-    ref_cuts = set((np.flatnonzero(np.abs(np.diff(r)) > criteria.jump) + 1).tolist())
-    first_jump = min(ref_cuts) if ref_cuts else None
-    cuts = set(ref_cuts)
-    if "i_sma3" in result.signals:
-        cuts |= set((np.flatnonzero(np.abs(np.diff(result["i_sma3"])) > 1e-6) + 1).tolist())
-    edges = sorted(cuts | {0, len(r)})
-    out = []
-    for a, b in zip(edges[:-1], edges[1:]):
-        if first_jump is not None and b <= first_jump:
-            continue
-        moving = [s for s in ("x_ref", "S_d") if s in result.signals and not _constant(result[s][a:b])]
-        cause = "start" if a == 0 else "reference" if a in ref_cuts else "stiffness"
-        out.append((a, b, "track" if moving else "hold", cause))
-    return out
-
-
-def _constant(x: np.ndarray) -> bool:
-    return bool(np.ptp(x) <= 1e-9 * max(1.0, float(np.max(np.abs(x)))))
-
-
-def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
-    """Centred moving mean over n samples, averaging only the samples that exist at the ends."""
-    k = np.ones(n)
-    return np.convolve(x, k, mode="same") / np.convolve(np.ones_like(x), k, mode="same")
-
-
-def _cycles(x: np.ndarray) -> int:
-    """Crossings of a driving signal (reference, S_d) about its mid-range, with a hysteresis of a
-    tenth of its half range."""
-    half = 0.5 * float(np.ptp(x))
-    return _crossings(x - (x.max() - half), 0.1 * half) if half > 0 else 0
-
-
-def health(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
-    """{"healthy", "checks": {check: bool}, "reasons": [...], "windows": [...]} of a Run (or a
-    Result); each reason names the check, the window and the value that failed it."""
-    result = getattr(run, "result", run)
-    t = result.time
-    e = position(result) - result["x_ref"]
-    name, u = command(result)
-    lo, hi = criteria.limits or ((0.0, 255.0) if name == "PWM_sma2" else (0.0, 6.0))
-    checks = {c: True for c in CHECKS}
-    reasons = []
-
-    def fail(check, text):
-        checks[check] = False
-        reasons.append(f"{check}: {text}")
-
-    if not (np.all(np.isfinite(e)) and np.all(np.isfinite(u))):
-        fail("finite", "x or the command is not finite")
-        return {"healthy": False, "checks": checks, "reasons": reasons, "windows": []}
-    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
-    judged = []
-    for a, b, kind, cause in windows(result, criteria):
-        t0, t1 = float(t[a]), float(t[b]) if b < len(t) else float(t[-1])
-        w = f"{t0:g}-{t1:g} s"
-        if cause == "stiffness":      # no reference transient: the whole window is bounded
-            worst = float(np.max(np.abs(e[a:b])))
-            if worst > criteria.bound:
-                fail("bounded", f"{w}: |x - x_d| reaches {worst:.3g} mm after the stiffness change "
-                                f"(bound {criteria.bound:g})")
-        if t1 - t0 < criteria.min_window:
-            continue
-        c = max(a, b - int(math.ceil(criteria.tail * (b - a))))
-        if b - c < 3:
-            continue
-        et, ut = e[c:b], u[c:b]
-        at_limit = (np.abs(ut - lo) <= 1e-6 * (hi - lo)) | (np.abs(ut - hi) <= 1e-6 * (hi - lo))
-        info = {"window": [t0, t1], "kind": kind, "tail_from": float(t[c]),
-                "max_abs_error": float(np.max(np.abs(et))), "peak_to_peak": float(np.ptp(et)),
-                "crossings": _crossings(et, criteria.osc_band), "at_limit": float(np.mean(at_limit))}
-        if info["max_abs_error"] > criteria.bound:
-            fail("bounded", f"{w}: |x - x_d| reaches {info['max_abs_error']:.3g} mm in the tail "
-                            f"(bound {criteria.bound:g})")
-        if kind == "hold":
-            if info["max_abs_error"] > criteria.band:
-                fail("settles", f"{w}: |x - x_d| reaches {info['max_abs_error']:.3g} mm in the tail "
-                                f"(band {criteria.band:g})")
-            if info["peak_to_peak"] > 2 * criteria.band and info["crossings"] >= 3:
-                fail("no_limit_cycle", f"{w}: x - x_d oscillates, {info['peak_to_peak']:.3g} mm peak to peak, "
-                                       f"{info['crossings']} crossings in the tail")
-        else:       # a moving reference or S_d drives the error: allow twice their crossings
-            n = min(b - a, max(1, int(round(criteria.detrend / dt))))
-            fast = (e[a:b] - _moving_mean(e[a:b], n))[c - a:]
-            info["crossings"] = _crossings(fast, criteria.osc_band)
-            driven = sum(_cycles(result[s][c:b]) for s in ("x_ref", "S_d") if s in result.signals)
-            allowed = 2 * driven + 4
-            info["crossings_allowed"] = allowed
-            if info["crossings"] > allowed:
-                fail("no_limit_cycle", f"{w}: x - x_d crosses +-{criteria.osc_band:g} mm about its "
-                                       f"{criteria.detrend:g} s mean {info['crossings']} times in the tail "
-                                       f"(x_ref and S_d allow {allowed})")
-        if info["at_limit"] > criteria.pinned:
-            fail("not_pinned", f"{w}: {name} at a limit ({lo:g} or {hi:g}) {100 * info['at_limit']:.0f}% of the "
-                               f"tail (at most {100 * criteria.pinned:g}%)")
-        judged.append(info)
-    if not judged:
-        fail("settles", f"no window of at least {criteria.min_window:g} s to judge")
-    return {"healthy": all(checks.values()), "checks": checks, "reasons": reasons, "windows": judged}
-
-
-def assert_healthy(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
-    """Fail loudly (AssertionError naming the controller and every failed check) unless the run
-    is healthy; return its health otherwise. Call it before asserting any ordering."""
-    h = health(run, criteria)
-    if not h["healthy"]:
-        who = getattr(run, "controller", "the run")
-        raise AssertionError(f"{who} is not healthy: " + "; ".join(h["reasons"]))
-    return h
+from .health import CHECKS, HealthCriteria, assert_healthy, command, health, windows  # noqa: E402,F401 (re-exported)
 
 
 def summarise(sc, runs, force_window: tuple | None = None, criteria: HealthCriteria = HealthCriteria()) -> dict:
@@ -208,7 +51,7 @@ def summarise(sc, runs, force_window: tuple | None = None, criteria: HealthCrite
     health and, where the run estimates the bending force, the relative RMS of F_d_est - F_d."""
     out = {}
     for r in runs:
-        s = {"metrics": r.metrics, "health": health(r, criteria)}
+        s = {"metrics": r.metrics, "ties": getattr(r, "ties", None) or {}, "health": health(r, criteria)}
         if force_window is not None and {"F_d_est", "F_d"} <= set(r.result.signals):
             s["force_rel_rms"] = force_tracking(r.result, force_window)
         out[r.controller] = s
@@ -242,7 +85,7 @@ class Study:
 SETTLING_BAND = 2.0                # mm, = HealthCriteria.band: a 10-bit reading can settle
 
 STUDIES = {s.name: s for s in (
-    Study("fig07", "fig07_square", 320.0, (
+    Study("fig07", "fig07_square", 360.0, (          # cut at the step at 360 s: the 290-360 s window whole
         {"kind": "rms_error", "window": [50, 320], "name": "e_RMS 50-320 s"},
         {"kind": "settling_time", "window": [80, 150], "name": "settling after 80 s", "tolerance": SETTLING_BAND})),
     Study("fig08", "fig08_sine", 280.0, (
@@ -281,8 +124,10 @@ def _peak(v) -> float:
 
 @dataclass(frozen=True)
 class Claim:
-    """One claim of the paper: `compare(summaries)` gives [(comparison, margin)] in `unit`; the
-    claim holds where every margin is positive (and every controller in `controllers` healthy)."""
+    """One claim of the paper: `compare(summaries)` gives [(comparison, margin, verdict)], the margin
+    in `unit` and positive where the comparison goes the paper's way, the verdict "holds", "tie" or
+    "fails" (module docstring); the claim holds where every comparison holds (and every baseline in
+    `controllers` is healthy)."""
 
     id: str
     figure: str
@@ -293,8 +138,34 @@ class Claim:
     compare: object = field(repr=False, compare=False)
 
 
+def judge(margin: float, band: float) -> str:
+    """A margin against its tie band: "holds" above it, "fails" below minus it, else "tie"; NaN
+    (both settling times "never": inf - inf) is a tie, neither settles first."""
+    if math.isnan(margin):
+        return "tie"
+    return "holds" if margin > band else "fails" if margin < -band else "tie"
+
+
+def _settling_verdict(s, lesser, greater, metric, margin) -> str:
+    """The ordering at the stated tolerance and at tolerance -+ the band (the same for both: the
+    reading cannot tell those bands apart): "holds" if the lesser settles first at each, "fails" if
+    it settles last at each, else "tie". A band at which neither settles says nothing and is left
+    out (a tie if that leaves none)."""
+    ties = [s[c].get("ties", {}).get(metric) for c in (lesser, greater)]
+    if not all(isinstance(t, dict) for t in ties):
+        return judge(margin, 0.0)
+    at = [s[c]["metrics"][metric] for c in (lesser, greater)]
+    signs = set()
+    for ts_l, ts_g in ((ties[0]["late"], ties[1]["late"]), tuple(at), (ties[0]["early"], ties[1]["early"])):
+        if math.isinf(ts_l) and math.isinf(ts_g):
+            continue
+        signs.add("holds" if ts_l < ts_g else "fails" if ts_l > ts_g else "tie")
+    return signs.pop() if len(signs) == 1 else "tie"
+
+
 def _ordering(metric, lesser, greater, part=None, label=""):
-    """Compare one metric between two controllers: margin = greater's - lesser's."""
+    """Compare one metric between two controllers: margin = greater's - lesser's, judged against the
+    larger of their tie bands for the part compared (TIE_FLOOR where a run records none)."""
     def value(s, c):
         v = s[c]["metrics"][metric]
         if part == "max":
@@ -305,9 +176,31 @@ def _ordering(metric, lesser, greater, part=None, label=""):
             return _peak(v)
         return v
 
+    def band(s, c):
+        t = s[c].get("ties", {}).get(metric)
+        if t is None:
+            return TIE_FLOOR
+        if part in ("max", "min"):
+            return t[0 if part == "max" else 1]
+        if part == "peak":          # the band where the controller's largest |error| is
+            v = s[c]["metrics"][metric]
+            return t[0 if abs(v[0]) >= abs(v[1]) else 1]
+        return t
+
     def compare(s):
-        return [(label or f"{greater} - {lesser}", value(s, greater) - value(s, lesser))]
+        margin = value(s, greater) - value(s, lesser)
+        if metric_kind(s, lesser, metric) == "settling":
+            verdict = _settling_verdict(s, lesser, greater, metric, margin)
+        else:
+            verdict = judge(margin, max(band(s, lesser), band(s, greater)))
+        return [(label or f"{greater} - {lesser}", margin, verdict)]
     return compare
+
+
+def metric_kind(s, controller, metric) -> str:
+    """"settling" for a settling-time metric (its tie record is a dict; without one, by its name)."""
+    t = s[controller].get("ties", {}).get(metric)
+    return "settling" if isinstance(t, dict) or (t is None and "settling" in metric) else "position"
 
 
 def _all(*comparisons):
@@ -322,10 +215,11 @@ def _windows_smaller(windows):
 
 
 def _below(key, tolerance, label, controller=PROPOSED, metric=True):
+    """A threshold of ours (force, stiffness): no tie band, a margin > 0 holds."""
     def compare(s):
         v = s[controller]["metrics"][key] if metric else s[controller][key]
         tol = tolerance() if callable(tolerance) else tolerance
-        return [(label, tol - v)]
+        return [(label, tol - v, "holds" if tol - v > 0 else "fails")]
     return compare
 
 
@@ -371,8 +265,13 @@ CLAIMS = (
 )
 
 
+OUTCOMES = ("holds", "ties", "fails", "unhealthy", "error")
+COUNTED = ("holds", "ties", "fails")          # where every compared baseline is healthy
+
+
 def evaluate(claim: Claim, result: dict) -> dict:
-    """A claim in one configuration: {"outcome": holds|fails|unhealthy|error, "margin", "comparisons",
+    """A claim in one configuration: {"outcome": holds|ties|fails|unhealthy|error, "margin" (the
+    smallest; NaN margins, both "never", left out), "comparisons": [(label, margin, verdict)],
     "unhealthy": [the unhealthy baselines], "proposed_healthy": bool | None} from the study's task
     result; "unhealthy" (not counted) only for an unhealthy baseline."""
     if "error" in result:
@@ -385,12 +284,13 @@ def evaluate(claim: Claim, result: dict) -> dict:
                 "error": f"the study ran no {', '.join(missing)}"}
     sick = [c for c in claim.controllers if c != PROPOSED and not runs[c]["health"]["healthy"]]
     proposed = bool(runs[PROPOSED]["health"]["healthy"]) if PROPOSED in claim.controllers else None
-    comparisons = [(label, float(m)) for label, m in claim.compare(runs)]
-    margin = min((m for _, m in comparisons), default=math.nan)
+    comparisons = [(label, float(m), verdict) for label, m, verdict in claim.compare(runs)]
+    margin = min((m for _, m, _ in comparisons if not math.isnan(m)), default=math.nan)
+    verdicts = {v for _, _, v in comparisons}
     if sick:
         outcome = "unhealthy"
     else:
-        outcome = "holds" if all(m > 0 for _, m in comparisons) else "fails"
+        outcome = "fails" if "fails" in verdicts else "ties" if "tie" in verdicts else "holds"
     return {"outcome": outcome, "margin": margin, "comparisons": comparisons, "unhealthy": sick,
             "proposed_healthy": proposed}
 
@@ -628,29 +528,32 @@ def _quantiles(values) -> dict:
 
 
 def summary(st: ClaimsStudy) -> dict:
-    """Per claim: outcome counts and fractions, the margin's distribution where counted, each
-    comparison's fraction positive; per study and controller: the fraction healthy and of each check."""
+    """Per claim: outcome counts (holds, ties, fails, not counted, errors) and fractions, the margin's
+    distribution where counted, each comparison's verdicts; per study and controller: the fraction
+    healthy and of each check."""
     claims = {}
     for c in st.claims:
         evals = [evaluate(c, r[c.study]) for r in st.results]
-        counts = {o: sum(e["outcome"] == o for e in evals) for o in ("holds", "fails", "unhealthy", "error")}
-        counted = counts["holds"] + counts["fails"]
+        counts = {o: sum(e["outcome"] == o for e in evals) for o in OUTCOMES}
+        counted = sum(counts[o] for o in COUNTED)
         sick_proposed = {o: sum(e["outcome"] == o and e["proposed_healthy"] is False for e in evals)
-                         for o in ("holds", "fails")}
-        labels = [lab for e in evals for lab, _ in e["comparisons"]]
+                         for o in COUNTED}
+        labels = [lab for e in evals for lab, _, _ in e["comparisons"]]
         per = {}
         for lab in dict.fromkeys(labels):
-            ms = [m for e in evals if e["outcome"] in ("holds", "fails") for l2, m in e["comparisons"] if l2 == lab]
-            per[lab] = {"positive": sum(m > 0 for m in ms), "counted": len(ms)}
+            vs = [v for e in evals if e["outcome"] in COUNTED for l2, _, v in e["comparisons"] if l2 == lab]
+            per[lab] = {"holds": vs.count("holds"), "ties": vs.count("tie"), "fails": vs.count("fails"),
+                        "counted": len(vs)}
         nom = evaluate(c, st.nominal[c.study])
         claims[c.id] = {
             "figure": c.figure, "statement": c.statement, "study": c.study, "controllers": list(c.controllers),
             "unit": c.unit, "counts": counts, "n": len(evals), "proposed_unhealthy": sick_proposed,
             "fraction_holds": counts["holds"] / len(evals) if evals else math.nan,
             "fraction_holds_where_counted": counts["holds"] / counted if counted else math.nan,
-            "margin": _quantiles([e["margin"] for e in evals if e["outcome"] in ("holds", "fails")]),
+            "margin": _quantiles([e["margin"] for e in evals if e["outcome"] in COUNTED]),
             "comparisons": per,
-            "per_configuration": [{"outcome": e["outcome"], "margin": e["margin"], "unhealthy": e["unhealthy"],
+            "per_configuration": [{"outcome": e["outcome"], "margin": e["margin"], "comparisons": e["comparisons"],
+                                   "unhealthy": e["unhealthy"],
                                    "proposed_healthy": e["proposed_healthy"],
                                    **({"error": e["error"]} if "error" in e else {})} for e in evals],
             "nominal": nom,
@@ -701,11 +604,13 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
         "A claim is counted in a configuration only where every baseline it compares (TDE, PI) is healthy "
         "there (stable, no limit cycle, settles, not pinned at a voltage limit: docs/claims.md); an unhealthy "
         "baseline is never counted as a win. The proposed controller's health does not gate a claim (that "
-        "would hide its failures); \"proposed unhealthy\" counts the holds and fails in which it was.", "",
+        "would hide its failures); \"proposed unhealthy\" counts the holds, ties and fails in which it was. "
+        "A comparison whose margin is inside its tie band (one ADC step of the reading where the metric is "
+        "read, at least 0.1 mm) is a tie, counted apart from holds and fails.", "",
         "## Claims", "",
-        "| claim | figure | statement | holds | fails | not counted: a baseline unhealthy | errors | "
-        "holds where counted | proposed unhealthy (holds, fails) | margin median [5 %, 95 %] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| claim | figure | statement | holds | ties | fails | not counted: a baseline unhealthy | errors | "
+        "holds where counted | proposed unhealthy (holds, ties, fails) | margin median [5 %, 95 %] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for cid, c in summ["claims"].items():
         n, k, m = c["n"], c["counts"], c["margin"]
@@ -714,11 +619,11 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
         if m["n_infinite"]:
             margin += f" ({m['n_infinite']} infinite)"
         lines.append(f"| {cid} | {c['figure']} | {c['statement']} | {k['holds']}/{n} ({100 * k['holds'] / n:.0f} %) | "
-                     f"{k['fails']}/{n} | {k['unhealthy']}/{n} | {k['error']}/{n} | {where} | "
-                     f"{c['proposed_unhealthy']['holds']}, {c['proposed_unhealthy']['fails']} | {margin} |")
-    lines += ["", "Per comparison (positive where counted):", ""]
+                     f"{k['ties']}/{n} | {k['fails']}/{n} | {k['unhealthy']}/{n} | {k['error']}/{n} | {where} | "
+                     f"{', '.join(str(c['proposed_unhealthy'][o]) for o in COUNTED)} | {margin} |")
+    lines += ["", "Per comparison (holds / ties / fails where counted):", ""]
     for cid, c in summ["claims"].items():
-        parts = [f"{lab}: {p['positive']}/{p['counted']}" for lab, p in c["comparisons"].items()]
+        parts = [f"{lab}: {p['holds']}/{p['ties']}/{p['fails']}" for lab, p in c["comparisons"].items()]
         lines.append(f"- {cid}: " + "; ".join(parts))
     lines += ["", "## Health", "",
               "Fraction of configurations in which each run is healthy, and passes each check.", "",
@@ -737,9 +642,9 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
               "| claim | comparison | ours | paper | outcome |", "|---|---|---|---|---|"]
     for c in st.claims:
         nom = summ["claims"][c.id]["nominal"]
-        paper = dict(_paper_comparisons(c, st.paper.get(c.study, {})))
-        for lab, m in nom["comparisons"]:
-            lines.append(f"| {c.id} | {lab} | {_fmt(m, c.unit)} | {_fmt(paper.get(lab), c.unit)} | "
+        paper = {lab: m for lab, m, _ in _paper_comparisons(c, st.paper.get(c.study, {}))}
+        for lab, m, verdict in nom["comparisons"]:
+            lines.append(f"| {c.id} | {lab} | {_fmt(m, c.unit)} ({verdict}) | {_fmt(paper.get(lab), c.unit)} | "
                          f"{nom['outcome']}{(' (' + ', '.join(nom['unhealthy']) + ')') if nom['unhealthy'] else ''} |")
         if nom["outcome"] == "error":
             lines.append(f"| {c.id} | | | | error: {nom.get('error', '')} |")
@@ -775,15 +680,17 @@ def plot_margins(st: ClaimsStudy, summ: dict, path: Path) -> Path:
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 2.8 * rows), squeeze=False)
     for ax, cid in zip(axes.flat, ids):
         c = summ["claims"][cid]
-        margins = [e["margin"] for e in c["per_configuration"] if e["outcome"] in ("holds", "fails")
+        counted = [e for e in c["per_configuration"] if e["outcome"] in COUNTED
                    and e["margin"] is not None and math.isfinite(e["margin"])]
+        margins = [e["margin"] for e in counted]
         k = c["counts"]
         if margins:
             bins = np.histogram_bin_edges(margins, bins=min(30, max(5, len(margins) // 4)))
-            ax.hist([[m for m in margins if m > 0], [m for m in margins if m <= 0]], bins=bins, stacked=True,
-                    color=["seagreen", "indianred"], label=["holds", "fails"])
+            ax.hist([[e["margin"] for e in counted if e["outcome"] == o] for o in COUNTED], bins=bins, stacked=True,
+                    color=["seagreen", "goldenrod", "indianred"], label=list(COUNTED))
         ax.axvline(0.0, color="crimson", lw=1)
-        ax.set_title(f"{cid}: holds {k['holds']}/{c['n']}, unhealthy {k['unhealthy']}", fontsize=9)
+        ax.set_title(f"{cid}: holds {k['holds']}, ties {k['ties']}, fails {k['fails']}/{c['n']}, "
+                     f"unhealthy {k['unhealthy']}", fontsize=8)
         ax.set_xlabel(f"margin [{c['unit']}]", fontsize=8)
         ax.tick_params(labelsize=7)
         if not margins:

@@ -44,7 +44,9 @@ def _health_counts(result) -> dict:
 
 
 def plot_sweep(result, path: Path) -> Path:
-    """Each metric against each swept parameter, one colour per controller; unhealthy runs hollow."""
+    """Each metric (on the true position; the reading's "(x_meas)" variants are in the CSV) against
+    each swept parameter, one colour per controller; unhealthy runs hollow."""
+    from smarobot.cosim.metrics import MEAS
     from smarobot.cosim.results import pyplot, save_figure
     from smarobot.cosim.sweep import rows
 
@@ -52,7 +54,7 @@ def plot_sweep(result, path: Path) -> Path:
     header, table = rows(result)
     names = [p.name for p in result.params]
     first = header.index("healthy") + 1
-    metrics = header[first:-1]
+    metrics = [m for m in header[first:-1] if MEAS not in m]
     n_rows, n_cols = max(1, len(metrics)), len(names)
     fig, axes = plt.subplots(n_rows, n_cols, figsize=(4.5 * n_cols, 2.6 * n_rows), squeeze=False)
     controllers = list(dict.fromkeys(row[header.index("controller")] for row in table if row[len(names) + 1]))
@@ -104,8 +106,8 @@ def cmd_claims(args) -> int:
     print(f"{st.samples} configurations (seed {st.seed}), {st.wall_time:.0f} s on {st.workers} worker(s)")
     for cid, c in summ["claims"].items():
         k, n = c["counts"], c["n"]
-        print(f"  {cid:16s} holds {k['holds']:4d}/{n}  fails {k['fails']:4d}  unhealthy {k['unhealthy']:4d}"
-              f"  errors {k['error']:3d}")
+        print(f"  {cid:16s} holds {k['holds']:4d}/{n}  ties {k['ties']:4d}  fails {k['fails']:4d}  "
+              f"not counted {k['unhealthy']:4d}  errors {k['error']:3d}")
     for p in paths:
         print(p)
     return 0

@@ -50,13 +50,14 @@ def test_a_limit_cycle_is_caught():
     h = C.health(run(lambda t: settled(t) + 5.0 * np.sin(2 * np.pi * t / 8.0) * (t > 10)))
     assert not h["healthy"]
     assert not h["checks"]["no_limit_cycle"] and not h["checks"]["settles"] and h["checks"]["bounded"]
-    assert any("oscillates, 10 mm peak to peak" in r for r in h["reasons"]), h["reasons"]
+    # a sine's score is its peak-to-peak, here 10 mm plus what the 10 s mean of an 8 s period leaves
+    assert any("hunts, score 11.7 mm" in r for r in h["reasons"]), h["reasons"]
 
 
 def test_a_steady_offset_does_not_settle_but_is_no_limit_cycle():
     h = C.health(run(lambda t: settled(t) + 3.0 * (t > 10)))
     assert h["checks"] == {"finite": True, "bounded": True, "settles": False, "no_limit_cycle": True,
-                           "not_pinned": True}
+                           "no_lag": True, "not_pinned": True}
 
 
 def test_a_command_pinned_at_its_limit():
@@ -94,6 +95,45 @@ def test_tracking_a_sine_with_a_lagging_error_is_healthy_but_a_fast_oscillation_
     assert not bad["checks"]["no_limit_cycle"] and bad["checks"]["bounded"]
 
 
+def test_hunting_has_no_knife_edge_at_4_mm():
+    """The old rule (peak-to-peak > 4 mm and 3 crossings of +-1.5 mm) passed a 3.97 mm hunt; the score
+    (2 sqrt 2 RMS about the 10 s mean: a sine's peak-to-peak) puts the limit at 2 mm, between the
+    healthy runs' scores (at most about 1 mm) and hunting ones (4 mm and more)."""
+    def hunt(pp, period=5.0):                   # two periods in the 10 s mean: it removes nothing of them
+        return C.health(run(lambda t: settled(t) + 0.5 * pp * np.sin(2 * np.pi * t / period) * (t > 10)))
+    caught = hunt(3.97)
+    assert not caught["checks"]["no_limit_cycle"] and caught["checks"]["settles"]      # within +-2 mm, yet hunting
+    assert caught["windows"][0]["hunting_score"] == pytest.approx(3.97, rel=0.02)
+    quiet = hunt(1.0)
+    assert quiet["healthy"] and quiet["windows"][0]["hunting_score"] == pytest.approx(1.0, rel=0.02)
+    # the crossings' hysteresis scales with the score: a slow drift of the same size is no hunt
+    drift = C.health(run(lambda t: settled(t) + 1.9 * np.clip((t - 150) / 50, 0, 1)))
+    assert drift["checks"]["no_limit_cycle"], drift["reasons"]
+
+
+def triangle(t, period=160.0):
+    """x_d: a 20-60 mm triangle from 10 s (reversals every 80 s)."""
+    phase = np.mod(t - 10, period) / period
+    return np.where(t < 10, 0.0, 20 + 40 * (1 - np.abs(2 * phase - 1)))
+
+
+def test_a_sustained_lag_at_each_reversal_fails_health():
+    """Issue 15: a PI lagging 14-17 mm for about 40 s at each reversal of a triangle passed. The 10 s
+    mean of |x - x_d| while x_d moves is limited to 12 mm (twice the paper's largest tracking error,
+    the PI's 6.1 mm in Fig. 8); a 3 mm lag passes."""
+    def lagging(size):
+        def e(t):
+            since = np.mod(t - 10, 80.0)                    # time since the last reversal
+            return np.where((t > 10) & (since < 40), -size * np.clip(np.sin(np.pi * since / 40), 0, 1) ** 0.3, 0.0)
+        return e
+    bad = C.health(run(lagging(16.0), ref_of_t=triangle, duration=490.0))
+    assert not bad["healthy"] and not bad["checks"]["no_lag"], bad["reasons"]
+    assert bad["windows"][0]["lag"] == pytest.approx(15.4, abs=0.5)
+    assert any("averages 15" in r and "while x_d moves (limit 12)" in r for r in bad["reasons"]), bad["reasons"]
+    good = C.health(run(lagging(3.0), ref_of_t=triangle, duration=490.0))
+    assert good["checks"]["no_lag"] and good["windows"][0]["lag"] < 3.0, good["reasons"]
+
+
 def test_assert_healthy_fails_loudly_naming_the_controller():
     with pytest.raises(AssertionError, match=r"tde is not healthy: settles: 10-200 s"):
         C.assert_healthy(run(lambda t: settled(t) + 3.0 * (t > 10), controller="tde"))
@@ -102,11 +142,12 @@ def test_assert_healthy_fails_loudly_naming_the_controller():
 
 # -- claims: outcomes and margins -------------------------------------------------------------------
 
-def summaries(ef, tde, pi=None, healthy=("estimated_force", "tde", "pi")):
+def summaries(ef, tde, pi=None, healthy=("estimated_force", "tde", "pi"), ties=None):
+    """A study's task result; `ties`: {controller: tie bands} (none: the 0.1 mm floor)."""
     out = {}
     for c, v in (("estimated_force", ef), ("tde", tde), ("pi", pi)):
         if v is not None:
-            out[c] = {"metrics": v, "health": {"healthy": c in healthy}}
+            out[c] = {"metrics": v, "health": {"healthy": c in healthy}, "ties": (ties or {}).get(c, {})}
     return {"runs": out}
 
 
@@ -117,7 +158,8 @@ FIG09 = next(c for c in C.CLAIMS if c.id == "fig09.pulses")
 def test_a_claim_holds_with_its_smallest_margin():
     r = C.evaluate(FIG07, summaries({"e_RMS 50-320 s": 3.0}, {"e_RMS 50-320 s": 3.5}, {"e_RMS 50-320 s": 10.0}))
     assert r["outcome"] == "holds" and r["margin"] == pytest.approx(0.5)
-    assert [lab for lab, _ in r["comparisons"]] == ["e_RMS: TDE - proposed", "e_RMS: PI - TDE"]
+    assert [(lab, v) for lab, _, v in r["comparisons"]] == [("e_RMS: TDE - proposed", "holds"),
+                                                            ("e_RMS: PI - TDE", "holds")]
 
 
 def test_a_claim_fails_where_one_ordering_does_not_hold():
@@ -151,6 +193,50 @@ def test_pulse_windows_compare_max_and_min_separately():
     assert len(r["comparisons"]) == 6
 
 
+def test_a_margin_inside_the_tie_band_is_a_tie_counted_apart():
+    """Issue 15: exact ADC-code ties (margin 0 or -0.002 mm) counted as failures. Inside the band
+    (one ADC step where the metric is read, at least 0.1 mm) a comparison is a tie; a claim with
+    a tie and no failure is a tie, one failure makes it fail."""
+    assert [C.judge(m, 0.1) for m in (0.0, -0.002, 0.1, 0.11, -0.11, math.nan)] == \
+        ["tie", "tie", "tie", "holds", "fails", "tie"]
+    names = ["max/min error, 1.2 A pulse", "max/min error, 0.8 A pulse", "max/min error, 0.6 A pulse"]
+    ef = {n: [0.51, -0.72] for n in names}
+    tde = {n: [0.51, -0.72] for n in names}
+    tde[names[0]] = [1.9, -2.0]
+    r = C.evaluate(FIG09, summaries(ef, tde))                # the floor: the 0.8 and 0.6 A windows tie
+    assert r["outcome"] == "ties" and r["margin"] == 0.0
+    assert [v for _, _, v in r["comparisons"]] == ["holds", "holds", "tie", "tie", "tie", "tie"]
+    # with a tie band of 1.4 mm (a 10-bit reading near 30 mm) the 1.2 A window ties too
+    wide = {c: {n: [1.4, 1.4] for n in names} for c in ("estimated_force", "tde")}
+    assert [v for _, _, v in C.evaluate(FIG09, summaries(ef, tde, ties=wide))["comparisons"]][:2] == ["tie", "tie"]
+    tde[names[2]] = [0.51, -0.5]                             # TDE's |min| 0.22 mm smaller: beyond the floor
+    assert C.evaluate(FIG09, summaries(ef, tde))["outcome"] == "fails"
+
+
+SETTLING = next(c for c in C.CLAIMS if c.id == "fig09.settling")
+M9 = "settling after the step"
+
+
+def test_settling_comparisons_hold_at_the_tolerance_and_one_band_either_side_or_tie():
+    def verdict(ef, tde):
+        return C.evaluate(SETTLING, summaries({M9: ef[0]}, {M9: tde[0]}, ties={
+            "estimated_force": {M9: {"band": 0.4, "early": ef[1], "late": ef[2]}},
+            "tde": {M9: {"band": 0.4, "early": tde[1], "late": tde[2]}}}))
+    # (at 2 mm, at 2.4 mm, at 1.6 mm): Fig. 9 nominal, the proposed first on every band
+    r = verdict((12.2, 9.4, 32.9), (53.4, 26.1, 56.4))
+    assert r["outcome"] == "holds" and r["margin"] == pytest.approx(41.2)
+    # Fig. 7 nominal: TDE first at 2 mm, the proposed at 3.1 mm, neither at 0.9 mm (left out): a tie
+    assert verdict((47.3, 9.3, math.inf), (29.6, 14.3, math.inf))["outcome"] == "ties"
+    assert verdict((47.3, 20.0, math.inf), (29.6, 14.3, 35.0))["outcome"] == "fails"
+    # neither settles on any band: inf - inf is no margin, a tie, and the margin is left out
+    never = (math.inf, math.inf, math.inf)
+    r = verdict(never, never)
+    assert r["outcome"] == "ties" and math.isnan(r["margin"])
+    # only the proposed does not settle: it fails by an infinite margin
+    r = verdict(never, (29.6, 14.3, 35.0))
+    assert r["outcome"] == "fails" and r["margin"] == -math.inf
+
+
 def test_a_study_that_raised_is_an_error_outcome():
     assert C.evaluate(FIG07, {"error": "FmuError: boom"})["outcome"] == "error"
 
@@ -160,6 +246,30 @@ def test_force_tracking_is_relative_to_the_force():
     f = 1.0 + 0.0 * t
     res = Result(t, {"F_d": f, "F_d_est": f * 1.1}, {})
     assert C.force_tracking(res, (10, 100)) == pytest.approx(0.1)
+
+
+# -- the studies' cuts ----------------------------------------------------------------------------
+
+def _events(data) -> set:
+    """The times the scenario's reference or stiffness command changes."""
+    ref, st = data["reference"], data.get("stiffness", {})
+    times = {ref["at"]} if ref["kind"] == "step" else set()
+    for row in ref.get("segments", []) + st.get("segments", []) + st.get("pulses", []):
+        times |= {float(row[0]), float(row[1])}
+    return times
+
+
+def test_every_study_is_cut_at_an_event_so_no_judged_window_is_cut_short():
+    """Issue 15: fig07 cut at 320 s left 30 s after the step at 290 s, and a PI's 27 s settling was
+    judged unhealthy there. Each study ends at the scenario's end or at a change of its reference
+    or stiffness, so its last window is as long as the scenario's own."""
+    from smarobot.cosim.sweep import read_data
+    for s in C.STUDIES.values():
+        data = read_data(ROOT / "scenarios" / f"{s.scenario}.toml")
+        assert s.duration == data["duration"] or s.duration in _events(data), (s.name, s.duration)
+        windows = sorted(t for t in _events(data) | {0.0} if t < s.duration)
+        assert s.duration - windows[-1] >= 60.0 or s.duration == data["duration"], (s.name, windows[-1])
+    assert C.STUDIES["fig07"].duration == 360.0
 
 
 # -- the unknowns ---------------------------------------------------------------------------------
@@ -222,7 +332,14 @@ def test_claims_writes_markdown_png_and_strict_json(claims_run):
         k = c["counts"]
         assert sum(k.values()) == c["n"] == 2
         assert c["fraction_holds"] == k["holds"] / 2
-        assert f"| {cid} | {c['figure']} |" in md and f"{k['holds']}/2" in md
+        assert f"| {cid} | {c['figure']} |" in md and f"{k['holds']}/2 " in md and f"| {k['ties']}/2 |" in md
+        for e in c["per_configuration"]:          # the outcome follows its comparisons' verdicts
+            verdicts = {v for _, _, v in e["comparisons"]}
+            expected = {"holds": {"holds"}, "ties": {"holds", "tie"}, "fails": {"holds", "tie", "fails"}}
+            if e["outcome"] in expected:
+                assert verdicts <= expected[e["outcome"]] and e["outcome"].rstrip("s") in \
+                    {v.rstrip("s") for v in verdicts}, (cid, e)
+    assert "| holds | ties | fails | not counted: a baseline unhealthy |" in md
 
 
 def test_claims_count_only_configurations_with_healthy_baselines(claims_run):
@@ -232,7 +349,7 @@ def test_claims_count_only_configurations_with_healthy_baselines(claims_run):
         for config, e in zip(doc["configurations"], c["per_configuration"]):
             runs = config["studies"][c["study"]].get("runs", {})
             baselines = [runs[k]["health"]["healthy"] for k in c["controllers"] if k in runs and k != "estimated_force"]
-            if e["outcome"] in ("holds", "fails"):
+            if e["outcome"] in ("holds", "ties", "fails"):
                 assert all(baselines), (cid, e)
                 assert e["proposed_healthy"] == runs["estimated_force"]["health"]["healthy"], (cid, e)
             if e["outcome"] == "unhealthy":

@@ -11,9 +11,10 @@ low-pass on the measured position and B_bar at half the linearised loop's stabil
 in the velocity form, SIMC-tuned on the linearised plant. The proposed controller takes its de/dt
 from the same low-pass and its Eq 14 branch from x_d. The literal Eq 32 and Eq 33 are tested as
 the defects they are. Each claim is tested on the rig's instruments (the scenario files) and, where
-the answer differs, with the instruments made ideal (models.soft_robot.IDEAL_INSTRUMENTS): the
-rig's 12-bit ADC quantises the errors both controllers leave to about one step (0.4-1 mm).
-Near-ties are asserted as ties (neither ahead by more than a stated factor), not as orderings.
+the answer differs, with the instruments made ideal (models.soft_robot.IDEAL_INSTRUMENTS). Every
+metric is on the plant's true position x (the reading's are "<name> (x_meas)"); the rig's 12-bit ADC
+still limits what a controller can resolve to about one step (0.4-1 mm), so where the claims engine
+judges a comparison inside that band a tie (analysis.claims.evaluate), the test asserts the tie.
 """
 
 import dataclasses
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from smarobot.analysis import claims as C
 from smarobot.analysis.claims import assert_healthy, health
 from smarobot.cosim.runner import run_scenario
 from smarobot.cosim.scenario import load
@@ -54,6 +56,11 @@ def healthy(runs, *controllers):
 
 def peak(run, metric):
     return max(abs(v) for v in run.metrics[metric])
+
+
+def claim(cid, sc, runs) -> dict:
+    """The claims engine's verdict on a scenario's runs (its metrics, tie bands and health)."""
+    return C.evaluate(next(c for c in C.CLAIMS if c.id == cid), {"runs": C.summarise(sc, list(runs.values()))})
 
 
 RIG = {}                                          # the rig's default instruments
@@ -115,23 +122,32 @@ def test_fig07_proposed_beats_pi_which_beats_tde_the_paper_has_tde_before_pi(res
     controller is ahead of both, but the SIMC-tuned PI is ahead of TDE, whose Table 3 reaching law
     (lambda = 0.5, zeta = 0.2 1/s: a 5 s time constant) is slower than the PI's closed loop
     (0.8 s): proposed < TDE holds, TDE < PI does not."""
-    _, runs = results("fig07_square", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
+    sc, runs = results("fig07_square", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
     ef, tde, pi = healthy(runs, "estimated_force", "tde", "pi")
     m = "e_RMS 50-320 s"
     assert ef.metrics[m] < pi.metrics[m] < tde.metrics[m]
+    assert [v for _, _, v in claim("fig07.rms", sc, runs)["comparisons"]] == ["holds", "fails"]   # beyond the band
 
 
 def test_fig07_tde_settles_first_the_paper_claims_the_opposite(results):
     """Section 3.3: after the step down at 80 s the proposed method settles first (12 s vs 30 s).
-    With ideal instruments TDE enters the 1 mm band first: the proposed controller's last
-    millimetre is removed by its RBF integrator, which Eq 24's rate makes slow. On the rig's ADC
-    both readings leave the 1 mm band now and then until the window ends, so the metric is the
-    sensor's, not the loop's. The claim does not hold."""
-    _, runs = results("fig07_square")
+    With ideal instruments TDE's true position enters the 1 mm band first (20 s against 52 s): the
+    proposed controller's last millimetre is removed by its RBF integrator, which Eq 24's rate makes
+    slow; the claim fails. On the rig TDE is first too (30 s against 47 s), but one ADC step at 30 mm
+    is 1.07 mm and with the band widened by it the proposed controller is first (9 s against 14 s):
+    a tie. The reading x_meas never settles for either (it leaves the band until the window ends),
+    and is reported as never, not as the window's length."""
+    m = "settling after 80 s"
+    sc, runs = results("fig07_square")
     ef, tde = healthy(runs, "estimated_force", "tde")
-    assert tde.metrics["settling after 80 s"] < ef.metrics["settling after 80 s"]
-    _, rig = results("fig07_square", RIG)
-    assert min(r.metrics["settling after 80 s"] for r in healthy(rig, "estimated_force", "tde")) > 60.0
+    assert tde.metrics[m] < 25.0 < 45.0 < ef.metrics[m]
+    assert claim("fig07.settling", sc, runs)["outcome"] == "fails"
+    sc, rig = results("fig07_square", RIG)
+    ef, tde = healthy(rig, "estimated_force", "tde")
+    assert tde.metrics[m] < ef.metrics[m] < 60.0
+    assert ef.ties[m]["early"] < tde.ties[m]["early"]
+    assert claim("fig07.settling", sc, rig)["outcome"] == "ties"
+    assert ef.metrics[m + " (x_meas)"] == tde.metrics[m + " (x_meas)"] == float("inf")
 
 
 # --- Fig. 8: sine ----------------------------------------------------------------------------------
@@ -160,16 +176,18 @@ def test_fig09_proposed_settles_faster_after_the_step(results, instruments):
 @pytest.mark.parametrize("instruments", ["rig", "ideal"])
 def test_fig09_pulse_errors_are_alike_the_paper_has_tde_several_times_worse(results, instruments):
     """Table 4: the paper has TDE's errors after each pulse several times the proposed method's
-    (14.0/-4.3 against 2.0/-1.8 mm at 1.2 A). With a healthy TDE both reject the pulses to within
-    about one ADC step on the rig (0.9/-0.7 to 0.9/-1.2 mm each) and to 0.3 mm with ideal
-    instruments: the claim does not hold; no window has TDE's peak error even twice the proposed
-    method's plus 0.2 mm."""
-    _, runs = results("fig09_step_stiffness", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
+    (14.0/-4.3 against 2.0/-1.8 mm at 1.2 A). On the true position both reject the pulses to well
+    under a millimetre (the proposed 0.15/-0.14 mm at 1.2 A on the rig, TDE 0.48/-0.58 mm): with
+    the rig's 0.41 mm ADC step at 50 mm only TDE's |min| at 1.2 A is beyond the band and the claim
+    is a tie; with ideal instruments (the 0.1 mm floor) TDE's |min| after 0.8 A is the smaller by
+    0.11 mm and the claim fails. It does not hold either way. (On the reading the proposed
+    controller's three windows were the same two ADC codes, 0.51/-0.72 mm.)"""
+    sc, runs = results("fig09_step_stiffness", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
     ef, tde = healthy(runs, "estimated_force", "tde")
     for window in ("1.2 A pulse", "0.8 A pulse", "0.6 A pulse"):
         m = f"max/min error, {window}"
-        assert peak(tde, m) < 2 * peak(ef, m) + 0.2, m
-        assert peak(ef, m) < 1.5, m                                          # the proposed rejects them too
+        assert peak(ef, m) < 0.25 and peak(tde, m) < 0.7, m                  # the paper: 1.0-2.0 and 1.5-14 mm
+    assert claim("fig09.pulses", sc, runs)["outcome"] == ("ties" if instruments == "rig" else "fails")
 
 
 def test_fig09_estimated_force_tracks_the_measured_bending_force(results):
@@ -186,14 +204,19 @@ def test_fig09_estimated_force_tracks_the_measured_bending_force(results):
 # --- Fig. 10: sine and stiffness pulses -------------------------------------------------------------
 def test_fig10_tde_is_ahead_on_the_rig_the_proposed_with_ideal_instruments(results):
     """Table 4 (Fig. 10): the paper has the proposed method ahead in every window. On the rig's
-    instruments TDE's largest error is the smaller in two windows of three: the claim does not
-    hold. With ideal instruments the proposed method's is the smaller in every window: it holds."""
+    instruments TDE's largest error is the smaller in two windows of three (its max error by 2.6 mm,
+    beyond the 1.1 mm ADC step): the claim fails. With ideal instruments the proposed method's
+    largest |error| is the smaller in every window, but the claim compares max and min apart and
+    TDE's max error is the smaller in the first and last windows by 1.3 mm: it fails there too."""
     sc, rig = results("fig10_sine_stiffness", RIG)
     ef, tde = healthy(rig, "estimated_force", "tde")
     assert sum(peak(tde, m.name) < peak(ef, m.name) for m in sc.metrics) >= 2
-    _, ideal = results("fig10_sine_stiffness")
+    assert claim("fig10.windows", sc, rig)["outcome"] == "fails"
+    sc, ideal = results("fig10_sine_stiffness")
     ef, tde = healthy(ideal, "estimated_force", "tde")
     assert all(peak(ef, m.name) < peak(tde, m.name) for m in sc.metrics)
+    verdicts = [v for _, _, v in claim("fig10.windows", sc, ideal)["comparisons"]]
+    assert verdicts[0] == verdicts[4] == "fails"                          # the max errors 100-220, 340-460 s
 
 
 # --- Figs 13-16: closed-loop stiffness ----------------------------------------------------------------
@@ -212,28 +235,32 @@ def test_closed_loop_stiffness_tracks_where_reachable(results, name):
         assert np.all(sb[sd < s_min] >= s_min - 1e-6)             # Eq 37 dips below S_b,min: saturates there
 
 
-def closed_loop_rms(results, name) -> dict:
-    """{instruments: (proposed, TDE) e_RMS 80-350 s} of a closed-loop stiffness scenario, both healthy."""
+def closed_loop_rms(results, name, cid) -> dict:
+    """{instruments: (proposed e_RMS 80-350 s, TDE's, the claim's outcome)} of a closed-loop
+    stiffness scenario, both healthy."""
     out = {}
     for label, plant in (("rig", RIG), ("ideal", IDEAL_INSTRUMENTS)):
-        _, runs = results(name, plant)
-        out[label] = tuple(r.metrics["e_RMS 80-350 s"] for r in healthy(runs, "estimated_force", "tde"))
+        sc, runs = results(name, plant)
+        out[label] = (*(r.metrics["e_RMS 80-350 s"] for r in healthy(runs, "estimated_force", "tde")),
+                      claim(cid, sc, runs)["outcome"])
     return out
 
 
-def test_fig14_holds_on_the_rig_and_is_a_tie_with_ideal_instruments(results):
+def test_fig14_is_a_tie_on_both_instruments(results):
     """Fig. 14: the paper has the proposed method more accurate under closed-loop stiffness control.
-    On the rig's instruments its e_RMS is the smaller: the claim holds. With ideal instruments both
-    are within 25 % of each other (about 0.1 mm): no claim either way."""
-    e = closed_loop_rms(results, "fig13_14_closed_loop_step")
-    assert e["rig"][0] < e["rig"][1]
-    assert 0.8 < e["ideal"][0] / e["ideal"][1] < 1.25
+    On the true position both hold the step to a fraction of a millimetre: on the rig the proposed
+    method's e_RMS is the smaller (0.08 against 0.25 mm) but by less than the 0.41 mm ADC step at
+    50 mm; with ideal instruments they are within 0.1 mm. A tie either way."""
+    e = closed_loop_rms(results, "fig13_14_closed_loop_step", "fig14.rms")
+    assert e["rig"][0] < e["rig"][1] < 0.4 and e["rig"][2] == "ties"
+    assert abs(e["ideal"][0] - e["ideal"][1]) < 0.1 and e["ideal"][2] == "ties"
 
 
-def test_fig16_tde_is_ahead_on_the_rig_the_proposed_with_ideal_instruments(results):
+def test_fig16_is_a_tie_on_the_rig_and_holds_with_ideal_instruments(results):
     """Fig. 16: the paper has the proposed method oscillating less under closed-loop stiffness
-    control on a sine. On the rig's instruments TDE's e_RMS is the smaller: the claim does not hold.
-    With ideal instruments the proposed method's is: it holds."""
-    e = closed_loop_rms(results, "fig15_16_closed_loop_sine")
-    assert e["rig"][1] < e["rig"][0]
-    assert e["ideal"][0] < e["ideal"][1]
+    control on a sine. On the rig's instruments TDE's e_RMS is the smaller (0.41 against 0.81 mm),
+    inside the 0.70 mm RMS of the ADC step over the sine: a tie. With ideal instruments the proposed
+    method's is the smaller by more than the 0.1 mm floor: it holds."""
+    e = closed_loop_rms(results, "fig15_16_closed_loop_sine", "fig16.rms")
+    assert e["rig"][1] < e["rig"][0] and e["rig"][2] == "ties"
+    assert e["ideal"][0] < e["ideal"][1] and e["ideal"][2] == "holds"
