@@ -265,15 +265,16 @@ CLAIMS = (
 )
 
 
-OUTCOMES = ("holds", "ties", "fails", "unhealthy", "error")
+OUTCOMES = ("holds", "ties", "fails", "unhealthy", "marginal", "error")
 COUNTED = ("holds", "ties", "fails")          # where every compared baseline is healthy
 
 
 def evaluate(claim: Claim, result: dict) -> dict:
-    """A claim in one configuration: {"outcome": holds|ties|fails|unhealthy|error, "margin" (the
+    """A claim in one configuration: {"outcome": holds|ties|fails|unhealthy|marginal|error, "margin" (the
     smallest; NaN margins, both "never", left out), "comparisons": [(label, margin, verdict)],
     "unhealthy": [the unhealthy baselines], "proposed_healthy": bool | None} from the study's task
-    result; "unhealthy" (not counted) only for an unhealthy baseline."""
+    result; "unhealthy" (not counted) only for an unhealthy baseline, "marginal" (not counted) for a
+    healthy baseline with a hunting score or lag within the margin under its limit (analysis/health.py)."""
     if "error" in result:
         return {"outcome": "error", "margin": None, "comparisons": [], "unhealthy": [], "proposed_healthy": None,
                 "error": result["error"]}
@@ -283,16 +284,19 @@ def evaluate(claim: Claim, result: dict) -> dict:
         return {"outcome": "error", "margin": None, "comparisons": [], "unhealthy": [], "proposed_healthy": None,
                 "error": f"the study ran no {', '.join(missing)}"}
     sick = [c for c in claim.controllers if c != PROPOSED and not runs[c]["health"]["healthy"]]
+    marginal = [c for c in claim.controllers if c != PROPOSED and c not in sick and runs[c]["health"].get("marginal")]
     proposed = bool(runs[PROPOSED]["health"]["healthy"]) if PROPOSED in claim.controllers else None
     comparisons = [(label, float(m), verdict) for label, m, verdict in claim.compare(runs)]
     margin = min((m for _, m, _ in comparisons if not math.isnan(m)), default=math.nan)
     verdicts = {v for _, _, v in comparisons}
     if sick:
         outcome = "unhealthy"
+    elif marginal:
+        outcome = "marginal"
     else:
         outcome = "fails" if "fails" in verdicts else "ties" if "tie" in verdicts else "holds"
     return {"outcome": outcome, "margin": margin, "comparisons": comparisons, "unhealthy": sick,
-            "proposed_healthy": proposed}
+            "marginal": marginal, "proposed_healthy": proposed}
 
 
 # -- the unknowns the paper does not give ----------------------------------------------------
@@ -553,7 +557,7 @@ def summary(st: ClaimsStudy) -> dict:
             "margin": _quantiles([e["margin"] for e in evals if e["outcome"] in COUNTED]),
             "comparisons": per,
             "per_configuration": [{"outcome": e["outcome"], "margin": e["margin"], "comparisons": e["comparisons"],
-                                   "unhealthy": e["unhealthy"],
+                                   "unhealthy": e["unhealthy"], "marginal": e.get("marginal", []),
                                    "proposed_healthy": e["proposed_healthy"],
                                    **({"error": e["error"]} if "error" in e else {})} for e in evals],
             "nominal": nom,
@@ -563,9 +567,10 @@ def summary(st: ClaimsStudy) -> dict:
         rows = {}
         for r in st.results:
             for ctrl, s in r[k].get("runs", {}).items():
-                row = rows.setdefault(ctrl, {"n": 0, "healthy": 0, **{ch: 0 for ch in CHECKS}})
+                row = rows.setdefault(ctrl, {"n": 0, "healthy": 0, "marginal": 0, **{ch: 0 for ch in CHECKS}})
                 row["n"] += 1
                 row["healthy"] += bool(s["health"]["healthy"])
+                row["marginal"] += bool(s["health"]["healthy"] and s["health"].get("marginal"))
                 for ch in CHECKS:
                     row[ch] += bool(s["health"]["checks"][ch])
         errors = sum("error" in r[k] for r in st.results)
@@ -602,13 +607,14 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
         f"{len(st.studies)} studies ({', '.join(st.studies)}): {st.samples * len(st.studies)} scenario runs plus "
         f"the nominal ones, in {st.wall_time:.0f} s on {st.workers} Dask worker(s).",
         "A claim is counted in a configuration only where every baseline it compares (TDE, PI) is healthy "
-        "there (stable, no limit cycle, settles, not pinned at a voltage limit: docs/claims.md); an unhealthy "
-        "baseline is never counted as a win. The proposed controller's health does not gate a claim (that "
+        "there (stable, no limit cycle, no sustained lag, settles, not pinned at a voltage limit: docs/claims.md) "
+        "and not marginal (a hunting score or lag within the margin under its limit); an unhealthy baseline is "
+        "never counted as a win. The proposed controller's health does not gate a claim (that "
         "would hide its failures); \"proposed unhealthy\" counts the holds, ties and fails in which it was. "
         "A comparison whose margin is inside its tie band (one ADC step of the reading where the metric is "
         "read, at least 0.1 mm) is a tie, counted apart from holds and fails.", "",
         "## Claims", "",
-        "| claim | figure | statement | holds | ties | fails | not counted: a baseline unhealthy | errors | "
+        "| claim | figure | statement | holds | ties | fails | not counted: a baseline unhealthy (marginal) | errors | "
         "holds where counted | proposed unhealthy (holds, ties, fails) | margin median [5 %, 95 %] |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -619,20 +625,22 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
         if m["n_infinite"]:
             margin += f" ({m['n_infinite']} infinite)"
         lines.append(f"| {cid} | {c['figure']} | {c['statement']} | {k['holds']}/{n} ({100 * k['holds'] / n:.0f} %) | "
-                     f"{k['ties']}/{n} | {k['fails']}/{n} | {k['unhealthy']}/{n} | {k['error']}/{n} | {where} | "
+                     f"{k['ties']}/{n} | {k['fails']}/{n} | {k['unhealthy'] + k['marginal']}/{n} ({k['marginal']}) | "
+                     f"{k['error']}/{n} | {where} | "
                      f"{', '.join(str(c['proposed_unhealthy'][o]) for o in COUNTED)} | {margin} |")
     lines += ["", "Per comparison (holds / ties / fails where counted):", ""]
     for cid, c in summ["claims"].items():
         parts = [f"{lab}: {p['holds']}/{p['ties']}/{p['fails']}" for lab, p in c["comparisons"].items()]
         lines.append(f"- {cid}: " + "; ".join(parts))
     lines += ["", "## Health", "",
-              "Fraction of configurations in which each run is healthy, and passes each check.", "",
-              "| study | controller | healthy | " + " | ".join(CHECKS) + " |",
+              "Configurations in which each run is healthy (of those, marginal), and the fraction passing each "
+              "check.", "",
+              "| study | controller | healthy (marginal) | " + " | ".join(CHECKS) + " |",
               "|---|---|---|" + "---|" * len(CHECKS)]
     for k, h in summ["health"].items():
         for ctrl, row in h["controllers"].items():
             n = row["n"]
-            lines.append(f"| {k} | {ctrl} | {row['healthy']}/{n} | " +
+            lines.append(f"| {k} | {ctrl} | {row['healthy']}/{n} ({row['marginal']}) | " +
                          " | ".join(f"{row[ch] / n:.2f}" for ch in CHECKS) + " |")
         if h["errors"]:
             lines.append(f"| {k} | (runs that raised) | {h['errors']} | " + " | ".join("" for _ in CHECKS) + " |")
@@ -652,10 +660,10 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
     for k in st.studies:
         for r in [st.nominal] + st.results:
             for ctrl, s in r[k].get("runs", {}).items():
-                for reason in s["health"]["reasons"]:
+                for reason in s["health"]["reasons"] + [f"marginal {m}" for m in s["health"].get("marginal", [])]:
                     reasons.setdefault((k, ctrl), {}).setdefault(reason.split(":")[0], reason)
     if reasons:
-        lines += ["", "An example of each failed check:", ""]
+        lines += ["", "An example of each failed check (and of each marginal one):", ""]
         for (k, ctrl), by_check in reasons.items():
             for reason in by_check.values():
                 lines.append(f"- {k} {ctrl}: {reason}")
@@ -690,7 +698,7 @@ def plot_margins(st: ClaimsStudy, summ: dict, path: Path) -> Path:
                     color=["seagreen", "goldenrod", "indianred"], label=list(COUNTED))
         ax.axvline(0.0, color="crimson", lw=1)
         ax.set_title(f"{cid}: holds {k['holds']}, ties {k['ties']}, fails {k['fails']}/{c['n']}, "
-                     f"unhealthy {k['unhealthy']}", fontsize=8)
+                     f"not counted {k['unhealthy'] + k['marginal']}", fontsize=8)
         ax.set_xlabel(f"margin [{c['unit']}]", fontsize=8)
         ax.tick_params(labelsize=7)
         if not margins:

@@ -20,6 +20,10 @@ least `min_window` seconds is judged on its last `tail` fraction:
   no_lag          where x_ref moves: the `detrend` moving mean of |x - x_d| at most `lag` over
                   the window after its first quarter (a sustained lag, not a transient)
   not_pinned      the command at V_min/V_max (PWM 0/255) in at most `pinned` of the tail
+
+The hunting score and the lag are continuous, and their limits have a margin: a value within a
+factor `margin` under its limit passes but is listed as "marginal" (the claims engine does not
+count a comparison with a marginal baseline: it can be told neither healthy nor unhealthy).
 """
 
 from __future__ import annotations
@@ -45,6 +49,8 @@ class HealthCriteria:
     jump: float = 0.5          # mm: a reference change by more than this in one sample starts a window
     detrend: float = 10.0      # s: the moving mean removed before the hunting score, and the lag's averaging time
     limits: tuple = ()         # (lo, hi) of the command; default V 0-6 or PWM 0-255
+    margin: float = 1.2        # a hunting score or lag above limit/margin (and at most the limit) is marginal:
+                               # the score reads a sine up to 17 % high (its 10 s mean of a non-whole period)
 
 
 CHECKS = ("finite", "bounded", "settles", "no_limit_cycle", "no_lag", "not_pinned")
@@ -118,15 +124,16 @@ def lag(e: np.ndarray, n: int) -> float:
 
 
 def health(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
-    """{"healthy", "checks": {check: bool}, "reasons": [...], "windows": [...]} of a Run (or a
-    Result); each reason names the check, the window and the value that failed it."""
+    """{"healthy", "checks": {check: bool}, "reasons": [...], "marginal": [...], "windows": [...]} of
+    a Run (or a Result); each reason names the check, the window and the value that failed it, each
+    marginal entry a value that passed within the margin under its limit."""
     result = getattr(run, "result", run)
     t = result.time
     e = position(result) - result["x_ref"]
     name, u = command(result)
     lo, hi = criteria.limits or ((0.0, 255.0) if name == "PWM_sma2" else (0.0, 6.0))
     checks = {c: True for c in CHECKS}
-    reasons = []
+    reasons, marginal = [], []
 
     def fail(check, text):
         checks[check] = False
@@ -134,7 +141,7 @@ def health(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
 
     if not (np.all(np.isfinite(e)) and np.all(np.isfinite(u))):
         fail("finite", "x or the command is not finite")
-        return {"healthy": False, "checks": checks, "reasons": reasons, "windows": []}
+        return {"healthy": False, "checks": checks, "reasons": reasons, "marginal": [], "windows": []}
     dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
     judged = []
     for a, b, kind, cause in windows(result, criteria):
@@ -169,6 +176,9 @@ def health(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
                 fail("no_limit_cycle", f"{w}: x - x_d hunts, score {score:.3g} mm (limit {criteria.hunt:g}: "
                                        f"2 sqrt 2 RMS about its {criteria.detrend:g} s mean), {crossings} crossings "
                                        f"of +-{score / 4:.2g} mm in the tail")
+            elif score > criteria.hunt / criteria.margin and crossings >= 3:
+                marginal.append(f"no_limit_cycle: {w}: hunting score {score:.3g} mm, within a factor "
+                                f"{criteria.margin:g} of the limit {criteria.hunt:g}")
         else:       # a moving reference or S_d drives the error: allow twice their crossings
             info["crossings"] = _crossings(fast, criteria.osc_band)
             allowed = 2 * sum(_cycles(result[s][c:b]) for s in ("x_ref", "S_d") if s in result.signals) + 4
@@ -182,13 +192,17 @@ def health(run, criteria: HealthCriteria = HealthCriteria()) -> dict:
             if info["lag"] > criteria.lag:
                 fail("no_lag", f"{w}: |x - x_d| averages {info['lag']:.3g} mm over {criteria.detrend:g} s while "
                                f"x_d moves (limit {criteria.lag:g})")
+            elif info["lag"] > criteria.lag / criteria.margin:
+                marginal.append(f"no_lag: {w}: lag {info['lag']:.3g} mm, within a factor {criteria.margin:g} of "
+                                f"the limit {criteria.lag:g}")
         if info["at_limit"] > criteria.pinned:
             fail("not_pinned", f"{w}: {name} at a limit ({lo:g} or {hi:g}) {100 * info['at_limit']:.0f}% of the "
                                f"tail (at most {100 * criteria.pinned:g}%)")
         judged.append(info)
     if not judged:
         fail("settles", f"no window of at least {criteria.min_window:g} s to judge")
-    return {"healthy": all(checks.values()), "checks": checks, "reasons": reasons, "windows": judged}
+    return {"healthy": all(checks.values()), "checks": checks, "reasons": reasons, "marginal": marginal,
+            "windows": judged}
 
 
 def assert_healthy(run, criteria: HealthCriteria = HealthCriteria()) -> dict:

@@ -107,7 +107,7 @@ def cmd_claims(args) -> int:
     for cid, c in summ["claims"].items():
         k, n = c["counts"], c["n"]
         print(f"  {cid:16s} holds {k['holds']:4d}/{n}  ties {k['ties']:4d}  fails {k['fails']:4d}  "
-              f"not counted {k['unhealthy']:4d}  errors {k['error']:3d}")
+              f"not counted {k['unhealthy'] + k['marginal']:4d} ({k['marginal']} marginal)  errors {k['error']:3d}")
     for p in paths:
         print(p)
     return 0

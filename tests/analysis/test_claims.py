@@ -106,6 +106,10 @@ def test_hunting_has_no_knife_edge_at_4_mm():
     assert caught["windows"][0]["hunting_score"] == pytest.approx(3.97, rel=0.02)
     quiet = hunt(1.0)
     assert quiet["healthy"] and quiet["windows"][0]["hunting_score"] == pytest.approx(1.0, rel=0.02)
+    assert quiet["marginal"] == []
+    # within a factor 1.2 under the limit: healthy, but marginal (a claim does not count such a baseline)
+    close = hunt(1.8)
+    assert close["healthy"] and close["marginal"] and close["marginal"][0].startswith("no_limit_cycle: 10-200 s")
     # the crossings' hysteresis scales with the score: a slow drift of the same size is no hunt
     drift = C.health(run(lambda t: settled(t) + 1.9 * np.clip((t - 150) / 50, 0, 1)))
     assert drift["checks"]["no_limit_cycle"], drift["reasons"]
@@ -132,6 +136,8 @@ def test_a_sustained_lag_at_each_reversal_fails_health():
     assert any("averages 15" in r and "while x_d moves (limit 12)" in r for r in bad["reasons"]), bad["reasons"]
     good = C.health(run(lagging(3.0), ref_of_t=triangle, duration=490.0))
     assert good["checks"]["no_lag"] and good["windows"][0]["lag"] < 3.0, good["reasons"]
+    close = C.health(run(lagging(11.0), ref_of_t=triangle, duration=490.0))       # 10.6 mm: 10-12 is marginal
+    assert close["healthy"] and [m.split(":")[0] for m in close["marginal"]] == ["no_lag"], close
 
 
 def test_assert_healthy_fails_loudly_naming_the_controller():
@@ -171,6 +177,15 @@ def test_an_unhealthy_baseline_is_never_a_win():
     r = C.evaluate(FIG07, summaries({"e_RMS 50-320 s": 3.0}, {"e_RMS 50-320 s": 30.0}, {"e_RMS 50-320 s": 40.0},
                                     healthy=("estimated_force", "pi")))
     assert r["outcome"] == "unhealthy" and r["unhealthy"] == ["tde"]
+
+
+def test_a_marginal_baseline_is_not_counted():
+    r = summaries({"e_RMS 50-320 s": 3.0}, {"e_RMS 50-320 s": 30.0}, {"e_RMS 50-320 s": 40.0})
+    r["runs"]["pi"]["health"]["marginal"] = ["no_lag: 10-280 s: lag 11 mm, within a factor 1.2 of the limit 12"]
+    e = C.evaluate(FIG07, r)
+    assert e["outcome"] == "marginal" and e["marginal"] == ["pi"] and e["unhealthy"] == []
+    r["runs"]["estimated_force"]["health"]["marginal"] = r["runs"]["pi"]["health"].pop("marginal")
+    assert C.evaluate(FIG07, r)["outcome"] == "holds"               # the proposed controller's never gates
 
 
 def test_an_unhealthy_proposed_controller_is_counted_with_its_metrics():
@@ -339,7 +354,7 @@ def test_claims_writes_markdown_png_and_strict_json(claims_run):
             if e["outcome"] in expected:
                 assert verdicts <= expected[e["outcome"]] and e["outcome"].rstrip("s") in \
                     {v.rstrip("s") for v in verdicts}, (cid, e)
-    assert "| holds | ties | fails | not counted: a baseline unhealthy |" in md
+    assert "| holds | ties | fails | not counted: a baseline unhealthy (marginal) |" in md
 
 
 def test_claims_count_only_configurations_with_healthy_baselines(claims_run):
@@ -354,5 +369,7 @@ def test_claims_count_only_configurations_with_healthy_baselines(claims_run):
                 assert e["proposed_healthy"] == runs["estimated_force"]["health"]["healthy"], (cid, e)
             if e["outcome"] == "unhealthy":
                 assert not all(baselines) and e["unhealthy"]
+            if e["outcome"] == "marginal":
+                assert all(baselines) and e["marginal"] and all(runs[k]["health"]["marginal"] for k in e["marginal"])
             if e["outcome"] == "holds":
                 assert e["margin"] > 0
