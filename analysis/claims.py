@@ -9,11 +9,12 @@ Each comparison is judged against its tie band (cosim/metrics.py tie_bands: one 
 flex-sensor reading where the metric is read, at least 0.1 mm): a margin above the band holds,
 below minus the band fails, inside it is a tie. A settling-time comparison holds (fails) where
 its ordering is the same at the stated tolerance and at that tolerance -+ the band, the same for
-both controllers; else it is a tie. A claim fails where any of its
-comparisons fails, is a tie where none fails and one ties, and holds where all hold.
+both controllers; else it is a tie. A claim fails where any of its comparisons fails, is a tie
+where none fails and one ties, and holds where all hold.
 
 A claim is counted in a configuration only where every baseline it compares (TDE, PI) is healthy
-there; a configuration with an unhealthy baseline is reported as such, never as a win. The
+and not marginal there; a configuration with an unhealthy (or marginal) baseline is reported as
+such, never as a win. The
 proposed controller's own health does not gate a claim: its hunting or drift is in its metrics,
 and excluding the configurations where it is unhealthy would hide exactly its failures. Each
 counted outcome records whether the proposed controller was healthy, and the report says how
