@@ -16,14 +16,15 @@ def format_table(sc, runs: list) -> list[str]:
         if v is None:
             return "-"
         if isinstance(v, list):
-            return "/".join(f"{x:.1f}" for x in v)
+            return "/".join(f"{x:.2f}" for x in v)       # on x the errors are tenths of a mm
         return "never" if v == math.inf else f"{v:.2f}"
 
-    head = f"{'metric':34s}" + "".join(f" {r.controller + ' (ours | paper)':>32s}" for r in runs)
+    width = max([34] + [len(m.name) + len(MEAS) + 5 for m in sc.metrics])
+    head = f"{'metric':{width}s}" + "".join(f" {r.controller + ' (ours | paper)':>32s}" for r in runs)
     lines = [f"{sc.name}: {sc.title}", head]
     for m in sc.metrics:
         for name in (m.name, m.name + MEAS) if m.kind in POSITION_KINDS else (m.name,):
-            row = f"{name + ' [' + unit[m.kind] + ']':34s}"
+            row = f"{name + ' [' + unit[m.kind] + ']':{width}s}"
             for r in runs:
                 row += f" {fmt(r.metrics.get(name)) + ' | ' + fmt(m.paper.get(r.controller)):>32s}"
             lines.append(row)
