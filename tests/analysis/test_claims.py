@@ -134,6 +134,8 @@ def test_a_sustained_lag_at_each_reversal_fails_health():
     assert not bad["healthy"] and not bad["checks"]["no_lag"], bad["reasons"]
     assert bad["windows"][0]["lag"] == pytest.approx(15.4, abs=0.5)
     assert any("averages 15" in r and "while x_d moves (limit 12)" in r for r in bad["reasons"]), bad["reasons"]
+    low = C.health(run(lagging(14.0), ref_of_t=triangle, duration=490.0))       # the lower end
+    assert not low["checks"]["no_lag"] and low["windows"][0]["lag"] == pytest.approx(13.5, abs=0.5)
     good = C.health(run(lagging(3.0), ref_of_t=triangle, duration=490.0))
     assert good["checks"]["no_lag"] and good["windows"][0]["lag"] < 3.0, good["reasons"]
     close = C.health(run(lagging(11.0), ref_of_t=triangle, duration=490.0))       # 10.6 mm: 10-12 is marginal
