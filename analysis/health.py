@@ -12,8 +12,8 @@ least `min_window` seconds is judged on its last `tail` fraction:
   no_limit_cycle  hold: the tail's hunting score H = 2 sqrt(2) RMS(f), f = x - x_d minus its
                   `detrend` moving mean (the peak-to-peak of a sine of that RMS), at most `hunt`,
                   or f not periodic (fewer than 3 crossings of +-H/4: the hysteresis scales with
-                  H, so no absolute band decides the count); `hunt` sits in the gap between the
-                  healthy runs' scores and the hunting ones' (docs/claims.md).
+                  H, so no absolute band decides the count); `hunt` is the settling band: a
+                  swing larger than the band the loop must settle in (docs/claims.md).
                   track: crossings of +-osc_band by f in the tail at most twice those of x_ref
                   and S_d, plus 4 (what tracking leaves in f grows with the reference's speed, so
                   a score limit would judge the reference, not the loop)
@@ -42,7 +42,7 @@ class HealthCriteria:
     bound: float = 25.0        # mm: bounded error (the paper's largest is 14 mm; a tip dropped to rest is 50)
     tail: float = 0.25         # the judged last fraction of each window
     min_window: float = 30.0   # s: shorter windows (the 20 s stiffness pulses) are not judged
-    hunt: float = 2.0          # mm: hold windows' hunting score limit (healthy runs score <= 1 mm, hunting >= 4)
+    hunt: float = 2.0          # mm: hold windows' hunting score limit, the settling band: a swing larger than it is hunting
     osc_band: float = 1.5      # mm: hysteresis of a crossing in track windows
     lag: float = 12.0          # mm: sustained lag limit (twice the paper's largest tracking error, PI's 6.1 mm, Fig. 8)
     pinned: float = 0.05       # largest fraction of the tail at a command limit
