@@ -42,7 +42,7 @@ class HealthCriteria:
     bound: float = 25.0        # mm: bounded error (the paper's largest is 14 mm; a tip dropped to rest is 50)
     tail: float = 0.25         # the judged last fraction of each window
     min_window: float = 30.0   # s: shorter windows (the 20 s stiffness pulses) are not judged
-    hunt: float = 2.0          # mm: hold windows' hunting score limit, the settling band: a swing larger than it is hunting
+    hunt: float = 2.0          # mm: hold windows' hunting score limit, the settling band (docs/claims.md)
     osc_band: float = 1.5      # mm: hysteresis of a crossing in track windows
     lag: float = 12.0          # mm: sustained lag limit (twice the paper's largest tracking error, PI's 6.1 mm, Fig. 8)
     pinned: float = 0.05       # largest fraction of the tail at a command limit
