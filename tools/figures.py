@@ -15,9 +15,10 @@ import numpy as np
 from smarobot.cosim.plant import FmuPlant
 
 from smarobot.controllers import EstimatedForceController, FlexSensorReader
-from smarobot.cosim.calibration import calibrate_actuator, eq14
+from smarobot.cosim.calibration import calibrate_actuator, eq14, eq14_every_sample, fit_offset
 from smarobot.cosim.metrics import stiffness_bounds
 from smarobot.cosim.results import prepare_folder, pyplot, save_figure
+from smarobot.models.sensors import PWM_FULL_SCALE, PwmDriver
 
 CURRENTS = (0.4, 0.5, 0.6, 0.7, 0.8, 1.0, 1.2)
 ANGLES_DEG = (30, 60, 90)
@@ -85,21 +86,39 @@ def stiffness(plant: FmuPlant, out_dir: Path) -> list[str]:
     return lines + [str(path)]
 
 
+def heating_span(loop, lo=10.0, hi=60.0) -> tuple:
+    """((V, F_d) at x = lo, (V, F_d) at x = hi) where the tip first reaches them on the heating branch."""
+    up = loop["rising"]
+    at = [int(np.argmax(loop["x"][up] >= level)) for level in (lo, hi)]
+    return tuple((float(loop["V"][up][k]), float(loop["F_d"][up][k])) for k in at)
+
+
 def actuator(plant: FmuPlant, out_dir: Path) -> list[str]:
+    """Fig. 5: the plant's slow V-F_d loop, Eq 14 fitted to it both ways, and Table 3's Eq 14 (its
+    printed n1, n2, m1, m2 with the n3, m3 the paper omits fitted to this plant) beside it."""
     plt = pyplot()
 
     c = calibrate_actuator(plant)
     loop = c["loop"]
     up = loop["rising"]
+    every = eq14_every_sample(loop)
+    table3 = {k: EstimatedForceController.params[k].value for k in ("n1", "n2", "m1", "m2")}   # Table 3's Eq 14
+    table3["n3"] = fit_offset(loop["V"][up], loop["F_d"][up], table3["n1"], table3["n2"])
+    table3["m3"] = fit_offset(loop["V"][~up], loop["F_d"][~up], table3["m1"], table3["m2"])
+    (v10, f10), (v60, f60) = heating_span(loop)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
-    ax[0].plot(loop["F_d"][up], loop["V"][up], "r", label="heating")
-    ax[0].plot(loop["F_d"][~up], loop["V"][~up], "k", label="cooling")
+    ax[0].plot(loop["F_d"][up], loop["V"][up], "r", label="plant, heating")
+    ax[0].plot(loop["F_d"][~up], loop["V"][~up], "k", label="plant, cooling")
     F = np.linspace(0, c["F_max"], 200)
-    ax[0].plot(F, eq14(F, c["n1"], c["n2"], c["n3"]), "r--", lw=0.8, label="Eq 14 fit")
+    ax[0].plot(F, eq14(F, c["n1"], c["n2"], c["n3"]), "r--", lw=0.8, label="Eq 14 fitted (transformation)")
     ax[0].plot(F, eq14(F, c["m1"], c["m2"], c["m3"]), "k--", lw=0.8)
+    ax[0].plot(F, eq14(F, table3["n1"], table3["n2"], table3["n3"]), "r:", lw=1.4,
+               label="Table 3's Eq 14 (n3, m3 fitted)")
+    ax[0].plot(F, eq14(F, table3["m1"], table3["m2"], table3["m3"]), "k:", lw=1.4)
+    ax[0].set_ylim(0, 7)
     ax[0].set_xlabel("F_d [N]")
     ax[0].set_ylabel("V_SMA-2 [V]")
-    ax[0].legend()
+    ax[0].legend(fontsize=8, loc="lower right")
     ax[1].plot(loop["V"][up], loop["x"][up], "r", loop["V"][~up], loop["x"][~up], "k")
     ax[1].set_xlabel("V_SMA-2 [V]")
     ax[1].set_ylabel("x [mm]")
@@ -108,17 +127,20 @@ def actuator(plant: FmuPlant, out_dir: Path) -> list[str]:
     fig.suptitle("Quasi-static loop of SMA-2 (0-6-0 V in 1200 s), cf. paper Fig. 5")
     fig.tight_layout()
     # The table first: a failure in it must not leave a figure without its numbers behind.
-    table3 = {k: EstimatedForceController.params[k].value for k in ("n1", "n2", "m1", "m2")}   # Table 3's Eq 14
     reader = {k: FlexSensorReader.params[k].value for k in ("N1", "N2", "x_s")}
     x_max = reader["x_s"] * math.atan(reader["N1"]) / reader["N2"]   # Eq 34 at V_nor = 1: the paper's ~70 mm
-    lines = [f"{'':8s} {'ours':>8s} {'paper':>8s}",
-             f"{'n1 [V]':8s} {c['n1']:8.3f} {table3['n1']:8.3f}", f"{'n2':8s} {c['n2']:8.3f} {table3['n2']:8.3f}",
-             f"{'n3 [N]':8s} {c['n3']:8.3f} {'(none)':>8s}",
-             f"{'m1 [V]':8s} {c['m1']:8.3f} {table3['m1']:8.3f}", f"{'m2':8s} {c['m2']:8.3f} {table3['m2']:8.3f}",
-             f"{'m3 [N]':8s} {c['m3']:8.3f} {'(none)':>8s}",
-             f"{'x_max':8s} {c['x_max']:8.1f} {f'~{x_max:.0f} mm':>8s}"]
+    count = 50.0 / (v60 - v10) * PwmDriver.params["V_supply"].value / PWM_FULL_SCALE
+    lines = [f"{'Eq 14':8s} {'fit: transformation':>20s} {'every sample':>13s} {'Table 3':>9s}"]
+    for k, unit in (("n1", "V"), ("n2", "V/N3"), ("n3", "N"), ("m1", "V"), ("m2", "V/N3"), ("m3", "N")):
+        printed = f"{table3[k]:9.3f}" + ("" if k[1] != "3" else " (fitted: not in the paper)")
+        lines.append(f"{k + ' [' + unit + ']':11s} {c[k]:17.3f} {every[k]:13.3f} {printed}")
+    lines += [f"heating branch, x = 10 -> 60 mm: {v10:.2f} -> {v60:.2f} V ({v60 - v10:.2f} V; Table 3's Eq 14: "
+              f"{eq14(f10, table3['n1'], table3['n2'], table3['n3']):.2f} -> "
+              f"{eq14(f60, table3['n1'], table3['n2'], table3['n3']):.2f} V), {count:.2f} mm per PWM count",
+              f"{'x_max':8s} {c['x_max']:.1f} mm (paper: ~{x_max:.0f} mm)"]
     path = save_figure(fig, prepare_folder(out_dir) / "fig05_actuator.png")
     plt.close(fig)
     return lines + [str(path)]
+
 
 FIGURES = {"stiffness": stiffness, "actuator": actuator}

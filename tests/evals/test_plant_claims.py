@@ -145,9 +145,9 @@ def wire_and_backbone_stiffness(plant):
 def test_stiffer_backbone_lowers_the_tip_on_a_heating_path(plant, k_sma3):
     """From cold at a held 4.3 V (a monotone heating path), with SMA-3 heated to full austenite first
     (S_b at its maximum) against not heated (S_b at its minimum). The wire along its branch and the
-    backbone are two springs: the tip drops by about 1 - (k_tr + k_b)/(k_tr + k_b') of x, 4 % (1.8 mm)
-    with the calibrated wire's k_tr of 740 N/m against 104 -> 140 N/m. Measured: 42.2 -> 40.3 mm
-    without thermal coupling; 42.2 -> 41.1 mm with the default coupling (the hot SMA-3 wires also warm
+    backbone are two springs: the tip drops by about 1 - (k_tr + k_b)/(k_tr + k_b') of x, 4.3 % (1.9 mm)
+    with the calibrated wire's k_tr of 660 N/m against 104 -> 140 N/m. Measured: 43.6 -> 41.4 mm
+    without thermal coupling; 43.6 -> 42.3 mm with the default coupling (the hot SMA-3 wires also warm
     the tendon's surroundings by 0.3 K, which heats it along its branch)."""
     start = {} if k_sma3 is None else {"tendon_heat.k_sma3": k_sma3}
     soft = held_voltage_run(plant, [(30.0, {"i_sma3": 0.0}), (120.0, {"V_sma2": 4.3})], start)
@@ -180,12 +180,12 @@ def pulse_response(plant, current, start=None, volts=4.4, dt=0.05):
 
 @pytest.mark.parametrize("current", [1.2, 0.8, 0.6])
 def test_a_stiffness_pulse_at_a_held_voltage_is_a_reversal(plant, current):
-    """At a held 4.4 V (x = 45.3 mm) the wire sits at a reversal point of its heating branch. A 20 s SMA-3
+    """At a held 4.4 V (x = 47.0 mm) the wire sits at a reversal point of its heating branch. A 20 s SMA-3
     pulse raises the tendon stress, which lowers theta by about 1 K: a reversal, and the major cooling
     branch is 7 K away (tendon_phase.minor_gap = 1), so xi2 stays frozen and x moves by the elastic
-    compliance of wire and backbone, x dk_b/(k_wire + k_b) (measured -0.21 / -0.16 / -0.05 mm); the same
-    wire with its branch held both ways (the most a branch can give) moves 8 times as far (-1.66 / -1.21 /
-    -0.38 mm). When the stiffness falls again, theta returns to its extreme: x ends within 0.1 mm."""
+    compliance of wire and backbone, x dk_b/(k_wire + k_b) (measured -0.21 / -0.15 / -0.05 mm); the same
+    wire with its branch held both ways (the most a branch can give) moves 9 times as far (-1.87 / -1.37 /
+    -0.43 mm). When the stiffness falls again, theta returns to its extreme: x ends within 0.1 mm."""
     during, after, x0, s_peak = pulse_response(plant, current)
     held_during, _, _, _ = pulse_response(plant, current, {"tendon_phase.hold_branch": 1.0})
     d2, L2, E_M, E_A, n_legs, d, L = plant.get(["tendon_heat.d", "tendon_heat.L", "tendon_phase.E_M",

@@ -135,7 +135,14 @@ def test_figure_actuator_runs_and_writes_its_png(tmp_path):
     lines = out.strip().splitlines()
     png = tmp_path / "fig05_actuator.png"
     assert Path(lines[-1]) == png and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    rows = {line.split()[0]: line.split()[-2:] for line in lines[1:-1]}      # name: [ours, paper]
-    assert (float(rows["n1"][1]), float(rows["m1"][1]), float(rows["n2"][1])) == (4.4, 3.7, 5.0)   # Table 3
-    assert lines[-2].split()[-2:] == ["~70", "mm"]                            # Eq 34 at V_nor = 1
-    assert abs(float(rows["n1"][0]) - 4.4) < 0.3 and 0 < float(lines[-2].split()[1]) < 75
+    # Eq 14 rows: name [unit], fitted on the transformation, on every sample, Table 3 (n3, m3 fitted to the plant)
+    rows = {line.split()[0]: [float(v) for v in line.split()[2:5]] for line in lines[1:7]}
+    assert [rows[k][2] for k in ("n1", "n2", "m1", "m2")] == [4.4, 5.0, 3.7, 5.0]
+    for k in ("n1", "m1"):
+        assert abs(rows[k][0] - rows[k][2]) < 0.2 and abs(rows[k][1] - rows[k][2]) < 0.2
+    for k in ("n2", "m2"):
+        assert 5.0 / 1.5 <= rows[k][0] <= 7.5 and 5.0 / 1.5 <= rows[k][1] <= 7.5
+    assert 0.7 < rows["n3"][2] < 0.96 and 0.7 < rows["m3"][2] < 0.91       # V(F = 0) >= 0 bounds n3, m3
+    per_count = float(lines[7].split()[-5])
+    assert 0 < per_count < 1.0                                               # mm of x per 8-bit PWM count
+    assert lines[-2].split()[-2:] == ["~70", "mm)"] and 65 < float(lines[-2].split()[1]) < 72.5
