@@ -100,6 +100,12 @@ class EstimatedForceController(SampledBlock):
     calibrated = ("n1", "n2", "n3", "m1", "m2", "m3")
     plant_settings: dict = {}
     plots = {"input": ("V_sma2", 1.0, "V_SMA-2"), "force": ("F_d_est", 1.0, "estimated F_d")}
+    # the free gains `smarobot tune` chooses (docs/controllers.md, "Tuning"): the Table 3 values that weight
+    # the law (delta, sigma and the centres shape it; p0-p3, n1-m3 are fits of the plant); all are
+    # continuous-time (Eq 24 is a rate times the period), so none scales with the sample time
+    gains = ("psi", "q", "eps", "c", "alpha")
+    printed_gains = {"psi": 1.458e-2, "q": 3.7, "eps": 0.01, "c": 5.0, "alpha": 0.01}
+    gain_dt_exponents: dict = {}
 
     @staticmethod
     def bending_angle(x_d, p):

@@ -65,6 +65,12 @@ class IncrementalPI(SampledBlock):
     plant_settings = {"driver.mode": 1.0}
     # PWM counts shown as the voltage they give (a scale may be a function of the plant's parameters)
     plots = {"input": ("PWM_sma2", volts_per_count, "PWM as volts (V_supply/255 per count)")}
+    # the free gains `smarobot tune` chooses (docs/controllers.md, "Tuning") and Table 3's values of them
+    # (read as PWM counts); both are continuous-time gains (the law multiplies k_i by the period), so
+    # neither scales with the sample time
+    gains = ("kp", "ki")
+    printed_gains = {"kp": 0.16, "ki": 0.01}
+    gain_dt_exponents: dict = {}
 
     def update(self, k, x, u, p):
         first = sp.Eq(k, 0)

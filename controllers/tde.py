@@ -63,6 +63,12 @@ class TimeDelayController(SampledBlock):
     calibrated = ()
     plant_settings: dict = {}
     plots = {"input": ("V_sma2", 1.0, "V_SMA-2")}
+    # the free gains `smarobot tune` chooses (docs/controllers.md, "Tuning"), Table 3's values of them,
+    # and how each scales with the sample time: B_bar's stability bound is proportional to dt (Eq 32
+    # divides the position's double difference by dt^2), lambda and zeta are continuous-time rates
+    gains = ("B", "lam", "zeta")
+    printed_gains = {"B": 0.022, "lam": 0.5, "zeta": 0.2}
+    gain_dt_exponents = {"B": 1.0}
 
     def update(self, k, x, u, p):
         first = sp.Eq(k, 0)

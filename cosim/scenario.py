@@ -367,7 +367,7 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
         figure=ck.string(data.get("figure", ""), "figure", line=True), duration=duration, dt=dt,
         seed=_seed(ck, data.get("seed", 1)), controllers=controllers, plant=_plant(ck, data.get("plant", {})),
         reference=_reference(ck, data["reference"], duration, dt), stiffness=stiffness,
-        controller_parameters=_controller_parameters(ck, data.get("controller", {}), classes),
+        controller_parameters=_controller_parameters(ck, data.get("controller", {}), classes, dt),
         metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness, tuple(REGISTRY) + tuple(
             n for n in classes if n not in REGISTRY)),
         fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record,
@@ -461,7 +461,25 @@ def _stiffness(ck, st) -> Stiffness:
                      segments=rows if kind == "closed_loop" else (), initial=initial)
 
 
-def _controller_parameters(ck, sections, classes: dict) -> dict:
+def _gain_set(ck, key, cls, values: dict, dt: float) -> dict:
+    """A [controller.NAME] table with its `gains` key (a gain set, cosim/gains.py) replaced by the
+    set's values at dt; the table's own parameters win over the set."""
+    from .gains import SETS, GainsError, free_gains, gain_set
+
+    which = values["gains"]
+    where = join(key, "gains")
+    if not (isinstance(cls, type) and issubclass(cls, Block) and free_gains(cls)):
+        ck.fail(where, "no gains key here: only a position controller that declares free gains has gain sets")
+    if not isinstance(which, str) or not (which in SETS or which.endswith(".toml")):
+        ck.fail(where, f"one of {', '.join(map(json.dumps, SETS))} or a gains file \"path/to/file.toml\"", which)
+    try:
+        chosen = gain_set(cls, which, dt, ck.path.parent)
+    except GainsError as e:
+        raise ScenarioError(f"{_show(ck.path)}: {where}: {e}") from None
+    return {**chosen, **{k: v for k, v in values.items() if k != "gains"}}
+
+
+def _controller_parameters(ck, sections, classes: dict, dt: float) -> dict:
     known = {**classes, **LOOP_SECTIONS}
     ck.table(sections, "controller", tuple(known))
     out = {}
@@ -469,6 +487,8 @@ def _controller_parameters(ck, sections, classes: dict) -> dict:
         key = f"controller.{name}"
         cls = known[name]
         ck.table(values, key)
+        if "gains" in values:
+            values = _gain_set(ck, key, cls, values, dt)
         if cls is None:                          # FMU start values, checked against the FMU by check()
             out[name] = ck.numbers(values, key)
             continue
