@@ -9,6 +9,8 @@
     smarobot analyse [SCENARIO] [-o DIR]         loop analysis with python-control: report, plots, JSON
     smarobot sweep SCENARIO --param NAME=LO:HI:N  a scenario over many overrides, on Dask
     smarobot claims [-o DIR] [--samples N]       the paper's claims over a sample of the unknowns, on Dask
+    smarobot tune SCENARIO --controller NAME     choose a controller's gains (same procedure for every
+        [--dt S] [-o FILE] [--budget N]          controller), write a gains file a scenario can name
     smarobot list                                the diagrams, the loop's blocks and the controllers
 
 Every error is one line on stderr and a non-zero exit status; never a traceback.
@@ -203,6 +205,34 @@ def cmd_claims(args) -> int:
     return run(args)
 
 
+def cmd_tune(args) -> int:
+    from smarobot.cosim.tune import TuneError, summary_lines, tune, write
+
+    if args.budget < 1:
+        raise _CliError(f"smarobot tune --budget {args.budget}: expected an integer >= 1 (closed-loop runs)", 2)
+
+    def progress(k, ev):
+        gains = ", ".join(f"{g} = {v:.4g}" for g, v in ev.gains.items())
+        note = f" ({ev.failure})" if ev.failure else ""
+        print(f"  run {k}/{args.budget}: {gains}: cost {ev.cost:.4g}{note}", file=sys.stderr)
+
+    try:
+        t = tune(args.scenario, args.controller, args.dt, args.budget, args.seed,
+                 progress=None if args.quiet else progress)
+    except TuneError as e:
+        if "has no controller" in str(e):
+            raise _CliError(f"smarobot tune --controller: {e}", 2) from None
+        raise
+    out = Path(args.output or Path("out") / "tune" / f"{t.controller}_dt{t.dt:g}.toml")
+    command = " ".join(["smarobot tune", args.scenario, "--controller", args.controller]
+                       + (["--dt", f"{args.dt:g}"] if args.dt is not None else [])
+                       + ["--budget", str(args.budget), "--seed", str(args.seed)]
+                       + (["-o", str(args.output)] if args.output else []))
+    path = write(t, out, command)
+    print("\n".join(summary_lines(t, path)))
+    return 0
+
+
 def cmd_list(args) -> int:
     from smarobot.models.catalog import BLOCKS, CATALOG, DEFAULT, resolve
 
@@ -279,6 +309,16 @@ def parser() -> argparse.ArgumentParser:
         q.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=cmd_sweep)
     c.set_defaults(func=cmd_claims)
+    t = sub.add_parser("tune", help="choose a controller's free gains on a tuning scenario, write a gains file "
+                                    "(docs/controllers.md, Tuning)")
+    t.add_argument("scenario", help="the tuning scenario (e.g. scenarios/tuning.toml)")
+    t.add_argument("--controller", required=True, help="the controller to tune (one of the scenario's)")
+    t.add_argument("--dt", type=_positive, help="sample time [s] (default: the scenario's)")
+    t.add_argument("-o", "--output", help="gains file to write (default: out/tune/NAME_dtDT.toml)")
+    t.add_argument("--budget", type=int, default=40, help="closed-loop runs, the start included (default 40)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the search's order (default 0)")
+    t.add_argument("--quiet", action="store_true", help="no line per run on stderr")
+    t.set_defaults(func=cmd_tune)
     ls = sub.add_parser("list", help="list the diagrams, the loop's blocks and the controllers")
     ls.set_defaults(func=cmd_list)
     return p

@@ -83,7 +83,7 @@ def test_cli_rejects_in_one_line_before_running(tmp_path, extra, message):
 def test_all_paper_scenarios_load_and_check():
     from smarobot.cosim.runner import check
     paths = sorted((ROOT / "scenarios").glob("*.toml"))
-    assert len(paths) == 6
+    assert len(paths) == 7              # the six paper experiments and the tuning scenario (docs/controllers.md)
     for p in paths:
         check(load(p))
 
