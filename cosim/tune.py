@@ -9,8 +9,10 @@ The procedure (docs/controllers.md, "Tuning"), the same for every controller:
       J = e_RMS + ACTIVITY_WEIGHT * activity,
   e_RMS = RMS(x - x_d) [mm]; activity = sum |u(k) - u(k-1)| / (u_max - u_min) / T [1/s], the
   command's total variation as full-range swings per second (dt-independent for a smooth command;
-  a command chattering between its limits at every sample scores 1/dt: 200 mm at 0.05 s). Lag shows
-  in e_RMS, hunting and saturation chatter in both. A run that fails (an FMU error, a block's
+  a command chattering between its limits at every sample scores 1/dt, 10-50 mm at dt = 0.1-0.02 s,
+  more than any loop that tracks; the ADC's dither through a healthy loop scores 0.1-1 mm, of the
+  order of the differences in tracking, so it breaks ties rather than dominating). Lag shows in
+  e_RMS, hunting and saturation chatter in both. A run that fails (an FMU error, a block's
   arithmetic error) or whose x or command is not finite costs FAIL_COST; it never stops the search.
 * **Start**: the declaration's default gains, each scaled to dt by the law's own exponent
   (`gain_dt_exponents`: TDE's B_bar ~ dt, its stability bound being proportional to dt; the others
@@ -19,9 +21,11 @@ The procedure (docs/controllers.md, "Tuning"), the same for every controller:
 * **Search**: a compass (coordinate pattern) search in log10-gain space, inside a box of BOX
   decades either side of the start: from the best point, each gain in turn (a seeded order, and a
   seeded order of up and down) is moved by the step; the first move that lowers J is taken; a sweep
-  over all gains without one halves the step (STEP decades at first). It stops after `budget`
-  closed-loop runs (default BUDGET, the start included) or once the step is below MIN_STEP. The
-  best point is returned: never worse than the start, which is the first run.
+  over all gains without one halves the step (STEP decades at first); below MIN_STEP it starts
+  again from STEP at the best point. It stops after `budget` closed-loop runs (default BUDGET, the
+  start included; a point already run is not run again), so every controller gets the same number
+  of runs. The best point is returned: never worse than the start, which is the first run. BOX
+  holds every controller's printed (Table 3) and default gains at every dt in 0.02-0.1 s.
 
 `tune(...)` returns a Tuning; `write(...)` writes the gains file a scenario names (cosim/gains.py).
 """
@@ -40,10 +44,10 @@ from smarobot.models.errors import SmarobotError
 from . import gains as gainsets
 
 BUDGET = 40              # closed-loop runs per tuning, the start included
-BOX = 1.0                # decades either side of the start
+BOX = 2.0                # decades either side of the start: holds the printed and the default gains
 STEP = 0.5               # first step, decades
 MIN_STEP = 1.0 / 64      # decades: below this the search has converged
-ACTIVITY_WEIGHT = 10.0   # mm s: a full-range swing of the command per second costs 10 mm
+ACTIVITY_WEIGHT = 1.0    # mm s: a full-range swing of the command per second costs 1 mm
 FAIL_COST = 1000.0       # a failed or non-finite run
 
 
@@ -202,9 +206,13 @@ def tune(path: str | Path, controller: str, dt: float | None = None, budget: int
     rng = np.random.default_rng(seed)
     best_z, best = z0.copy(), run(z0)
     first = best
-    step = STEP
+    step, spent_at_restart = STEP, 0
     try:
-        while step >= MIN_STEP:
+        while True:
+            if step < MIN_STEP:             # converged: restart from the best point, unless nothing was new
+                if len(evaluations) == spent_at_restart:
+                    break
+                step, spent_at_restart = STEP, len(evaluations)
             improved = False
             for i in rng.permutation(len(names)):
                 for sign in rng.permutation([1.0, -1.0]):
