@@ -49,6 +49,7 @@ STEP = 0.5               # first step, decades
 MIN_STEP = 1.0 / 64      # decades: below this the search has converged
 ACTIVITY_WEIGHT = 1.0    # mm s: a full-range swing of the command per second costs 1 mm
 FAIL_COST = 1000.0       # a failed or non-finite run
+DIGITS = 4               # significant digits of a candidate's gains
 
 
 class TuneError(SmarobotError, ValueError):
@@ -194,8 +195,8 @@ def tune(path: str | Path, controller: str, dt: float | None = None, budget: int
             return cache[key]
         if len(evaluations) >= budget:
             raise _Spent
-        g = {n: float(10.0 ** v) for n, v in zip(names, z)}
-        g = {n: (start[n] if k == z0i else v) for (n, v), k, z0i in zip(g.items(), z, z0)}   # the start exactly
+        # a candidate's gains to DIGITS significant digits (the start exactly): what runs is what is written
+        g = {n: start[n] if v == v0 else float(f"{10.0 ** v:.{DIGITS}g}") for n, v, v0 in zip(names, z, z0)}
         ev = evaluate(data, digest, Path(path), spec, name, cls, dt, table, g)
         evaluations.append(ev)
         cache[key] = ev
@@ -246,8 +247,8 @@ def tuning_table(t: Tuning, command: str = "") -> dict:
 
 
 def write(t: Tuning, out: str | Path, command: str = "") -> Path:
-    """The gains file of a tuning (cosim/gains.py), gains to 4 significant digits."""
-    gains = {g: float(f"{v:.4g}") for g, v in t.best.gains.items()}
+    """The gains file of a tuning (cosim/gains.py): the best candidate's gains, as they ran."""
+    gains = dict(t.best.gains)
     comment = (f"The gains of {t.controller} at dt = {t.dt:g} s chosen by smarobot tune (docs/controllers.md, "
                f"\"Tuning\").\nA scenario names this file as [controller.{t.controller}] gains = \"path/to/it.toml\".")
     return gainsets.write_file(out, t.controller, t.dt, gains, tuning_table(t, command), comment)
@@ -265,8 +266,7 @@ def summary_lines(t: Tuning, path: Path | None = None) -> list:
              f"activity {fmt(s.activity)} -> {fmt(b.activity)} 1/s)"]
     if s.failure:
         lines.append(f"the start failed: {s.failure}")
-    lines += [f"{g} = {float(f'{s.gains[g]:.4g}'):g} -> {float(f'{v:.4g}'):g} {t.units.get(g, '')}".rstrip()
-              for g, v in b.gains.items()]
+    lines += [f"{g} = {s.gains[g]:.4g} -> {v:.4g} {t.units.get(g, '')}".rstrip() for g, v in b.gains.items()]
     if path is not None:
         lines.append(str(path))
     return lines
