@@ -137,6 +137,16 @@ def test_a_scenario_names_a_gain_set_and_its_own_values_win(tmp_path):
     assert sc.controller_parameters["pi"] == gainsets.gain_set("pi", "tuned", 0.1)
 
 
+def test_a_study_override_selects_the_set_at_the_configuration_dt(tmp_path):
+    from smarobot.cosim.scenario import from_data, read
+    from smarobot.cosim.sweep import apply_overrides
+
+    path = write(tmp_path, TINY)
+    data, _ = read(path)
+    sc = from_data(apply_overrides(data, {"controller.tde.gains": "tuned", "dt": 0.025}), path)
+    assert sc.controller_parameters["tde"] == gainsets.gain_set("tde", "tuned", 0.025)
+
+
 GOOD_FILE = 'controller = "tde"\ndt = 0.1\n[gains]\nB = 0.01\nlam = 1.0\n'
 
 
