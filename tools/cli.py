@@ -210,6 +210,8 @@ def cmd_tune(args) -> int:
 
     if args.budget < 1:
         raise _CliError(f"smarobot tune --budget {args.budget}: expected an integer >= 1 (closed-loop runs)", 2)
+    if args.seed < 0:
+        raise _CliError(f"smarobot tune --seed {args.seed}: expected an integer >= 0", 2)
 
     def progress(k, ev):
         gains = ", ".join(f"{g} = {v:.4g}" for g, v in ev.gains.items())

@@ -194,6 +194,8 @@ def test_gains_only_where_a_controller_declares_them(tmp_path):
     (["--controller", "tde", "--budget", "0"], 2, "smarobot tune --budget 0: expected an integer >= 1"),
     ([], 2, "the following arguments are required: --controller"),
     (["--controller", "tde", "--dt", "0"], 2, "expected a positive number"),
+    (["--controller", "tde", "--seed", "-1"], 2, "smarobot tune --seed -1: expected an integer >= 0"),
+    (["--controller", "tde", "--dt", "0.03"], 1, "dt: expected a step that divides the duration"),
 ])
 def test_tune_usage_errors(tmp_path, capsys, args, status, message):
     path = write(tmp_path, TINY)
