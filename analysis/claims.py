@@ -482,13 +482,37 @@ class ClaimsStudy:
     studies: dict = field(default_factory=lambda: dict(STUDIES))
     wall_time: float = 0.0
     workers: int = 0
+    gains: str = "default"            # the position controllers' gain set (cosim/gains.py)
+
+
+def with_gains(data: dict, gains: str) -> dict:
+    """A study's scenario data with every position controller that declares free gains running the
+    gain set `gains` ("default" leaves the scenario as written; "tuned" follows each configuration's
+    sample time, cosim/gains.py)."""
+    from smarobot.cosim.gains import SETS, free_gains
+    from smarobot.cosim.loop import LoopError, resolve
+
+    if gains not in SETS:
+        raise ClaimsError(f"--gains {gains!r}: expected one of {', '.join(SETS)}")
+    if gains == "default":
+        return data
+    tables = {k: dict(v) for k, v in data.get("controller", {}).items()}
+    for name in data.get("controllers", []):
+        try:
+            cls = resolve(name)
+        except LoopError:
+            continue                     # the scenario check names it when the study runs
+        if free_gains(cls):
+            tables.setdefault(name, {})["gains"] = gains
+    return dict(data, controller=tables)
 
 
 def run_claims(samples: int = DEFAULT_SAMPLES, seed: int = 0, scenarios_dir: str | Path = "scenarios",
                scheduler: str | None = None, workers: int | None = None, progress: bool = True,
-               claims: tuple = CLAIMS, unknowns: tuple = UNKNOWNS) -> ClaimsStudy:
+               claims: tuple = CLAIMS, unknowns: tuple = UNKNOWNS, gains: str = "default") -> ClaimsStudy:
     """Every study once as written (the nominal configuration) and in `samples` drawn
-    configurations, on Dask; each claim evaluated per configuration."""
+    configurations, on Dask; each claim evaluated per configuration, every position controller
+    under the gain set `gains`."""
     import time
 
     from smarobot.cosim.sweep import Task, dask_client, run_tasks
@@ -498,6 +522,7 @@ def run_claims(samples: int = DEFAULT_SAMPLES, seed: int = 0, scenarios_dir: str
     needed = {c.study for c in claims}
     studies = {k: s for k, s in STUDIES.items() if k in needed}
     base = {k: study_data(s, scenarios_dir) for k, s in studies.items()}
+    base = {k: (path, with_gains(data, gains), paper) for k, (path, data, paper) in base.items()}
     nominal_start = nominal_values(unknowns)
     configs = draw(samples, seed, unknowns)
     tasks = []
@@ -520,7 +545,7 @@ def run_claims(samples: int = DEFAULT_SAMPLES, seed: int = 0, scenarios_dir: str
     nominal = dict(zip(keys, out[:len(keys)]))
     results = [dict(zip(keys, out[len(keys) * (i + 1):len(keys) * (i + 2)])) for i in range(samples)]
     return ClaimsStudy(samples, seed, configs, nominal, results, {k: b[2] for k, b in base.items()}, claims,
-                       unknowns, studies, wall, n_workers)
+                       unknowns, studies, wall, n_workers, gains)
 
 
 def _quantiles(values) -> dict:
@@ -606,7 +631,8 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
         "# The paper's claims across the unknowns", "",
         f"{st.samples} configurations drawn with seed {st.seed} (numpy.random.default_rng), each running "
         f"{len(st.studies)} studies ({', '.join(st.studies)}): {st.samples * len(st.studies)} scenario runs plus "
-        f"the nominal ones, in {st.wall_time:.0f} s on {st.workers} Dask worker(s).",
+        f"the nominal ones, in {st.wall_time:.0f} s on {st.workers} Dask worker(s); the position controllers "
+        f"ran their {st.gains!r} gains (docs/controllers.md, Tuning).",
         "A claim is counted in a configuration only where every baseline it compares (TDE, PI) is healthy "
         "there (stable, no limit cycle, no sustained lag, settles, not pinned at a voltage limit: docs/claims.md) "
         "and not marginal (a hunting score or lag within the margin under its limit); an unhealthy baseline is "
@@ -724,7 +750,7 @@ def write_report(st: ClaimsStudy, out_dir: Path) -> list:
     paths = [atomic_write(out_dir / "claims.md", lambda f: f.write(md.encode())),
              plot_margins(st, summ, out_dir / "claims.png")]
     doc = {
-        "samples": st.samples, "seed": st.seed, "wall_time_s": st.wall_time, "workers": st.workers,
+        "samples": st.samples, "seed": st.seed, "wall_time_s": st.wall_time, "workers": st.workers, "gains": st.gains,
         "unknowns": [dataclasses.asdict(u) for u in st.unknowns],
         "studies": {k: dataclasses.asdict(s) for k, s in st.studies.items()},
         "health_criteria": dataclasses.asdict(HealthCriteria()),

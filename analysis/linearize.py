@@ -29,7 +29,7 @@ from fmpy.fmi2 import FMU2Model
 
 from smarobot.cosim.plant import FmuError, FmuPlant, callbacks
 from smarobot.models.errors import SmarobotError
-from smarobot.models.soft_robot import IDEAL_INSTRUMENTS
+from smarobot.models.soft_robot import HELD_BRANCH, IDEAL_INSTRUMENTS
 
 BRANCHES = ("heating", "cooling", "minor")
 
@@ -160,7 +160,11 @@ def linearize(plant: FmuPlant, point: OperatingPoint, inputs=("V_sma2",), output
     are the FMU's with '.' replaced by '_' (python-control allows no dots)."""
     if not isinstance(outputs, dict):
         outputs = {y: y for y in outputs}
-    me = _ModelExchange(plant, point, {**(start or {}), **IDEAL_INSTRUMENTS})
+    # On a branch the wire sits at its running extreme, where theta's rate q is 0 up to the integrator's
+    # noise and its sign picks the side of the stop's kink (a retreat of a few microkelvin freezes xi).
+    # The Jacobian of the branch is that of the wire moving along it: the branch held there.
+    along = HELD_BRANCH if point.branch in ("heating", "cooling") and "tendon_phase.hold_branch" in plant.vr else {}
+    me = _ModelExchange(plant, point, {**(start or {}), **IDEAL_INSTRUMENTS, **along})
     try:
         states = state_names(plant)
         ders = [f"der({s})" for s in states]

@@ -42,9 +42,9 @@ class IncrementalPI(SampledBlock):
 
     params = {
         "period": Param(0.05, "s", "sample period (the scenario's dt)", min=1e-6),
-        "kp": Param(1.03, "1/mm", "proportional gain k_p in PWM counts per mm, Eq 33: SIMC on the linearised "
+        "kp": Param(4.58, "1/mm", "proportional gain k_p in PWM counts per mm, Eq 33: SIMC on the linearised "
                                   "heating branch (analysis.loops.simc_pi; Table 3: 0.16)"),
-        "ki": Param(0.234, "1/(mm.s)", "integral gain k_i in PWM counts per mm s, Eq 33: SIMC on the linearised "
+        "ki": Param(1.09, "1/(mm.s)", "integral gain k_i in PWM counts per mm s, Eq 33: SIMC on the linearised "
                                        "heating branch (Table 3: 0.01)"),
         "kd": Param(0.0, "s/mm", "derivative gain k_d, Eq 33 (Table 3)"),
         "velocity": Param(1.0, "1", "1: the velocity form of the PI (the increment of k_p e + k_i int e + k_d de/dt); "

@@ -35,8 +35,8 @@ class TimeDelayController(SampledBlock):
 
     params = {
         "period": Param(0.05, "s", "sample period = the time delay L (the scenario's dt)", min=1e-6),
-        "B": Param(5.4e-3, "V.s2/mm", "TDE input gain B_bar, Eq 32: half the largest stable value of the "
-                                      "linearised heating loop with the low-pass at dt = 0.05 s, 0.01075: a 6 dB "
+        "B": Param(0.0273, "V.s2/mm", "TDE input gain B_bar, Eq 32: half the largest stable value of the "
+                                      "linearised heating loop with the low-pass at dt = 0.05 s, 0.0545: a 6 dB "
                                       "gain margin (Table 3: 0.022)"),
         "lam": Param(0.5, "1/s", "reaching-law gain lambda, Eq 29 (Table 3)"),
         "zeta": Param(0.2, "1/s", "reaching-law gain zeta, Eq 29 (Table 3)"),

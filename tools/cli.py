@@ -8,7 +8,7 @@
     smarobot run SCENARIO... | --all [-o DIR]    run paper experiments; metrics beside the paper's
     smarobot analyse [SCENARIO] [-o DIR]         loop analysis with python-control: report, plots, JSON
     smarobot sweep SCENARIO --param NAME=LO:HI:N  a scenario over many overrides, on Dask
-    smarobot claims [-o DIR] [--samples N]       the paper's claims over a sample of the unknowns, on Dask
+    smarobot claims [-o DIR] [--samples N] [--gains SET]   the paper's claims over a sample of the unknowns, on Dask
     smarobot tune SCENARIO --controller NAME     choose a controller's gains (same procedure for every
         [--dt S] [-o FILE] [--budget N]          controller), write a gains file a scenario can name
     smarobot list                                the diagrams, the loop's blocks and the controllers
@@ -300,6 +300,9 @@ def parser() -> argparse.ArgumentParser:
                    "NAME=LO:HI:N, NAME=LO:HI (with --samples) or NAME=V1,V2,...")
     c = sub.add_parser("claims", help="the paper's claims over a sample of the unknowns, on Dask (docs/claims.md)")
     c.add_argument("--scenarios-dir", default="scenarios", help="where the paper's scenarios are (default: scenarios)")
+    c.add_argument("--gains", choices=("default", "printed", "tuned"), default="default",
+                   help="the position controllers' gain set (default: as the scenarios declare them; "
+                        "docs/controllers.md, Tuning)")
     for q, samples, out in ((w, None, "out/sweep"), (c, 200, "out/claims")):
         q.add_argument("--samples", type=int, default=samples, help=f"random configurations (default: "
                        f"{samples or 'the full grid'})")

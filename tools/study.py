@@ -100,10 +100,11 @@ def cmd_claims(args) -> int:
         raise ClaimsError(f"--samples {args.samples}: expected an integer >= 1")
     out = prepare_folder(args.output)
     st = run_claims(samples=args.samples, seed=args.seed, scenarios_dir=args.scenarios_dir,
-                    scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
+                    scheduler=args.scheduler, workers=args.workers, progress=not args.quiet, gains=args.gains)
     paths = write_report(st, out)
     summ = summary(st)
-    print(f"{st.samples} configurations (seed {st.seed}), {st.wall_time:.0f} s on {st.workers} worker(s)")
+    print(f"{st.samples} configurations (seed {st.seed}, {st.gains} gains), {st.wall_time:.0f} s on "
+          f"{st.workers} worker(s)")
     for cid, c in summ["claims"].items():
         k, n = c["counts"], c["n"]
         print(f"  {cid:16s} holds {k['holds']:4d}/{n}  ties {k['ties']:4d}  fails {k['fails']:4d}  "

@@ -170,11 +170,10 @@ def test_linearisation(plant, points):
     P = linearize(plant, points["heating"], outputs={"x_meas": "flex.x_f", "x": "x"})
     assert P.C[0, P.state_labels.index("flex_x_f")] == 1.0 and np.count_nonzero(P.C[0]) == 1   # a state as output
     assert P.D[0, 0] == 0.0
-    dc = ct.dcgain(P)
-    assert dc[0][0] == pytest.approx(dc[1][0], rel=1e-9)    # the sensor lag has unit gain
     r = second_order(P[0, 0])
-    assert 100 < r["K_x"] < 600 and r["tau2"] == pytest.approx(0.5, rel=1e-6)   # tau2: the sensor lag
-    assert 5 < r["tau1"] < 15                            # the wire's thermal time constant
+    assert second_order(P[1, 0])["K_x"] == pytest.approx(r["K_x"], rel=1e-6)   # the sensor lag has unit gain
+    assert 20 < r["K_x"] < 60 and r["tau2"] == pytest.approx(0.5, rel=1e-6)     # tau2: the sensor lag
+    assert 2 < r["tau1"] < 8                             # the wire's thermal time constant (3.3 s and its R feedback)
     minor = second_order(linearize(plant, points["minor"]))
     assert abs(minor["K_x"]) < 1e-6                      # no gain inside the minor loop
 
@@ -188,7 +187,7 @@ def test_analysis_predicts_simulation(plant, points, heating):
     """B_bar at half the largest stable value converges; at twice it the loop runs away (held on its branch)."""
     P = heating
     b_max = an.largest_stable_B(P, 0.05)
-    assert 0.002 < b_max < 0.05
+    assert 0.02 < b_max < 0.2
     pd = an.discretize(P, 0.05)
     assert an.closed_loop(pd, an.controller_tf("tde", 0.05, {"B": 0.5 * b_max}))["stable"]
     assert not an.closed_loop(pd, an.controller_tf("tde", 0.05, {"B": 2.0 * b_max}))["stable"]
@@ -242,8 +241,8 @@ def test_analyse_writes_report_plots_and_json(tmp_path):
     assert TimeDelayController.params["B"].value == pytest.approx(data["B_max_heating_filtered"] / 2, rel=0.01)
     filtered = data["closed_loops"]["heating"]["tde_filtered"]
     assert filtered["status"] == "stable" and filtered["gain_margin_db"] == pytest.approx(6.0, abs=0.2)
-    # the estimated-force controller's low-pass keeps the same 6 dB (docs/controllers.md)
-    assert 6.0 < data["closed_loops"]["heating"]["estimated_force"]["gain_margin_db"] < 9.0
+    # the estimated-force controller's low-pass keeps far more than 6 dB on the calibrated plant (docs/controllers.md)
+    assert data["closed_loops"]["heating"]["estimated_force"]["gain_margin_db"] > 18.0
     text = (tmp_path / "analysis.md").read_text()
     assert "## Eq 31" in text and "## Analysis against simulation" in text
     held = [p for p in data["prediction"] if p["plant"] == "branch held"]
@@ -269,12 +268,14 @@ def test_pi_defaults_are_the_simc_tuning_of_the_heating_branch(heating):
 
 
 def test_estimated_force_filter_keeps_6_db(points, heating):
-    """tau_f = 0.075 s keeps a 6 dB gain margin on the linearised heating loop; the TDE's 0.1 s does not."""
+    """tau_f = 0.075 s was the largest keeping a 6 dB gain margin on the first plant's heating loop. On the
+    plant calibrated to Eq 14 (10 times less gain from V to x) every tau_f keeps it: the margin is 21 dB at
+    0.075 s and at least 18 dB up to 1 s, so the rule no longer binds and tau_f stays."""
     op = points["heating"]
     pd = an.discretize(heating, 0.05)
 
     def margin(tau_f):
         c = an.controller_tf("estimated_force", 0.05, {"tau_f": tau_f}, x_op=op.x, V_op=op.V)
         return an.closed_loop(pd, c)["gain_margin_db"]
-    assert margin(0.075) > 6.0 > margin(0.1)
+    assert margin(0.075) > 6.0 + 12.0 and min(margin(t) for t in (0.1, 0.2, 0.5, 1.0)) > 6.0 + 12.0
     assert margin(0.0) > margin(0.05)                      # the filter costs margin: it is sized, not free

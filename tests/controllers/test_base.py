@@ -62,7 +62,7 @@ def test_a_bound_of_the_declaration_is_checked():
 def test_with_params_returns_a_changed_copy():
     c = TimeDelayController()
     d = with_params(c, {"B": 0.01, "lam": 2})
-    assert (c.param_value("B"), c.param_value("lam")) == (5.4e-3, 0.5)
+    assert (c.param_value("B"), c.param_value("lam")) == (0.0273, 0.5)
     assert (d.param_value("B"), d.param_value("lam")) == (0.01, 2)
     # d's first output: 0.01*(lam zeta e) = 0.01*(2*0.2*10)
     assert native(d, 0.05).step(0.0, {"x_ref": 10.0, "x_ref_dot": 0.0, "x_ref_ddot": 0.0, "x_meas": 0.0})["V_sma2"] \

@@ -28,7 +28,7 @@ def test_defaults_are_the_simc_tuning():
     checks them against the plant); the velocity form by default."""
     c = make()
     p = c.params
-    assert (p["kp"], p["ki"], p["kd"], p["period"], p["pwm_max"], p["velocity"]) == (1.03, 0.234, 0.0, 0.05, 255.0, 1.0)
+    assert (p["kp"], p["ki"], p["kd"], p["period"], p["pwm_max"], p["velocity"]) == (4.58, 1.09, 0.0, 0.05, 255.0, 1.0)
 
 
 def test_velocity_form_matches_hand_computation():

@@ -32,7 +32,7 @@ def test_defaults():
     """Table 3's reaching law; B_bar below the linearised heating loop's limit; x_meas filtered."""
     p = native(TimeDelayController, 0.05).params
     assert (p["lam"], p["zeta"], p["V_min"], p["V_max"], p["period"]) == (0.5, 0.2, 0.0, 6.0, 0.05)
-    assert (p["B"], p["tau_f"], p["filter_u"]) == (5.4e-3, 0.1, 0.0)
+    assert (p["B"], p["tau_f"], p["filter_u"]) == (0.0273, 0.1, 0.0)
 
 
 def test_filtered_second_sample_written_out():

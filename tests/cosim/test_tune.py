@@ -73,8 +73,8 @@ def test_tune_on_a_tiny_budget_is_no_worse_than_its_start_and_a_scenario_runs_it
     assert lines[0].startswith(f"tuned tde on {path} at dt = 0.1 s: 3 closed-loop runs (budget 3, seed 0)")
     start_cost, best_cost = (float(v) for v in lines[1].split(" (")[0].removeprefix("cost ").split(" -> "))
     assert best_cost <= start_cost
-    # one line per gain; the start is the default with B_bar scaled by dt/0.05 (0.0054 -> 0.0108)
-    assert lines[2].startswith("B = 0.0108 -> ") and lines[3].startswith("lam = 0.5 -> ")
+    # one line per gain; the start is the default with B_bar scaled by dt/0.05 (0.0273 -> 0.0546)
+    assert lines[2].startswith("B = 0.0546 -> ") and lines[3].startswith("lam = 0.5 -> ")
     assert lines[4].startswith("zeta = 0.2 -> ") and lines[-1] == str(out)
     tuned, dt, table = gainsets.read_file(out, TimeDelayController, "tde")
     assert dt == 0.1 and table["budget"] == 3 and table["evaluations"] == 3 and table["cost"] <= table["cost_start"]
@@ -110,7 +110,7 @@ def test_gain_sets_by_name():
     tde = TimeDelayController
     assert gainsets.gain_set("tde", "printed", 0.05) == {"B": 0.022, "lam": 0.5, "zeta": 0.2}
     assert gainsets.gain_set("pi", "printed", 0.05) == {"kp": 0.16, "ki": 0.01}
-    assert gainsets.gain_set("pi", "default", 0.02) == {"kp": 1.03, "ki": 0.234}
+    assert gainsets.gain_set("pi", "default", 0.02) == {"kp": 4.58, "ki": 1.09}
     assert gainsets.gain_set("estimated_force", "printed", 0.1) == {"psi": 1.458e-2, "q": 3.7, "eps": 0.01,
                                                                     "c": 5.0, "alpha": 0.01}
     for name in REGISTRY:
