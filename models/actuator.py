@@ -265,19 +265,30 @@ class TendonPhase(Block):
         # the two points are popped and the branch aims at the next return point from here.
         target_theta, target_xi = self.slot(x, 2)
         closed = sp.Piecewise((target_xi, x.gain > 0), (x.xi, True))
-        # the branch resumed is the one from reversal point 3 towards point 4: engaged at once if theta is
-        # past its engagement point, else it engages there
-        theta_or = self.engagement(b, *self.slot(x, 3), x.theta_r4, p)
-        passed = unit_step((2 * b - 1) * (th - theta_or))
-        origin = passed * th + (1 - passed) * theta_or
-        pop = {"xi": closed, "gain": self.gain(b, origin, closed, *self.slot(x, 4), p),
-               "theta_o": passed * (1 - 2 * b) * THETA_NONE + (1 - passed) * theta_or}
-        for j in range(1, n - 1):
-            pop[f"theta_r{j}"], pop[f"xi_r{j}"] = self.slot(x, j + 2)
-        for j in (n - 1, n):   # empty slots: even ones hold the branch's own pure phase, odd ones the other
+        # The branch resumed is the one from reversal point 3 towards point 4, engaged at once if theta is
+        # past its engagement point, else engaging there. If theta is past point 4 as well (a return
+        # point no event can cross any more: a flat minor loop nested in another with the same xi), that
+        # loop is wiped out too and the branch aims at its own pure phase from the current point.
+        def empty(j):          # even slots hold the branch's own pure phase, odd ones the other's
             own = b if j % 2 == 0 else nb          # 1: the empty point is a maximum (xi = 0 at +THETA_NONE)
-            pop[f"theta_r{j}"] = THETA_NONE * (2 * own - 1)
-            pop[f"xi_r{j}"] = 1 - own
+            return THETA_NONE * (2 * own - 1), 1 - own
+
+        def resumed(theta_r, xi_r, theta_t, xi_t):
+            theta_or = self.engagement(b, theta_r, xi_r, theta_t, p)
+            passed = unit_step((2 * b - 1) * (th - theta_or))
+            origin = passed * th + (1 - passed) * theta_or
+            return (self.gain(b, origin, closed, theta_t, xi_t, p),
+                    passed * (1 - 2 * b) * THETA_NONE + (1 - passed) * theta_or)
+
+        deep = unit_step((2 * b - 1) * (th - x.theta_r4))
+        gain_s, theta_o_s = resumed(*self.slot(x, 3), *self.slot(x, 4))
+        gain_d, theta_o_d = resumed(th, closed, *empty(n))
+        pop = {"xi": closed, "gain": deep * gain_d + (1 - deep) * gain_s,
+               "theta_o": deep * theta_o_d + (1 - deep) * theta_o_s}
+        for j in range(1, n + 1):
+            shallow = self.slot(x, j + 2) if j + 2 <= n else empty(j)
+            pop[f"theta_r{j}"] = deep * empty(j)[0] + (1 - deep) * shallow[0]
+            pop[f"xi_r{j}"] = deep * empty(j)[1] + (1 - deep) * shallow[1]
         engage = When((2 * b - 1) * (th - x.theta_o), RISING, {"theta_o": (1 - 2 * b) * THETA_NONE}, name="engage")
         return [When(x.w - p.reversal_width, RISING, push, name="reversal"), engage,
                 When((2 * b - 1) * (th - target_theta), RISING, pop, name="return_point"),
