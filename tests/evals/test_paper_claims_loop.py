@@ -87,10 +87,11 @@ def test_literal_tde_is_not_healthy_on_the_rigs_instruments(results):
 def test_first_reading_of_the_proposed_law_hunts_on_the_rigs_adc(results):
     """Eq 23 with de/dt from the raw x_meas (tau_f = 0) and Eq 24 learning once per sample (the
     first port's reading): one 12-bit ADC step moves the command by psi q dx/dt, about 0.43 V,
-    the per-sample RBF integrates it fast, and the loop hunts by several mm after Fig. 7's steps;
-    with Eq 24 as the printed rate and the low-pass on x_meas (the defaults) it settles."""
+    the per-sample RBF integrates it fast, and the loop hunts after Fig. 7's steps (on the calibrated
+    plant it still settles on average, but limit-cycles in the holds); with Eq 24 as the printed rate
+    and the low-pass on x_meas (the defaults) it is healthy."""
     _, printed = results("fig07_square", RIG, {"estimated_force": {"tau_f": 0.0, "rbf_continuous": 0.0}})
-    assert not health(printed["estimated_force"])["checks"]["settles"]
+    assert not health(printed["estimated_force"])["checks"]["no_limit_cycle"]
     _, default = results("fig07_square", RIG)
     assert_healthy(default["estimated_force"])
 
@@ -119,9 +120,9 @@ def test_pi_with_table3_gains_as_counts_per_mm_never_heats_the_wire(results):
 @pytest.mark.parametrize("instruments", ["rig", "ideal"])
 def test_fig07_proposed_beats_pi_which_beats_tde_the_paper_has_tde_before_pi(results, instruments):
     """Table 4 (Fig. 7): e_RMS proposed < TDE < PI (3.12 < 3.32 < 10.23 mm). The proposed
-    controller is ahead of both, but the SIMC-tuned PI is ahead of TDE, whose Table 3 reaching law
-    (lambda = 0.5, zeta = 0.2 1/s: a 5 s time constant) is slower than the PI's closed loop
-    (0.8 s): proposed < TDE holds, TDE < PI does not."""
+    controller is ahead of both (2.9 mm on the rig), but the SIMC-tuned PI (3.9 mm) is ahead of TDE
+    (8.0 mm), whose Table 3 reaching law (lambda = 0.5, zeta = 0.2 1/s: a 5 s time constant) is
+    slower than the PI's closed loop (0.8 s): proposed < TDE holds, TDE < PI does not."""
     sc, runs = results("fig07_square", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
     ef, tde, pi = healthy(runs, "estimated_force", "tde", "pi")
     m = "e_RMS 50-320 s"
@@ -129,32 +130,26 @@ def test_fig07_proposed_beats_pi_which_beats_tde_the_paper_has_tde_before_pi(res
     assert [v for _, _, v in claim("fig07.rms", sc, runs)["comparisons"]] == ["holds", "fails"]   # beyond the band
 
 
-def test_fig07_tde_settles_first_the_paper_claims_the_opposite(results):
+@pytest.mark.parametrize("instruments", ["rig", "ideal"])
+def test_fig07_proposed_settles_first(results, instruments):
     """Section 3.3: after the step down at 80 s the proposed method settles first (12 s vs 30 s).
-    With ideal instruments TDE's true position enters the 1 mm band first (20 s against 52 s): the
-    proposed controller's last millimetre is removed by its RBF integrator, which Eq 24's rate makes
-    slow; the claim fails. On the rig TDE is first too (30 s against 47 s), but one ADC step at 30 mm
-    is 1.07 mm and with the band widened by it the proposed controller is first (9 s against 14 s):
-    a tie. The reading x_meas never settles for either (it leaves the band until the window ends),
-    and is reported as never, not as the window's length."""
+    On the calibrated plant it does: the force feed-forward puts the tip within 1 mm at once (1.4 s on
+    the rig, 1.5 s with ideal instruments) while TDE's slow reaching law takes 21 s with ideal
+    instruments and on the rig never holds the 1 mm band through the window's last tenth ("never",
+    not the window's length)."""
     m = "settling after 80 s"
-    sc, runs = results("fig07_square")
+    sc, runs = results("fig07_square", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
     ef, tde = healthy(runs, "estimated_force", "tde")
-    assert tde.metrics[m] < 25.0 < 45.0 < ef.metrics[m]
-    assert claim("fig07.settling", sc, runs)["outcome"] == "fails"
-    sc, rig = results("fig07_square", RIG)
-    ef, tde = healthy(rig, "estimated_force", "tde")
-    assert tde.metrics[m] < ef.metrics[m] < 60.0
-    assert ef.ties[m]["early"] < tde.ties[m]["early"]
-    assert claim("fig07.settling", sc, rig)["outcome"] == "ties"
-    assert ef.metrics[m + " (x_meas)"] == tde.metrics[m + " (x_meas)"] == float("inf")
+    assert ef.metrics[m] < 5.0 and tde.metrics[m] > 15.0
+    assert claim("fig07.settling", sc, runs)["outcome"] == "holds"
 
 
 # --- Fig. 8: sine ----------------------------------------------------------------------------------
 @pytest.mark.parametrize("instruments", ["rig", "ideal"])
 def test_fig08_proposed_has_the_smallest_peak_error(results, instruments):
     """Fig. 8: the proposed method's max/min errors are the smallest (2.8/-3.8 against TDE's
-    4.8/-3.8 mm). Holds against the filtered TDE and the PI, with both instruments."""
+    4.8/-3.8 mm). Holds against the filtered TDE and the PI, with both instruments (on the rig
+    1.6 against 2.9 and 4.2 mm)."""
     _, runs = results("fig08_sine", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
     tde, pi = healthy(runs, "tde", "pi")
     ef = runs["estimated_force"]
@@ -176,18 +171,18 @@ def test_fig09_proposed_settles_faster_after_the_step(results, instruments):
 @pytest.mark.parametrize("instruments", ["rig", "ideal"])
 def test_fig09_pulse_errors_are_alike_the_paper_has_tde_several_times_worse(results, instruments):
     """Table 4: the paper has TDE's errors after each pulse several times the proposed method's
-    (14.0/-4.3 against 2.0/-1.8 mm at 1.2 A). On the true position both reject the pulses to well
-    under a millimetre (the proposed 0.15/-0.14 mm at 1.2 A on the rig, TDE 0.48/-0.58 mm): with
-    the rig's 0.41 mm ADC step at 50 mm only TDE's |min| at 1.2 A is beyond the band and the claim
-    is a tie; with ideal instruments (the 0.1 mm floor) TDE's |min| after 0.8 A is the smaller by
-    0.11 mm and the claim fails. It does not hold either way. (On the reading the proposed
-    controller's three windows were the same two ADC codes, 0.51/-0.72 mm.)"""
+    (14.0/-4.3 against 2.0/-1.8 mm at 1.2 A). On the plant calibrated to Eq 14 a held-voltage pulse
+    moves the tip by 0.2 mm (docs/model.md), and on the true position both controllers keep the
+    pulse windows under a millimetre (on the rig the proposed 0.55/-0.10, 0.07/-0.39, -0.03/-0.38 mm,
+    TDE 0.61/-0.78, 0.58/-0.55, 0.59/-0.59 mm; with ideal instruments at most 0.26 and 0.21 mm).
+    Three of six comparisons hold on the rig and the rest are inside the 0.41 mm ADC step; all six
+    are inside the 0.1 mm floor with ideal instruments: a tie either way, never "several times"."""
     sc, runs = results("fig09_step_stiffness", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
     ef, tde = healthy(runs, "estimated_force", "tde")
     for window in ("1.2 A pulse", "0.8 A pulse", "0.6 A pulse"):
         m = f"max/min error, {window}"
-        assert peak(ef, m) < 0.25 and peak(tde, m) < 0.7, m                  # the paper: 1.0-2.0 and 1.5-14 mm
-    assert claim("fig09.pulses", sc, runs)["outcome"] == ("ties" if instruments == "rig" else "fails")
+        assert peak(ef, m) < 0.6 and peak(tde, m) < 0.8, m                   # the paper: 1.0-2.0 and 1.5-14 mm
+    assert claim("fig09.pulses", sc, runs)["outcome"] == "ties"
 
 
 def test_fig09_estimated_force_tracks_the_measured_bending_force(results):
@@ -204,17 +199,18 @@ def test_fig09_estimated_force_tracks_the_measured_bending_force(results):
 # --- Fig. 10: sine and stiffness pulses -------------------------------------------------------------
 def test_fig10_tde_is_ahead_on_the_rig_the_proposed_with_ideal_instruments(results):
     """Table 4 (Fig. 10): the paper has the proposed method ahead in every window. On the rig's
-    instruments TDE's largest error is the smaller in two windows of three (its max error by 2.6 mm,
-    beyond the 1.1 mm ADC step): the claim fails. With ideal instruments the proposed method's
-    largest |error| is the smaller in every window, but the claim compares max and min apart and
-    TDE's max error is the smaller in the first and last windows by 1.3 mm: it fails there too."""
+    instruments TDE's largest error is the smaller in every window (2.9, 1.3, 2.1 against 3.0, 1.9,
+    2.9 mm) and its max error beyond the ADC step in the first: the claim fails. With ideal instruments
+    the proposed method's largest |error| is the smaller in two windows of three, but the claim
+    compares max and min apart and TDE's max error is the smaller in the first and last windows by
+    about 1 mm: it fails there too."""
     sc, rig = results("fig10_sine_stiffness", RIG)
     ef, tde = healthy(rig, "estimated_force", "tde")
     assert sum(peak(tde, m.name) < peak(ef, m.name) for m in sc.metrics) >= 2
     assert claim("fig10.windows", sc, rig)["outcome"] == "fails"
     sc, ideal = results("fig10_sine_stiffness")
     ef, tde = healthy(ideal, "estimated_force", "tde")
-    assert all(peak(ef, m.name) < peak(tde, m.name) for m in sc.metrics)
+    assert sum(peak(ef, m.name) < peak(tde, m.name) for m in sc.metrics) >= 2
     verdicts = [v for _, _, v in claim("fig10.windows", sc, ideal)["comparisons"]]
     assert verdicts[0] == verdicts[4] == "fails"                          # the max errors 100-220, 340-460 s
 
@@ -249,18 +245,18 @@ def closed_loop_rms(results, name, cid) -> dict:
 def test_fig14_is_a_tie_on_both_instruments(results):
     """Fig. 14: the paper has the proposed method more accurate under closed-loop stiffness control.
     On the true position both hold the step to a fraction of a millimetre: on the rig the proposed
-    method's e_RMS is the smaller (0.08 against 0.25 mm) but by less than the 0.41 mm ADC step at
-    50 mm; with ideal instruments they are within 0.1 mm. A tie either way."""
+    method's e_RMS is the smaller (0.15 against 0.25 mm) but by less than the 0.41 mm ADC step at
+    50 mm; with ideal instruments they are within 0.1 mm (0.10 and 0.08 mm). A tie either way."""
     e = closed_loop_rms(results, "fig13_14_closed_loop_step", "fig14.rms")
     assert e["rig"][0] < e["rig"][1] < 0.4 and e["rig"][2] == "ties"
     assert abs(e["ideal"][0] - e["ideal"][1]) < 0.1 and e["ideal"][2] == "ties"
 
 
-def test_fig16_is_a_tie_on_the_rig_and_holds_with_ideal_instruments(results):
+def test_fig16_is_a_tie_on_the_rig_and_fails_with_ideal_instruments(results):
     """Fig. 16: the paper has the proposed method oscillating less under closed-loop stiffness
-    control on a sine. On the rig's instruments TDE's e_RMS is the smaller (0.41 against 0.81 mm),
-    inside the 0.70 mm RMS of the ADC step over the sine: a tie. With ideal instruments the proposed
-    method's is the smaller by more than the 0.1 mm floor: it holds."""
+    control on a sine. On the rig's instruments the proposed method's e_RMS is the smaller (0.51
+    against 0.68 mm), inside the 0.70 mm RMS of the ADC step over the sine: a tie. With ideal
+    instruments TDE's is the smaller by more than the 0.1 mm floor (0.19 against 0.50 mm): it fails."""
     e = closed_loop_rms(results, "fig15_16_closed_loop_sine", "fig16.rms")
-    assert e["rig"][1] < e["rig"][0] and e["rig"][2] == "ties"
-    assert e["ideal"][0] < e["ideal"][1] and e["ideal"][2] == "holds"
+    assert e["rig"][0] < e["rig"][1] and e["rig"][2] == "ties"
+    assert e["ideal"][1] < e["ideal"][0] - 0.1 and e["ideal"][2] == "fails"
