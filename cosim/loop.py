@@ -31,12 +31,16 @@ it) and any plant output; the outputs go to the plant inputs of the same names (
 from __future__ import annotations
 
 import inspect
+import math
+import numbers
+import weakref
+from collections.abc import Mapping
 from pathlib import Path
 
 from smarobot.controllers import REGISTRY, Controller
 from smarobot.models.block import Block
 from smarobot.models.catalog import load_object
-from smarobot.models.errors import ModelError, SmarobotError
+from smarobot.models.errors import ModelError, SmarobotError, describe
 
 from .blocks import BlockError, NativeBlock, with_params
 
@@ -46,6 +50,24 @@ PLOT_PANELS = ("input", "force")
 
 class LoopError(SmarobotError, ValueError):
     """A controller that cannot be found, made or put in the loop; the message says why."""
+
+
+class ControllerFailure(SmarobotError):
+    """A user's plain-Python controller that raised (SystemExit included) or returned something
+    other than a finite number for each of its outputs; the message is one line naming the
+    controller's file and class, the method and the simulated time."""
+
+
+# The file each controller class was loaded from ("path/to/file.py:Class"), for messages.
+_ORIGIN: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def origin(cls) -> str:
+    """A controller class as a user named it: 'path/to/file.py:Class', else its class name."""
+    try:
+        return _ORIGIN.get(cls) or cls.__name__
+    except TypeError:
+        return repr(cls)
 
 
 def is_file_spec(spec: str) -> bool:
@@ -72,8 +94,22 @@ def resolve(spec: str, base: Path | None = None) -> type:
         cls = load_object(spec, "controller", base)
     except ModelError as e:
         raise LoopError(str(e)) from None
-    check_class(cls, spec)
+    if isinstance(cls, type):
+        try:
+            _ORIGIN[cls] = spec
+        except TypeError:                    # pragma: no cover - a class that cannot be weakly referenced
+            pass
+    try:
+        check_class(cls, spec)
+    except (LoopError, KeyboardInterrupt):
+        raise
+    except BaseException as e:               # noqa: BLE001 - a declaration whose reading runs user code
+        raise LoopError(f"controller {spec!r}: reading its declarations raised {describe(e)}") from None
     return cls
+
+
+def _names(value) -> bool:
+    return isinstance(value, (tuple, list)) and all(isinstance(n, str) and n for n in value)
 
 
 def check_class(cls, spec: str) -> None:
@@ -85,18 +121,38 @@ def check_class(cls, spec: str) -> None:
         if missing:
             raise LoopError(f"controller {spec!r} is neither a block nor a class with the step() protocol: "
                             f"no {', '.join(missing)} (controllers/base.py Controller)")
-        if not all(isinstance(n, str) for n in (*cls.inputs, *cls.outputs)) or not cls.outputs:
-            raise LoopError(f"controller {spec!r}: inputs and outputs must be sequences of signal names, "
+        if not (_names(cls.inputs) and _names(cls.outputs)) or not cls.outputs:
+            raise LoopError(f"controller {spec!r}: inputs and outputs must be tuples of signal names, "
                             f"with at least one output")
+        both = sorted(set(cls.inputs) & set(cls.outputs))
+        if both or len(set(cls.inputs)) != len(cls.inputs) or len(set(cls.outputs)) != len(cls.outputs):
+            raise LoopError(f"controller {spec!r}: each port once (inputs and outputs are distinct signal names)")
+        for method in ("reset", "step"):
+            if not callable(getattr(cls, method)):
+                raise LoopError(f"controller {spec!r}: {method} must be a method")
     outputs = tuple(cls.outputs)
     for signal, scale, label in plots(cls).values():
         if signal not in outputs:
             raise LoopError(f"controller {spec!r}: plots names {signal!r}, which is not one of its outputs "
                             f"({', '.join(outputs)})")
-    if not isinstance(plant_settings(cls), dict):
-        raise LoopError(f"controller {spec!r}: plant_settings must be a dict of plant variable -> number")
-    if not all(isinstance(n, str) for n in calibrated(cls)):
+    settings = plant_settings(cls)
+    if not isinstance(settings, dict) or not all(
+            isinstance(k, str) and isinstance(v, numbers.Real) and not isinstance(v, bool) and _finite(v)
+            for k, v in settings.items()):
+        raise LoopError(f"controller {spec!r}: plant_settings must be a dict of plant variable -> finite number")
+    try:
+        names = calibrated(cls)
+    except TypeError:
+        names = (None,)
+    if not all(isinstance(n, str) for n in names):
         raise LoopError(f"controller {spec!r}: calibrated must be a tuple of parameter names")
+
+
+def _finite(v) -> bool:
+    try:
+        return math.isfinite(v)
+    except (OverflowError, TypeError, ValueError):   # an integer beyond float
+        return False
 
 
 def calibrated(cls) -> tuple:
@@ -124,14 +180,35 @@ def plots(cls) -> dict:
     return given
 
 
+def plot_scales(cls, parameters: dict) -> dict:
+    """plots(cls) with each scale a number: a scale given as a function of the plant's parameters
+    is called here, once (user code: what it raises or returns is one line naming it)."""
+    out = {}
+    for panel, (signal, scale, label) in plots(cls).items():
+        if callable(scale):
+            where = f"controller {origin(cls)}: plots[{panel!r}] scale"
+            try:
+                scale = scale(dict(parameters))
+            except KeyboardInterrupt:
+                raise
+            except BaseException as e:       # noqa: BLE001 - user code
+                raise ControllerFailure(f"{where} raised {describe(e)}") from None
+            if isinstance(scale, bool) or not isinstance(scale, numbers.Real) or not _finite(scale):
+                raise ControllerFailure(f"{where} returned {_short(scale)}; expected a finite number")
+        out[panel] = (signal, float(scale), label)
+    return out
+
+
 def make(cls, dt: float, values: dict, where: str):
-    """A master block of `cls` at sample time dt with the parameters `values`."""
+    """A master block of `cls` at sample time dt with the parameters `values`. A class that is not
+    a block is user code: it is made here (its __init__, and reset() for a Controller), and runs
+    behind Guarded, so whatever it raises or returns is one line naming it, the method and the time."""
     try:
         if issubclass(cls, Block):
             timing = {"period": dt} if "period" in cls.params else {}
             return NativeBlock(with_params(cls, {**timing, **values}), dt)
         if issubclass(cls, Controller):
-            return cls(dt=dt).with_params(**values)
+            return Guarded(cls(dt=dt).with_params(**values), origin(cls))
         kwargs = dict(values)
         try:
             takes_dt = "dt" in inspect.signature(cls).parameters
@@ -139,11 +216,91 @@ def make(cls, dt: float, values: dict, where: str):
             takes_dt = False
         if takes_dt:
             kwargs.setdefault("dt", dt)
-        return cls(**kwargs)
+        try:
+            return Guarded(cls(**kwargs), origin(cls))
+        except TypeError as e:               # a plain class that does not take these parameters
+            raise LoopError(f"{where}: {cls.__name__}(...) rejected the parameters {sorted(values)}: "
+                            f"{describe(e)}") from None
     except (BlockError, SmarobotError) as e:
         raise LoopError(f"{where}: {e}") from None
-    except TypeError as e:                   # a plain class that does not take these parameters
-        raise LoopError(f"{where}: {cls.__name__}(...) rejected the parameters {sorted(values)}: {e}") from None
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:               # noqa: BLE001 - the user's __init__ (or a block's)
+        raise LoopError(f"{where}: controller {origin(cls)}: __init__ (making it, before the run, t = 0 s) "
+                        f"raised {describe(e)}") from None
+
+
+class Guarded:
+    """A user's plain-Python controller behind the master's block protocol. Its reset() and step()
+    are the user's code: anything they raise (SystemExit included) and any return that is not a
+    mapping with a finite real number for each declared output becomes a ControllerFailure, one
+    line naming the controller ('file.py:Class'), the method and the simulated time."""
+
+    def __init__(self, inner, who: str):
+        self.inner, self.who = inner, who
+        try:
+            inputs, outputs = getattr(inner, "inputs"), getattr(inner, "outputs")
+            units = getattr(inner, "units", {})
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:           # noqa: BLE001
+            raise ControllerFailure(f"controller {who}: reading its inputs and outputs raised {describe(e)}") from None
+        if not (_names(inputs) and _names(outputs) and outputs):
+            raise ControllerFailure(f"controller {who}: inputs and outputs must be tuples of signal names, with "
+                                    f"at least one output (the instance has {_short(inputs)} and {_short(outputs)})")
+        self.inputs, self.outputs = tuple(inputs), tuple(outputs)
+        self.units = {k: v for k, v in units.items() if isinstance(k, str) and isinstance(v, str)} \
+            if isinstance(units, dict) else {}
+        self._reset, self._step = inner.reset, inner.step
+
+    def reset(self):
+        try:
+            self._reset()
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:           # noqa: BLE001 - user code
+            raise ControllerFailure(f"controller {self.who}: reset (before the run, t = 0 s) raised "
+                                    f"{describe(e)}") from None
+
+    def step(self, t, u):
+        try:
+            y = self._step(t, u)
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:           # noqa: BLE001 - user code
+            raise ControllerFailure(f"controller {self.who}: step at t = {t:g} s raised {describe(e)}") from None
+        where = f"controller {self.who}: step at t = {t:g} s returned"
+        if not isinstance(y, Mapping):
+            raise ControllerFailure(f"{where} {_short(y)} ({type(y).__name__}); expected a dict of its outputs "
+                                    f"({', '.join(self.outputs)}) -> finite numbers")
+        out = {}
+        try:
+            for port in self.outputs:
+                if port not in y:
+                    raise ControllerFailure(f"{where} no value for its output {port!r} (it returned the keys "
+                                            f"{_short(list(y))})")
+                v = y[port]
+                if isinstance(v, bool) or not isinstance(v, numbers.Real) or not _finite(v):
+                    raise ControllerFailure(f"{where} {_short(v)} ({type(v).__name__}) for {port!r}; expected a "
+                                            f"finite real number")
+                out[port] = float(v)
+        except (ControllerFailure, KeyboardInterrupt):
+            raise
+        except BaseException as e:           # noqa: BLE001 - a mapping or number whose methods raise
+            raise ControllerFailure(f"{where} a value that cannot be read: {describe(e)}") from None
+        return out
+
+    def __repr__(self):
+        return f"guarded({self.who})"
+
+
+def _short(value, limit: int = 60) -> str:
+    try:
+        text = repr(value)
+    except BaseException:                    # noqa: BLE001
+        text = f"a {type(value).__name__}"
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 # --- the loop of a scenario ----------------------------------------------------------------------

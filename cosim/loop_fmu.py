@@ -292,7 +292,8 @@ def translate(sc, controller: str, cosim) -> LoopDiagram:
     natives = {}
     for b in cosim.blocks:
         if not isinstance(b.block, NativeBlock):
-            raise LoopFmuError(f"block {b.name!r} ({type(b.block).__name__}) is a plain Python class: only blocks of "
+            kind = b.block.who if hasattr(b.block, "who") else type(b.block).__name__
+            raise LoopFmuError(f"block {b.name!r} ({kind}) is a plain Python class: only blocks of "
                                f"the block language (sampled or algebraic) can be compiled into the loop FMU")
         natives[b.name] = b
         for port, sig in b.outputs.items():

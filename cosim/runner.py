@@ -426,8 +426,13 @@ def _run_controllers(sc: Scenario, progress: bool) -> list:
                     raise ScenarioError(f"{sc.key(_formula_key(sc, e.text))}: {e}") from None
                 except BlockFailure as e:
                     raise _block_failure(sc, name, e) from None
-                runs.append(Run(name, result, compute_metrics(sc, result, plant), plant_path, plant.md.guid,
-                                loop.plots(loop.controller_class(sc, c))))
+                except loop.ControllerFailure as e:
+                    raise ScenarioError(f"{sc.key(f'the run with {name}')}: {e}") from None
+                try:
+                    shown = loop.plot_scales(loop.controller_class(sc, c), sc.plant.parameters)
+                except loop.ControllerFailure as e:
+                    raise ScenarioError(f"{sc.key(f'the run with {name}')}: {e}") from None
+                runs.append(Run(name, result, compute_metrics(sc, result, plant), plant_path, plant.md.guid, shown))
         finally:
             _close(extras)
     return runs

@@ -111,14 +111,30 @@ def load_object(target: str, what: str, base: Path | None = None):
         module = importlib.util.module_from_spec(mod_spec)
         try:
             mod_spec.loader.exec_module(module)
-        except Exception as e:
-            raise ModelError(f"{where}: cannot load: {type(e).__name__}: {e}") from None
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:          # noqa: BLE001 - the file's own code: SystemExit too
+            raise ModelError(f"{where}: cannot load: importing the file (which runs its code, for {what} "
+                             f"{attr}) raised {_raised(e)}") from None
     else:
         try:
             module = importlib.import_module(where)
-        except ImportError as e:
-            raise ModelError(f"cannot import module {where!r} for {what} {target!r}: {e}") from None
-    obj = getattr(module, attr, None)
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:          # noqa: BLE001
+            raise ModelError(f"cannot import module {where!r} for {what} {target!r}: {_raised(e)}") from None
+    try:
+        obj = getattr(module, attr, None)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:              # noqa: BLE001 - a module __getattr__
+        raise ModelError(f"{where}: reading {attr} raised {_raised(e)}") from None
     if obj is None:
         raise ModelError(f"{where} has no {what} {attr!r}")
     return obj
+
+
+def _raised(e: BaseException) -> str:
+    from .errors import describe
+
+    return describe(e)

@@ -12,3 +12,28 @@ class SmarobotError(Exception):
 
 class ModelError(SmarobotError):
     """An error in a block or diagram declaration; the message names the culprit."""
+
+
+def describe(error: BaseException, limit: int = 300) -> str:
+    """'TypeName: message' of any exception (one line, at most `limit` characters), also for one
+    whose __str__ itself raises: what a message shows of an error raised by a user's code."""
+    if isinstance(error, SystemExit):          # sys.exit() in a user's code: not a way to end a run
+        try:
+            shown = repr(error.code) if isinstance(error.code, (int, str, type(None))) else "..."
+        except BaseException:                   # noqa: BLE001 - an integer too long to print
+            shown = "..."
+        shown = shown if len(shown) <= 40 else shown[:37] + "..."
+        return f"SystemExit (sys.exit({shown}), which smarobot does not let end the program)"
+    try:
+        name = type(error).__name__
+    except BaseException:                       # noqa: BLE001 - a hostile exception class
+        name = "exception"
+    try:
+        text = str(error)
+    except BaseException:                       # noqa: BLE001
+        text = "(its message cannot be shown)"
+    if not isinstance(text, str):
+        text = ""
+    text = " ".join("".join(c if c.isprintable() else " " for c in text[:4 * limit]).split())
+    out = f"{name}: {text}" if text else name
+    return out if len(out) <= limit else out[:limit - 3] + "..."

@@ -130,3 +130,144 @@ def test_own_controller_errors_are_one_line(scenario, edit, message):
         run_scenario(sc, progress=False)
     text = str(e.value)
     assert text.startswith(f"{scenario}: ") and message in text and "\n" not in text, text
+
+
+# --- a user's controller is code that can fail: a corpus of failures, each one line ------------------------------
+
+HOSTILE = '''
+import math
+import sys
+{top}
+
+
+class C:
+    inputs = ("x_meas",)
+    outputs = ("V_sma2",)
+{attrs}
+
+    def __init__(self, dt):
+        self.dt = dt
+{init}
+
+    def reset(self):
+        self.k = 0
+{reset}
+
+    def step(self, t, u):
+        self.k += 1
+        if self.k <= 3:
+            return {{"V_sma2": 1.0}}
+{step}
+        return {{"V_sma2": 1.0}}
+{tail}
+'''
+
+HOSTILE_SCENARIO = '''title = "hostile"
+duration = 1.0
+dt = 0.05
+controllers = ["ctrl.py:C"]
+[reference]
+kind = "step"
+at = 0.5
+value = 20.0
+'''
+
+_BAD_STR = "class Unprintable(Exception):\n    def __str__(self):\n        raise RuntimeError('no')"
+_BAD_MAP = ("class BadMap(dict):\n    def __getitem__(self, k):\n        raise LookupError('no item')\n"
+            "    def __contains__(self, k):\n        return True")
+_BAD_NUM = "class BadNum(float):\n    def __float__(self):\n        raise ValueError('no float')"
+
+_DATACLASS = ("from smarobot.controllers import Controller\n\n\nclass D(Controller):\n    inputs = ('x_meas',)\n"
+              "    outputs = ('V_sma2',)\n\n    def reset(self):\n        {reset}\n\n    def step(self, t, u):\n"
+              "        return {{'V_sma2': {step}}}\n")
+
+# (id, part -> code, the method named, the time named (None: none), a fragment of the message)
+HOSTILE_CASES = [
+    ("import-raises", {"top": "raise RuntimeError('at import')"}, "importing the file", None, "RuntimeError: at import"),
+    ("import-exit-0", {"top": "sys.exit(0)"}, "importing the file", None, "SystemExit (sys.exit(0)"),
+    ("import-exit-3", {"top": "sys.exit(3)"}, "importing the file", None, "SystemExit (sys.exit(3)"),
+    ("import-exit-text", {"top": "sys.exit('bye')"}, "importing the file", None, "sys.exit('bye')"),
+    ("import-syntax", {"top": "def ("}, "importing the file", None, "SyntaxError"),
+    ("import-missing-module", {"top": "import no_such_module_xyz"}, "importing the file", None,
+     "ModuleNotFoundError"),
+    ("import-base-exception", {"top": "class E(BaseException):\n    pass\nraise E('odd')"}, "importing the file", None,
+     "E: odd"),
+    ("import-unprintable", {"top": _BAD_STR + "\nraise Unprintable()"}, "importing the file", None,
+     "Unprintable: (its message cannot be shown)"),
+    ("import-multiline", {"top": "raise ValueError('a\\nb\\nc')"}, "importing the file", None, "ValueError: a b c"),
+    ("import-recursion", {"top": "def f():\n    return f()\nf()"}, "importing the file", None, "RecursionError"),
+    ("class-inputs-number", {"attrs": "    inputs = 5"}, "inputs and outputs must be tuples", None, "ctrl.py:C"),
+    ("class-no-outputs", {"attrs": "    outputs = ()"}, "inputs and outputs must be tuples", None, "ctrl.py:C"),
+    ("class-output-not-a-name", {"attrs": "    outputs = ('V_sma2', 3)"}, "inputs and outputs must be tuples", None,
+     "ctrl.py:C"),
+    ("class-port-twice", {"attrs": "    outputs = ('V_sma2', 'V_sma2')"}, "each port once", None, "ctrl.py:C"),
+    ("class-plant-settings-string", {"attrs": "    plant_settings = {'driver.mode': 'pwm'}"}, "plant_settings", None,
+     "finite number"),
+    ("class-plant-settings-nan", {"attrs": "    plant_settings = {'driver.mode': math.nan}"}, "plant_settings",
+     None, "finite number"),
+    ("class-plots-number", {"attrs": "    plots = 5"}, "reading its declarations raised", None, "TypeError"),
+    ("class-calibrated-number", {"attrs": "    calibrated = 5"}, "calibrated must be", None, "ctrl.py:C"),
+    ("class-step-not-callable", {"tail": "C.step = 3"}, "step must be a method", None, "ctrl.py:C"),
+    ("init-raises", {"init": "        raise RuntimeError('no init')"}, "__init__", "t = 0 s", "RuntimeError: no init"),
+    ("init-keyerror", {"init": "        {}['x']"}, "__init__", "t = 0 s", "KeyError: 'x'"),
+    ("init-exit", {"init": "        sys.exit(0)"}, "__init__", "t = 0 s", "SystemExit"),
+    ("init-bad-outputs", {"init": "        self.outputs = 5"}, "inputs and outputs must be tuples", None, "ctrl.py:C"),
+    ("reset-raises", {"reset": "        raise RuntimeError('no reset')"}, "reset", "t = 0 s", "RuntimeError: no reset"),
+    ("reset-exit", {"reset": "        raise SystemExit(1)"}, "reset", "t = 0 s", "SystemExit (sys.exit(1)"),
+    ("reset-zero-division", {"reset": "        1 / 0"}, "reset", "t = 0 s", "ZeroDivisionError"),
+    ("step-raises", {"step": "        raise RuntimeError('boom')"}, "step", "t = 0.15 s", "RuntimeError: boom"),
+    ("step-keyerror", {"step": "        return {'V_sma2': u['nope']}"}, "step", "t = 0.15 s", "KeyError: 'nope'"),
+    ("step-zero-division", {"step": "        return {'V_sma2': 1 / 0}"}, "step", "t = 0.15 s", "ZeroDivisionError"),
+    ("step-math-domain", {"step": "        return {'V_sma2': math.sqrt(-1)}"}, "step", "t = 0.15 s", "ValueError"),
+    ("step-exit-0", {"step": "        sys.exit(0)"}, "step", "t = 0.15 s", "SystemExit (sys.exit(0)"),
+    ("step-exit-text", {"step": "        sys.exit('done')"}, "step", "t = 0.15 s", "SystemExit"),
+    ("step-unprintable", {"top": _BAD_STR, "step": "        raise Unprintable()"}, "step", "t = 0.15 s",
+     "Unprintable"),
+    ("step-none", {"step": "        return None"}, "step", "t = 0.15 s", "returned None"),
+    ("step-str", {"step": "        return 'V_sma2'"}, "step", "t = 0.15 s", "returned 'V_sma2' (str)"),
+    ("step-list", {"step": "        return [1.0]"}, "step", "t = 0.15 s", "returned [1.0] (list)"),
+    ("step-number", {"step": "        return 1.0"}, "step", "t = 0.15 s", "returned 1.0 (float)"),
+    ("step-missing-output", {"step": "        return {'V': 1.0}"}, "step", "t = 0.15 s", "no value for its output"),
+    ("step-complex", {"step": "        return {'V_sma2': 1j}"}, "step", "t = 0.15 s", "(complex)"),
+    ("step-nan", {"step": "        return {'V_sma2': math.nan}"}, "step", "t = 0.15 s", "nan (float)"),
+    ("step-inf", {"step": "        return {'V_sma2': -math.inf}"}, "step", "t = 0.15 s", "-inf (float)"),
+    ("step-string-value", {"step": "        return {'V_sma2': '1.0'}"}, "step", "t = 0.15 s", "'1.0' (str)"),
+    ("step-none-value", {"step": "        return {'V_sma2': None}"}, "step", "t = 0.15 s", "None (NoneType)"),
+    ("step-bool-value", {"step": "        return {'V_sma2': True}"}, "step", "t = 0.15 s", "True (bool)"),
+    ("step-huge-int", {"step": "        return {'V_sma2': 10**400}"}, "step", "t = 0.15 s", "(int)"),
+    ("step-bad-mapping", {"top": _BAD_MAP, "step": "        return BadMap()"}, "step", "t = 0.15 s",
+     "a value that cannot be read: LookupError"),
+    ("step-bad-number", {"top": _BAD_NUM, "step": "        return {'V_sma2': BadNum(1.0)}"}, "step", "t = 0.15 s",
+     "ValueError: no float"),
+    ("dataclass-reset-raises", {"top": _DATACLASS.format(reset="raise RuntimeError('dc reset')", step="1.0"),
+                                "tail": "C = D"}, "__init__", "t = 0 s", "RuntimeError: dc reset"),
+    ("dataclass-step-nan", {"top": _DATACLASS.format(reset="pass", step="math.nan"), "tail": "C = D"}, "step",
+     "t = 0 s", "nan (float)"),
+    ("plots-scale-raises", {"attrs": "    plots = {'input': ('V_sma2', lambda p: 1 / 0, 'V')}"}, "plots['input'] scale",
+     None, "ZeroDivisionError"),
+]
+
+
+def test_the_hostile_controller_corpus_is_large():
+    ids = [c[0] for c in HOSTILE_CASES]
+    assert len(ids) == len(set(ids)) and len(ids) >= 45
+
+
+@pytest.mark.parametrize("case, parts, method, when, fragment", HOSTILE_CASES, ids=[c[0] for c in HOSTILE_CASES])
+def test_a_failing_controller_is_one_line_with_status_1(case, parts, method, when, fragment, tmp_path, capsys):
+    from smarobot.tools.cli import main
+
+    code = {"top": "", "attrs": "", "init": "", "reset": "", "step": "", "tail": ""} | parts
+    (tmp_path / "ctrl.py").write_text(HOSTILE.format(**code))
+    path = tmp_path / "s.toml"
+    path.write_text(HOSTILE_SCENARIO)
+    out = tmp_path / "out"
+    status = main(["run", str(path), "-o", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 1, err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert err.startswith(f"smarobot: error: {path}: "), err
+    assert "ctrl.py" in err and method in err and fragment in err, err
+    if when is not None:
+        assert when in err, err
+    assert not out.exists() or list(out.iterdir()) == []          # nothing written
