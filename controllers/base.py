@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from smarobot.models.errors import SmarobotError
+from smarobot.models.errors import SmarobotError, finite
 
 
 class ControllerError(SmarobotError, ValueError):
@@ -60,8 +60,9 @@ class Controller:
                 if not isinstance(value, bool):
                     raise ControllerError(f"{kind}.{name}: expected true or false, got {value!r}")
             elif isinstance(default, (int, float)):
-                if not isinstance(value, (int, float)) or isinstance(value, bool) or math.isnan(value) or \
-                        (math.isinf(value) and math.isfinite(default)):
+                if not isinstance(value, (int, float)) or isinstance(value, bool) or (
+                        not finite(value) and not (isinstance(value, float) and math.isinf(value)
+                                                   and not finite(default))):
                     raise ControllerError(f"{kind}.{name}: expected a finite number, got {value!r}")
             elif isinstance(default, tuple) and not isinstance(value, (list, tuple)):
                 raise ControllerError(f"{kind}.{name}: expected a list, got {value!r}")

@@ -35,7 +35,7 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from smarobot.models.block import TIME, Block, symbol
 from smarobot.models.diagram import Diagram, _Compiler
-from smarobot.models.errors import ModelError, SmarobotError
+from smarobot.models.errors import ModelError, SmarobotError, finite
 from smarobot.models.functions import CUSTOM_FUNCTIONS
 from smarobot.models.sampled import COUNTER, OFFSET, PERIOD
 
@@ -282,7 +282,7 @@ def _number(kind, name, value, decl) -> float:
         if flag:
             return float(value)
         raise BlockError(f"{kind}.{name}: expected a finite number, got {value!r}")
-    if not isinstance(value, (int, float)) or not math.isfinite(value):
+    if not isinstance(value, (int, float)) or not finite(value):
         expected = "true, false, 0 or 1" if flag else "a finite number"
         raise BlockError(f"{kind}.{name}: expected {expected}, got {value!r}")
     return float(value)

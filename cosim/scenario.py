@@ -79,7 +79,7 @@ from smarobot.cosim import loop
 from smarobot.cosim.blocks import BlockError, with_params
 from smarobot.models.block import Block
 from smarobot.models.catalog import DEFAULT
-from smarobot.models.errors import SmarobotError
+from smarobot.models.errors import MAX_INT_DIGITS, SmarobotError, finite
 
 MAX_FILE_BYTES = 1 << 20
 MAX_VALUES = 50_000_000
@@ -213,8 +213,11 @@ def join(key: str, part) -> str:
 
 
 def _repr(value, limit=60) -> str:
+    if isinstance(value, int) and not isinstance(value, bool) and not finite(value):
+        return f"an integer of {len(str(abs(value)))} digits"
     text = repr(value)
     return text if len(text) <= limit else text[:limit - 3] + "..."
+
 
 
 class _Checker:
@@ -239,8 +242,10 @@ class _Checker:
         return data
 
     def number(self, value, key, positive=False, minimum=None):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            self.fail(key, "a finite number", value)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not finite(value):
+            self.fail(key, "a finite number" + (f" (an integer of at most {MAX_INT_DIGITS} digits)"
+                                                if isinstance(value, int) and not isinstance(value, bool) else ""),
+                      value)
         if positive and not value > 0:
             self.fail(key, "a positive number", value)
         if minimum is not None and value < minimum:
@@ -340,6 +345,9 @@ def read(path: Path) -> tuple:
         raise ScenarioError(f"{where}: not valid TOML: {' '.join(str(e).split())}") from None
     except RecursionError:
         raise ScenarioError(f"{where}: not valid TOML: arrays or tables nested too deeply") from None
+    except ValueError as e:             # an integer beyond Python's int-from-text limit (4300 digits)
+        raise ScenarioError(f"{where}: not valid TOML here: {' '.join(str(e).split())[:120]} (numbers in a "
+                            f"scenario are finite: integers of at most {MAX_INT_DIGITS} digits)") from None
 
 
 def load(path: str | Path) -> Scenario:
@@ -398,8 +406,8 @@ def _budget(ck, duration, dt, controllers, signals):
 
 
 def _seed(ck, seed) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        ck.fail("seed", "a non-negative integer", seed)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2 ** 53:
+        ck.fail("seed", "a non-negative integer below 2^53 (a double holds it exactly)", seed)
     return seed
 
 
@@ -512,11 +520,11 @@ def _parameter_scale(ck, key, value, default):
     if isinstance(default, bool) or not isinstance(default, (int, float, tuple)):
         return
     defaults = [d for d in _flat(default) if isinstance(d, (int, float)) and not isinstance(d, bool)]
-    if not defaults or any(not math.isfinite(d) for d in defaults):
+    if not defaults or any(not finite(d) for d in defaults):
         return                                   # an unbounded default (a limit of inf): any number
     bound = PARAMETER_SCALE * max(1.0, *(abs(d) for d in defaults))
     for v in _flat(value):
-        if isinstance(v, (int, float)) and not isinstance(v, bool) and not (math.isfinite(v) and abs(v) <= bound):
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and not (finite(v) and abs(v) <= bound):
             ck.fail(key, f"a finite number with magnitude at most {bound:g} ({PARAMETER_SCALE:g} times the "
                          f"default {_repr(default, 30)})", v)
 

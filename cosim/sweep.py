@@ -39,7 +39,6 @@ import logging
 import math
 import os
 import re
-import sys
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,11 +46,6 @@ from pathlib import Path
 import numpy as np
 
 from smarobot.models.errors import SmarobotError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 
 class SweepError(SmarobotError, ValueError):
@@ -146,15 +140,10 @@ def check_steps(data: dict, where: str) -> None:
 
 
 def read_data(path: str | Path) -> dict:
-    """The parsed TOML of a scenario file (errors as cosim.scenario.load gives them)."""
-    from smarobot.cosim.scenario import ScenarioError
-    path = Path(path)
-    try:
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    """The parsed TOML of a scenario file, read as cosim.scenario.load reads it (the same size,
+    encoding and syntax checks, the same one-line errors)."""
+    from smarobot.cosim.scenario import read
+    return read(Path(path))[0]
 
 
 def variant(data: dict, path, overrides: dict):

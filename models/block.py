@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from .errors import ModelError
+from .errors import ModelError, finite
 from .units import UnitError, parse_unit
 
 
@@ -296,7 +296,7 @@ class Block:
 
 
 def _finite_number(v) -> bool:
-    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+    return isinstance(v, numbers.Real) and finite(v)
 
 
 def _check_numbers(where: str, decl, with_start: bool) -> None:
@@ -323,6 +323,9 @@ def _checked_value(what: str, value, decl) -> float:
         v = float(value)
     except (TypeError, ValueError):
         raise ModelError(f"{what}: expected a number, got {value!r}") from None
+    except OverflowError:                   # an integer beyond float
+        raise ModelError(f"{what}: expected a finite number, got an integer of {len(str(abs(value)))} digits") \
+            from None
     if not math.isfinite(v):
         raise ModelError(f"{what}: value {v} is not finite")
     if decl.min is not None and v < decl.min or decl.max is not None and v > decl.max:

@@ -37,3 +37,22 @@ def describe(error: BaseException, limit: int = 300) -> str:
     text = " ".join("".join(c if c.isprintable() else " " for c in text[:4 * limit]).split())
     out = f"{name}: {text}" if text else name
     return out if len(out) <= limit else out[:limit - 3] + "..."
+
+
+MAX_INT_DIGITS = 300      # an integer given where a number is expected: within float range (1.8e308)
+_INT_LIMIT = 10 ** MAX_INT_DIGITS
+
+
+def finite(value) -> bool:
+    """A finite real number, without raising: an int within float range (|n| < 1e300; TOML and
+    Python integers are unbounded and math.isfinite(10**400) raises OverflowError), or a float
+    (or other real) that is finite. bool, str, complex, None: False."""
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, int):
+        return -_INT_LIMIT < value < _INT_LIMIT
+    try:
+        import math
+        return math.isfinite(value) and not isinstance(value, complex)
+    except (TypeError, ValueError, OverflowError):
+        return False

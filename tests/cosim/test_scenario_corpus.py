@@ -227,7 +227,45 @@ CASES = [
     ("record-an-input", top('record = ["V_sma2"]'), "record[0]", "input"),
     ("record-twice", top('record = ["T2", "T2"]'), "record[1]", "each variable once"),
     ("record-number", top("record = [1]"), "record[0]", "a string"),
+    ("integer-of-5001-digits", edit("duration = 20.0", "duration = 1" + "0" * 5000), None, "at most 300 digits"),
 ]
+
+# A 401-digit TOML integer in every numeric key (math.isfinite raises OverflowError on it): one line naming the key.
+BIG = "1" + "0" * 400
+BIG_KEYS = [
+    ("duration", edit("duration = 20.0", f"duration = {BIG}"), "duration"),
+    ("dt", edit("dt = 0.05", f"dt = {BIG}"), "dt"),
+    ("dt-negative", edit("dt = 0.05", f"dt = -{BIG}"), "dt"),
+    ("seed", top(f"seed = {BIG}"), "seed"),
+    ("reference-value", ref(f'kind = "step"\nvalue = {BIG}'), "reference.value"),
+    ("reference-at", ref(f'kind = "step"\nat = {BIG}'), "reference.at"),
+    ("reference-initial", ref(f'kind = "step"\ninitial = {BIG}'), "reference.initial"),
+    ("reference-start", ref(f'kind = "expr"\nexpr = "20"\nstart = {BIG}'), "reference.start"),
+    ("square-level", ref(f'kind = "square"\nsegments = [[1, 2, {BIG}]]'), "reference.segments[0][2]"),
+    ("sine-frequency", ref(f'kind = "sine"\nsegments = [[1, 2, 30, 1, {BIG}]]'), "reference.segments[0][4]"),
+    ("metric-window", edit("window = [5, 20]", f"window = [5, {BIG}]"), "metrics[0].window[1]"),
+    ("metric-paper", edit("window = [5, 20]", f"window = [5, 20]\npaper = {{ tde = {BIG} }}"), "metrics[0].paper.tde"),
+    ("metric-tolerance", edit("window = [5, 20]", f"window = [5, 20]\ntolerance = {BIG}"), "metrics[0].tolerance"),
+    ("plant-parameter", add(f'[plant]\nparameters = {{ "flex.adc_bits" = {BIG} }}'), "plant.parameters.flex.adc_bits"),
+    ("controller-parameter", add(f"[controller.tde]\nB = {BIG}"), "controller.tde.B"),
+    ("controller-parameter-negative", add(f"[controller.tde]\nB = -{BIG}"), "controller.tde.B"),
+    ("reader-parameter", add(f"[controller.reader]\nV_max = {BIG}"), "controller.reader.V_max"),
+    ("controller-vector", ef(f"[controller.estimated_force]\nD_e = [{BIG}, 1, 1, 1, 1, 1, 1, 1, 1]"),
+     "controller.estimated_force.D_e"),
+    ("estimator-variable", ef(f'[controller.estimator]\n"stiffness_heat.drive" = {BIG}'),
+     "controller.estimator.stiffness_heat.drive"),
+    ("estimator-mismatch", ef(f"[controller.estimator]\nmismatch = {BIG}"), "controller.estimator.mismatch"),
+    ("stiffness-initial", add(f'[stiffness]\nkind = "closed_loop"\ninitial = {BIG}\nsegments = [[1, 5, "700"]]'),
+     "stiffness.initial"),
+    ("stiffness-pulse", add(f'[stiffness]\nkind = "open_loop"\npulses = [[1, 2, {BIG}]]'), "stiffness.pulses[0][2]"),
+    ("stiffness-segment-start", add(f'[stiffness]\nkind = "closed_loop"\nsegments = [[{BIG}, 5, "700"]]'),
+     "stiffness.segments[0][0]"),
+    ("self-sensing-parameter", add(f'[stiffness]\nkind = "closed_loop"\nsegments = [[1, 5, "700"]]\n'
+                                   f'[controller.self_sensing]\ntau = {BIG}'), "controller.self_sensing.tau"),
+    ("fmus-parameter", add(f'[[fmus]]\nname = "f"\nfmu = "FirstOrderLag"\nparameters = {{ "lag.T" = {BIG} }}'),
+     "fmus[0].parameters.lag.T"),
+]
+CASES += [(f"integer-401-digits-{k}", text, key, "401 digits") for k, text, key in BIG_KEYS]
 
 
 def _mkdir(p):
