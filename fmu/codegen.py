@@ -30,6 +30,7 @@ import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from smarobot.models.block import (ModelError, check_flat_name, check_model_name, check_text, check_unit_text)
+from smarobot.models.equations import EXACT_INTEGER, NotAnExpression, as_expression, problem
 from smarobot.models.flat import FlatModel, Variable
 from smarobot.models.units import UnitError, parse_unit
 
@@ -238,6 +239,30 @@ class _CPrinter(C99CodePrinter):
             return f"{c_name}({', '.join(self._print(a) for a in expr.args)})"
         return super()._print_Function(expr)
 
+    # Numbers as doubles, exactly: an integer literal beyond 2^63 would wrap in C (10**20 * k gave 7.77e18),
+    # and C divides integers in integer arithmetic. models/equations.py refuses those a double cannot hold.
+    def _print_Integer(self, expr):
+        n = int(expr)
+        if abs(n) <= EXACT_INTEGER:
+            return f"{n}.0"
+        x = float(n)                          # OverflowError beyond 1.8e308: refused before printing
+        if int(x) != n:
+            raise ModelError(f"the integer {n} is not exact as a double (it would be {x!r})")
+        return repr(x)
+
+    def _print_Rational(self, expr):
+        return self._double(float(expr), expr)
+
+    def _print_Float(self, expr):
+        return self._double(float(expr), expr)
+
+    @staticmethod
+    def _double(x: float, expr) -> str:
+        if not math.isfinite(x):
+            raise ModelError(f"the constant {expr} is outside the range of a double")
+        text = repr(x)
+        return text if ("." in text or "e" in text or "n" in text) else text + ".0"
+
     def _print_BooleanTrue(self, expr):      # a folded condition may hold literal booleans;
         return "1"                            # C99's true/false need <stdbool.h>
 
@@ -351,10 +376,32 @@ class Generated:
     layout: FmuLayout
 
 
+def check_equations(model: FlatModel, layout: "FmuLayout") -> None:
+    """Every expression the C is printed from is one models/equations.py accepts: ModelError names the
+    model, the variable (its flat name holds the block) and why, before any C is written."""
+    where = f"model {model.name!r}"
+    items = [(f"{v.kind} {v.name!r}", v.expr) for v in layout.derivatives + layout.outputs + layout.locals]
+    for ev in model.events:
+        items.append((f"event {ev.name!r} indicator", ev.indicator))
+        items += [(f"event {ev.name!r} update of {k!r}", e) for k, e in ev.updates.items()]
+    for c in model.clocks:
+        items += [(f"sampled block {c.name!r} update of {k!r}", e) for k, e in c.updates.items()]
+        items += [(f"sampled block {c.name!r} period", c.period), (f"sampled block {c.name!r} offset", c.offset)]
+    for what, expr in items:
+        try:
+            expr = as_expression(expr)
+        except NotAnExpression as e:
+            raise ModelError(f"{where}: {what} {e}") from None
+        why = problem(expr)
+        if why:
+            raise ModelError(f"{where}: {what} {why}")
+
+
 def generate(model: FlatModel) -> Generated:
     """Render config.h, model.c, modelDescription.xml and sources/CMakeLists.txt for a flat model."""
     check_model(model)
     layout = FmuLayout(model)
+    check_equations(model, layout)
     names = {model.time: "time"}
     for v in layout.variables:
         if v.kind == "state":

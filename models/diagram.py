@@ -28,6 +28,7 @@ import numbers
 
 from .block import (RESERVED_NAMES, TIME, Block, ModelError, Namespace, When, _shown, check_model_name, check_name,
                     check_text, symbol)
+from .equations import NotAnExpression, as_expression, problem
 from .flat import Clock, Event, FlatModel, Variable
 from .sampled import COUNTER, OFFSET, PERIOD, SampledBlock
 from .units import parse_unit
@@ -188,11 +189,15 @@ class _Compiler:
         result = {}
         for k, e in given.items():
             try:
-                e = sp.sympify(e)
-            except (sp.SympifyError, TypeError) as err:
-                self.fail(f"{own}: {what}[{k!r}] is not an expression: {err}")
+                e = as_expression(e)            # never sympify: a string would be evaluated
+            except NotAnExpression as err:
+                self.fail(f"{own}: {what}[{k!r}] {err}")
             if isinstance(e, (Relational, BooleanFunction, BooleanAtom)):
-                self.fail(f"{own}: {what}[{k!r}] is a condition ({e}); give a real-valued expression")
+                self.fail(f"{own}: {what}[{k!r}] is a condition ({' '.join(str(e).split())[:60]}); give a real-valued "
+                          f"expression")
+            why = problem(e)
+            if why:
+                self.fail(f"{own}: {what}[{k!r}] {why}")
             foreign = e.free_symbols - allowed
             if foreign:
                 self.fail(f"{own}: {what}[{k!r}] uses symbols that are not the block's own: "

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from .errors import SmarobotError
 
 BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+MAX_EXPONENT = 99         # of a symbol ("m99") and of a base unit in the whole unit: FMI's <BaseUnit>
+                          # exponents are 32-bit integers, and no physical unit comes near this
 
 
 class UnitError(SmarobotError, ValueError):
@@ -109,8 +111,16 @@ def parse_unit(text: str) -> Unit:
         unit, rest = _product(tokens, 0)
     except UnitError as e:
         raise UnitError(f"cannot parse unit {text!r}: {e}") from None
+    except OverflowError:
+        raise UnitError(f"unit {text!r}: its factor to SI is outside the range of a double") from None
     if rest != len(tokens):
         raise UnitError(f"cannot parse unit {text!r}: unexpected {tokens[rest].group(0).strip()!r}")
+    for name, e in zip(BASE, unit.exponents):
+        if abs(e) > MAX_EXPONENT:
+            raise UnitError(f"unit {text!r}: exponent {e} of {name} is out of range (at most {MAX_EXPONENT} in "
+                            f"magnitude)")
+    if not (math.isfinite(unit.factor) and unit.factor != 0.0 and 1e-300 < abs(unit.factor) < 1e300):
+        raise UnitError(f"unit {text!r}: its factor {unit.factor!r} to SI is outside the range of a double")
     if unit.offset and not (len(tokens) == 1 and tokens[0].group("sym") == "degC"):
         unit = Unit(unit.exponents, unit.factor)  # "degC/s" is a temperature difference rate
     return unit
@@ -133,7 +143,11 @@ def _factor(tokens, i):
         return _ONE, i + 1
     if tok.group("sym"):
         u = _symbol(tok.group("sym"))
-        n = int(tok.group("exp") or 1)
+        digits = tok.group("exp") or "1"
+        n = int(digits) if len(digits) <= 6 else 10 ** 6
+        if abs(n) > MAX_EXPONENT:
+            raise UnitError(f"exponent {digits} of {tok.group('sym')!r} is out of range (at most {MAX_EXPONENT} "
+                            f"in magnitude)")
         return (u if n == 1 else Unit(u.exponents, u.factor) ** n), i + 1
     if tok.group("op") == "(":
         unit, i = _product(tokens, i + 1)

@@ -8,6 +8,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 
 import numpy as np
+import sympy as sp
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
@@ -225,3 +226,157 @@ def test_compiler_errors_keep_their_line_breaks(tmp_path, monkeypatch):
     assert lines[0].startswith("C compiler failed (cc):")
     errors = [line for line in lines[1:] if ": error: " in line]
     assert len(errors) > 1 and all(line.startswith("/") for line in errors)   # one compiler line each
+
+
+# --- equations: exact in C or refused, naming the block and the equation ------------------------------------------
+class _Sneaky:
+    def _sympy_(self):                      # sympify would call this: never reached
+        raise AssertionError("sympified")
+
+
+def equation_block(out=None, der=None, update=None, event=None):
+    """A one-state block (with a sampled twin when `update` is given) whose equations the case gives."""
+    from smarobot.models import Memory, SampledBlock
+
+    def deriv(self, t, x, u, p):
+        return {"x": (der(x, u, p) if der else u.u - x.x)}
+
+    def output(self, t, x, u, p):
+        return {"y": out(x, u, p) if out else x.x}
+
+    def events(self, t, x, u, p):
+        return [When(event(x, u, p), +1, {}, name="e")] if event else []
+
+    if update is not None:
+        def sampled_output(self, t, x, u, p):
+            return {"y": x.m}
+
+        return type("Sampled", (SampledBlock,), {
+            "params": {"period": Param(0.1, "s", "period", min=1e-3), "k": Param(2.0, "1", "gain")},
+            "inputs": {"u": Port("1", "drive")}, "outputs": {"y": "1"}, "memories": {"m": Memory(0.0, "1")},
+            "update": lambda self, k, x, u, p: {"m": update(x, u, p)}, "output": sampled_output})()
+    return type("Eq", (Block,), {
+        "params": {"k": Param(2.0, "1", "gain")}, "inputs": {"u": Port("1", "drive")}, "outputs": {"y": "1"},
+        "states": {"x": State(0.0, "1")}, "deriv": deriv, "output": output, "events": events})()
+
+
+def _eq_diagram(**kw) -> Diagram:
+    return Diagram(name="Eqs", blocks={"blk": equation_block(**kw)}, inputs={"u": "blk.u"}, outputs={"y": "blk.y"})
+
+
+_f = sp.Function("f")
+_NOT_PRINTABLE = "which cannot be compiled to C"
+# (id, equation_block keyword arguments, the equation named, fragment)
+EQUATIONS = [
+    ("unknown-function", dict(out=lambda x, u, p: _f(x.x)), "output()['y']", "the function f, which SymPy does not"),
+    ("unknown-function-in-deriv", dict(der=lambda x, u, p: _f(x.x, u.u)), "deriv()['x']", "the function f"),
+    ("unknown-function-in-update", dict(update=lambda x, u, p: _f(u.u)), "update()['m']", "the function f"),
+    ("unknown-function-in-indicator", dict(event=lambda x, u, p: _f(x.x)), "event 'e' indicator", "the function f"),
+    ("zoo", dict(out=lambda x, u, p: x.x + sp.zoo), "output()['y']", "zoo, which is not a finite number"),
+    ("zoo-from-division", dict(out=lambda x, u, p: x.x + sp.Integer(1) / 0), "output()['y']", "not a finite number"),
+    ("nan", dict(out=lambda x, u, p: x.x * sp.nan), "output()['y']", "not a finite number"),
+    ("oo", dict(der=lambda x, u, p: sp.oo - x.x), "deriv()['x']", "not a finite number"),
+    ("float-nan", dict(out=lambda x, u, p: float("nan")), "output()['y']", "not a finite number"),
+    ("float-inf-times-x", dict(out=lambda x, u, p: float("inf") * x.x), "output()['y']", "not a finite number"),
+    ("float-1e400", dict(out=lambda x, u, p: sp.Float("1e400") * x.x), "output()['y']", "beyond the range of a double"),
+    ("float-1e-400", dict(out=lambda x, u, p: sp.Float("1e-400") + x.x), "output()['y']", "below the range"),
+    ("integer-10**400", dict(out=lambda x, u, p: sp.Integer(10) ** 400 * x.x), "output()['y']",
+     "beyond the range of a double"),
+    ("integer-not-exact", dict(out=lambda x, u, p: (10 ** 20 + 1) * p.k), "output()['y']",
+     "exceeds 2^53 and a double does not hold exactly"),
+    ("integer-2**63+1", dict(der=lambda x, u, p: (2 ** 63 + 1) * x.x), "deriv()['x']", "exceeds 2^53"),
+    ("integer-in-update", dict(update=lambda x, u, p: (3 ** 40) * u.u), "update()['m']", "exceeds 2^53"),
+    ("rational-huge", dict(out=lambda x, u, p: sp.Rational(10 ** 400, 3) * x.x), "output()['y']", "fraction"),
+    ("rational-tiny", dict(out=lambda x, u, p: sp.Rational(1, 10 ** 400) * x.x), "output()['y']", "fraction"),
+    ("matrix", dict(out=lambda x, u, p: sp.Matrix([x.x, u.u])), "output()['y']", "MutableDenseMatrix"),
+    ("immutable-matrix", dict(out=lambda x, u, p: sp.ImmutableMatrix([x.x])), "output()['y']", "is a matrix"),
+    ("integral", dict(out=lambda x, u, p: sp.Integral(x.x, (TIME_SYMBOL, 0, 1))), "output()['y']", "Integral"),
+    ("derivative", dict(out=lambda x, u, p: sp.Derivative(x.x * TIME_SYMBOL, TIME_SYMBOL)), "output()['y']",
+     "Derivative"),
+    ("piecewise-without-default", dict(out=lambda x, u, p: sp.Piecewise((x.x, x.x > 0))), "output()['y']",
+     "a Piecewise without a default branch"),
+    ("piecewise-without-default-in-update", dict(update=lambda x, u, p: sp.Piecewise((u.u, u.u > 0))),
+     "update()['m']", "without a default branch"),
+    ("mod", dict(out=lambda x, u, p: sp.Mod(x.x, 3)), "output()['y']", "uses Mod"),
+    ("imaginary", dict(out=lambda x, u, p: x.x + sp.I), "output()['y']", "imaginary unit"),
+    ("sqrt-of-minus-one", dict(out=lambda x, u, p: x.x * sp.sqrt(-1)), "output()['y']", "imaginary unit"),
+    ("euler-gamma", dict(out=lambda x, u, p: sp.EulerGamma * x.x), "output()['y']", "EulerGamma"),
+    ("dirac-delta", dict(out=lambda x, u, p: sp.DiracDelta(x.x)), "output()['y']", "DiracDelta"),
+    ("sum", dict(out=lambda x, u, p: sp.Sum(x.x, (sp.Symbol("i"), 1, 3))), "output()['y']", "Sum"),
+    ("lambert-w", dict(out=lambda x, u, p: sp.LambertW(x.x)), "output()['y']", "LambertW"),
+    ("string", dict(out=lambda x, u, p: "blk.x + 1"), "output()['y']", "is a string"),
+    ("string-that-would-run", dict(out=lambda x, u, p: "__import__('os').system('touch PWNED')"), "output()['y']",
+     "strings are not parsed"),
+    ("string-in-deriv", dict(der=lambda x, u, p: "1"), "deriv()['x']", "is a string"),
+    ("string-in-update", dict(update=lambda x, u, p: "2*k"), "update()['m']", "is a string"),
+    ("string-indicator", dict(event=lambda x, u, p: "x - 1"), "event 'e' indicator", "is a string"),
+    ("bytes", dict(out=lambda x, u, p: b"1"), "output()['y']", "is a string"),
+    ("none", dict(out=lambda x, u, p: None), "output()['y']", "is a NoneType"),
+    ("list", dict(out=lambda x, u, p: [x.x]), "output()['y']", "is a list"),
+    ("tuple", dict(out=lambda x, u, p: (x.x, 1)), "output()['y']", "is a tuple"),
+    ("complex", dict(out=lambda x, u, p: 1j), "output()['y']", "is a complex"),
+    ("bool", dict(out=lambda x, u, p: True), "output()['y']", "is a bool"),
+    ("object-with-_sympy_", dict(out=lambda x, u, p: _Sneaky()), "output()['y']", "is a _Sneaky"),
+    ("sympy-tuple", dict(out=lambda x, u, p: sp.Tuple(x.x, 1)), "output()['y']", "Tuple"),
+    ("condition", dict(out=lambda x, u, p: x.x > 1), "output()['y']", "is a condition"),
+]
+
+from smarobot.models.block import TIME as TIME_SYMBOL  # noqa: E402
+
+
+def test_the_equation_corpus_is_large():
+    assert len({c[0] for c in EQUATIONS}) == len(EQUATIONS) >= 45
+
+
+@pytest.mark.parametrize("case, kw, equation, fragment", EQUATIONS, ids=[c[0] for c in EQUATIONS])
+def test_an_equation_c_cannot_print_exactly_is_refused_naming_block_and_equation(case, kw, equation, fragment,
+                                                                                 tmp_path, payload_target):
+    with pytest.raises(ModelError) as e:
+        build_fmu(_eq_diagram(**kw), tmp_path / "x.fmu")
+    msg = str(e.value)
+    assert "\n" not in msg and "block 'blk'" in msg and equation in msg and fragment in msg, msg
+    assert not payload_target.exists() and not (tmp_path / "x.fmu").exists()
+
+
+@pytest.mark.parametrize("case, kw", [(c[0], c[1]) for c in EQUATIONS if "update" not in c[1]][:12],
+                         ids=[c[0] for c in EQUATIONS if "update" not in c[1]][:12])
+def test_the_same_equations_are_refused_as_python_blocks(case, kw):
+    """The native runner (cosim/blocks.py) compiles the same declarations: the same refusal."""
+    from smarobot.cosim.blocks import BlockError, native
+
+    from smarobot.models import Memory, SampledBlock  # noqa: F401
+    blk = equation_block(**kw)
+    with pytest.raises((ModelError, BlockError)) as e:
+        native(type(blk), dt=0.1)
+    assert "block 'b'" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_hand_built_flat_model_with_a_bad_equation_names_the_variable(tmp_path):
+    m = FlatModel(name="hand", states=[Variable("b.x", "state", "1", "", 0.0, expr=sp.Integer(10 ** 20 + 1))])
+    with pytest.raises(ModelError, match=r"model 'hand': derivative 'der\(b\.x\)' uses the integer 100000000000000000001, "
+                                         r"which exceeds 2\^53"):
+        build_fmu(m, tmp_path / "x.fmu")
+    m = FlatModel(name="hand", states=[Variable("b.x", "state", "1", "", 0.0, expr="1 + 1")])
+    with pytest.raises(ModelError, match=r"derivative 'der\(b\.x\)' is a string"):
+        build_fmu(m, tmp_path / "x.fmu")
+
+
+@pytest.mark.parametrize("factor, k", [(2 ** 64, 3.0), (10 ** 20, 1.5), (2 ** 53 + 2, -1.0), (-(2 ** 62), 0.25),
+                                       (sp.Rational(1, 3), 3.0), (sp.Float("1e300"), 1e-300)])
+def test_integers_and_fractions_are_exact_in_c(factor, k, tmp_path):
+    """2**64 * x used to print as a C integer literal and wrap (to 0); every integer is now a double."""
+    def out(x, u, p):
+        return factor * p.k
+    path = build_fmu(_eq_diagram(out=out), tmp_path / "x.fmu")
+    res = simulate_fmu(str(path), stop_time=0.1, output_interval=0.1, start_values={"blk.k": k})
+    assert res["y"][0] == float(factor) * k, (res["y"][0], float(factor) * k)
+
+
+@pytest.mark.parametrize("unit, fragment", [
+    ("m999999999999", "exponent 999999999999 of 'm'"), ("s-1000", "exponent -1000 of 's'"),
+    ("kg99.kg99", "exponent 198 of kg"), ("(m2)100", "cannot parse unit"), ("mm400", "exponent 400 of 'mm'"),
+    ("Gm40", "outside the range of a double"),
+])
+def test_units_outside_the_grammar_are_refused(unit, fragment):
+    msg = rejected(diagram(unit=unit))
+    assert fragment in msg and "\n" not in msg and "Lag" in msg, msg
