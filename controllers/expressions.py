@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ast
 import math
+from functools import lru_cache
 
 import sympy as sp
 from smarobot.models.errors import SmarobotError
@@ -22,6 +23,10 @@ from smarobot.models.errors import SmarobotError
 T = sp.Symbol("t", real=True)
 MAX_LENGTH = 1000            # characters
 MAX_DEPTH = 32               # nested operations and calls
+MAX_NODES = 5_000           # nodes of the formula and of each derivative the runner takes, written out
+MAX_WORK = 2_000_000_000     # nodes x time-grid points of a formula evaluated on a run's grid (a few seconds)
+MAX_MINMAX_ARGS = 8          # arguments of all min and max calls of a formula together
+CHUNK = 1 << 16              # time points evaluated at once
 _FUNCS = {"sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt,
           "abs": sp.Abs, "min": sp.Min, "max": sp.Max, "atan": sp.atan, "tanh": sp.tanh}
 _NAMES = {"t": T, "pi": sp.pi, "e": sp.E}
@@ -51,6 +56,11 @@ def parse(text: str) -> sp.Expr:
         raise ExpressionError(f"cannot parse {text!r}: {getattr(e, 'msg', None) or e}", text) from None
     except (RecursionError, MemoryError):
         raise ExpressionError(f"{text[:40]!r}... is nested too deeply (at most {MAX_DEPTH} levels)", text) from None
+    minmax = sum(len(n.args) for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)
+                 and n.func.id in ("min", "max"))
+    if minmax > MAX_MINMAX_ARGS:         # SymPy compares every pair of them symbolically: seconds, then minutes
+        raise ExpressionError(f"{_clip(text)} gives min and max {minmax} arguments in all (at most "
+                              f"{MAX_MINMAX_ARGS})", text)
     return _convert(tree.body, text, 0)
 
 
@@ -96,14 +106,126 @@ def _convert(node, text, depth):
                           f"{', '.join(_FUNCS)})", text)
 
 
+def tree_size(expr) -> int:
+    """The number of nodes of `expr` written out as a tree (what printing and lambdify see), counted
+    over its DAG (each shared subtree once, so a huge tree costs no more than its DAG)."""
+    memo = {}
+
+    def size(e):
+        key = id(e)
+        if key not in memo:
+            memo[key] = 1 + sum(size(a) for a in e.args)
+        return memo[key]
+    return _iterative(size, expr, memo)
+
+
+def _iterative(f, expr, memo):
+    """f(expr) with memo filled bottom-up first (no deep recursion on deep trees)."""
+    order, todo, seen = [], [expr], set()
+    while todo:
+        e = todo.pop()
+        if id(e) in seen:
+            continue
+        seen.add(id(e))
+        order.append(e)
+        todo.extend(e.args)
+    keep = order                      # the ids stay valid while the nodes are referenced here
+    for e in reversed(order):
+        f(e)
+    del keep
+    return f(expr)
+
+
+_FUNCTION_NODES = (sp.sin, sp.cos, sp.tan, sp.exp, sp.log, sp.atan, sp.tanh)
+
+
+def derivative_size(expr) -> int:
+    """An estimate, from `expr` alone and in time linear in its DAG, of the tree size of its derivative
+    in T as SymPy writes it. It over-counts a little: a product of k factors gives k terms of k - 1
+    factors each, and a min or max of k arguments compares each argument with the others (the
+    shapes whose derivatives grow fastest)."""
+    sizes, memo = {}, {}
+
+    def s(e):
+        key = id(e)
+        if key not in sizes:
+            sizes[key] = 1 + sum(s(a) for a in e.args)
+        return sizes[key]
+
+    def d(e):
+        key = id(e)
+        if key in memo:
+            return memo[key]
+        if not e.args:
+            out = 1
+        elif isinstance(e, sp.Add):
+            out = 1 + sum(d(a) for a in e.args)
+        elif isinstance(e, sp.Mul):
+            out = 1 + sum(1 + d(a) + s(e) - s(a) for a in e.args)
+        elif isinstance(e, sp.Pow):
+            base, exp = e.args
+            out = s(e) + d(base) + 4 if exp.is_number else 2 * s(e) + d(base) + d(exp) + 6
+        elif isinstance(e, (sp.Min, sp.Max)):
+            out = 1 + sum(d(a) for a in e.args) + 2 * len(e.args) * s(e)
+        elif isinstance(e, sp.Piecewise):
+            out = 1 + sum(d(c.expr) + s(c.cond) + 1 for c in e.args)
+        elif isinstance(e, (sp.Abs, *_FUNCTION_NODES)):
+            out = 2 * s(e) + d(e.args[0]) + 4
+        elif isinstance(e, (sp.core.relational.Relational, sp.logic.boolalg.Boolean)):
+            out = s(e)
+        else:
+            out = 2 * s(e) + sum(d(a) for a in e.args) + 4
+        memo[key] = out
+        return out
+
+    order, todo, seen = [], [expr], set()
+    while todo:
+        e = todo.pop()
+        if id(e) not in seen:
+            seen.add(id(e))
+            order.append(e)
+            todo.extend(e.args)
+    for e in reversed(order):         # bottom-up: no deep recursion
+        s(e)
+        d(e)
+    return d(expr)
+
+
 def with_derivatives(text: str, derivatives: int = 0) -> list:
-    """SymPy expressions in T: the formula and its first `derivatives` derivatives (validated by parse)."""
+    """SymPy expressions in T: the formula and its first `derivatives` derivatives (validated by parse).
+
+    Budget: the formula and each derivative have at most MAX_NODES nodes written out as a tree; each
+    derivative's size is estimated (derivative_size) before SymPy computes it, so a formula whose
+    derivatives would explode (a max of 30 arguments, a product of 30 factors) is refused at once
+    instead of keeping the check busy for minutes."""
+    return list(_with_derivatives(text, derivatives))
+
+
+@lru_cache(maxsize=128)
+def _with_derivatives(text: str, derivatives: int) -> tuple:
     exprs = [parse(text)]
-    for _ in range(derivatives):
+    n = tree_size(exprs[0])
+    if n > MAX_NODES:
+        raise ExpressionError(f"{_clip(text)} has {n} nodes written out (at most {MAX_NODES})", text)
+    for k in range(derivatives):
+        estimate = derivative_size(exprs[-1])
+        if estimate > MAX_NODES:
+            raise ExpressionError(f"{_ORDER[k + 1]}{_clip(text)} would have about {estimate} nodes (at most "
+                                  f"{MAX_NODES}; the runner takes two derivatives of a reference formula: min or max "
+                                  f"of many arguments and long products grow fastest)", text)
         # derivatives of abs/min/max: Heaviside and DiracDelta, which math cannot evaluate
         d = sp.diff(exprs[-1], T).replace(sp.DiracDelta, lambda *a: sp.S.Zero)
-        exprs.append(d.replace(sp.Heaviside, lambda x, *rest: sp.Piecewise((1, x > 0), (0, True))))
-    return exprs
+        d = d.replace(sp.Heaviside, lambda x, *rest: sp.Piecewise((1, x > 0), (0, True)))
+        n = tree_size(d)
+        if n > MAX_NODES:
+            raise ExpressionError(f"{_ORDER[k + 1]}{_clip(text)} has {n} nodes written out (at most {MAX_NODES})",
+                                  text)
+        exprs.append(d)
+    return tuple(exprs)
+
+
+def _clip(text: str) -> str:
+    return repr(text) if len(text) <= 60 else repr(text[:57] + "...")
 
 
 def _not_finite(text, order, t, value="") -> ExpressionError:
@@ -140,12 +262,21 @@ def evaluate(text: str, times, derivatives: int = 0) -> list:
     import numpy as np
 
     times = np.asarray(times, dtype=float)
+    exprs = with_derivatives(text, derivatives)
+    work = sum(tree_size(e) for e in exprs) * times.size
+    if work > MAX_WORK:
+        raise ExpressionError(f"{_clip(text)} and its {derivatives} derivatives on {times.size} time points are "
+                              f"{work:.3g} node evaluations (at most {MAX_WORK:.0e}): shorten the run, lengthen dt or "
+                              f"simplify the formula", text)
     out = []
-    for k, e in enumerate(with_derivatives(text, derivatives)):
+    for k, e in enumerate(exprs):
         f = sp.lambdify(T, e, modules=["numpy"])
         with np.errstate(all="ignore"):
-            try:
-                v = np.broadcast_to(np.asarray(f(times)), times.shape)
+            try:                        # in chunks: the temporaries of a long grid stay small
+                v = np.concatenate([np.broadcast_to(np.asarray(f(c)), c.shape)
+                                    for c in np.array_split(times, max(1, -(-times.size // CHUNK)))]) \
+                    if times.size else np.asarray(f(times))
+                v = np.broadcast_to(v, times.shape)
             except (ArithmeticError, ValueError, TypeError) as err:  # a Python integer beyond float
                 raise _not_finite(text, k, float(times[0]) if times.size else 0.0, str(err)) from None
         if np.iscomplexobj(v) or v.dtype == object:

@@ -73,7 +73,7 @@ else:  # pragma: no cover
 
 from smarobot.controllers import (REGISTRY, Controller, ControllerError, FlexSensorReader, SelfSensingStiffness,
                                   StiffnessSmcRbf)
-from smarobot.controllers.expressions import ExpressionError, parse
+from smarobot.controllers.expressions import ExpressionError, with_derivatives
 from smarobot.controllers.references import POSITION_OUTPUTS
 from smarobot.cosim import loop
 from smarobot.cosim.blocks import BlockError, with_params
@@ -298,11 +298,13 @@ class _Checker:
             out.append(cells)
         return tuple(out)
 
-    def expression(self, value, key):
+    def expression(self, value, key, derivatives=0):
+        """A formula in t, parsed and, for a reference, differentiated as the runner will (the node
+        budget of controllers/expressions.py checked here, before any work)."""
         if not isinstance(value, str):
             self.fail(key, "a formula in t (a string)", value)
         try:
-            parse(value)
+            with_derivatives(value, derivatives)
         except ExpressionError as e:
             self.fail(key, f"a formula in t ({e})")
         return value
@@ -452,7 +454,7 @@ def _reference(ck, ref, duration, dt) -> Reference:
             if not 0 <= row[4] <= 0.5 / dt:
                 ck.fail(f"reference.segments[{i}][4]", f"a frequency in [0, {0.5 / dt:g}] Hz (the Nyquist "
                                                        f"frequency of dt = {dt:g} s)", row[4])
-    expr = ck.expression(ref.get("expr"), "reference.expr") if kind == "expr" else None
+    expr = ck.expression(ref.get("expr"), "reference.expr", derivatives=2) if kind == "expr" else None
     return Reference(kind=kind, segments=segments, expr=expr, **values)
 
 

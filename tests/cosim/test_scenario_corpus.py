@@ -145,6 +145,23 @@ CASES = [
     ("expr-too-deep", ref('kind = "expr"\nexpr = "' + "sin(" * 40 + "t" + ")" * 40 + '"'), "reference.expr",
      "nested too deeply"),
     ("expr-huge-constant", ref('kind = "expr"\nexpr = "1e300*t"'), "reference.expr", "too large"),
+    # the cost of a formula: its size, its two derivatives' (estimated before SymPy takes them), the grid
+    ("expr-max-of-30", ref('kind = "expr"\nexpr = "20 + max(' + ", ".join(f"sin({i}*t)" for i in range(30)) + ')"'),
+     "reference.expr", "gives min and max 30 arguments in all (at most 8)"),
+    ("expr-min-of-30", ref('kind = "expr"\nexpr = "40 + min(' + ", ".join(f"cos({i}*t)" for i in range(30)) + ')"'),
+     "reference.expr", "30 arguments in all"),
+    ("expr-nested-max", ref('kind = "expr"\nexpr = "' + "20 + " + "max(" * 29 + "sin(t)" + "".join(f", sin({i}*t))" for i in range(2, 31))
+                            + '"'), "reference.expr", "arguments in all"),
+    ("expr-product-of-30", ref('kind = "expr"\nexpr = "30 + ' + "*".join(f"sin({i}*t)" for i in range(1, 31)) + '"'),
+     "reference.expr", "second derivative"),
+    ("expr-product-of-sums", ref('kind = "expr"\nexpr = "30 + ' + "*".join(f"(1+sin({i}*t))" for i in range(1, 25))
+                                 + '"'), "reference.expr", "at most 5000"),
+    ("expr-on-a-long-grid", edit("duration = 20.0", "duration = 400000.0", ref(
+        'kind = "expr"\nexpr = "20 + max(sin(t), sin(2*t), sin(3*t), sin(4*t), sin(5*t), sin(6*t))"')),
+     "reference.expr", "node evaluations (at most 2e+09)"),
+    ("stiffness-formula-too-long", add('[stiffness]\nkind = "closed_loop"\nsegments = [[1, 5, "700 + ' +
+                                       "*".join(f"sin({i}*t)" for i in range(1, 120)) + '"]]'),
+     "stiffness.segments[0][2]", "characters long"),
     # [stiffness]
     ("stiffness-kind-unknown", add('[stiffness]\nkind = "warm"'), "stiffness.kind", "one of none"),
     ("stiffness-not-a-table", top('stiffness = "none"'), "stiffness", "a table"),
