@@ -581,18 +581,23 @@ class ClaimsStudy:
 
 def run_claims(samples: int = DEFAULT_SAMPLES, seed: int = 0, scenarios_dir: str | Path = "scenarios",
                scheduler: str | None = None, workers: int | None = None, progress: bool = True,
-               claims: tuple = CLAIMS, unknowns: tuple = UNKNOWNS) -> ClaimsStudy:
+               claims: tuple = CLAIMS, unknowns: tuple = UNKNOWNS, budget=None) -> ClaimsStudy:
     """Every study once as written (the nominal configuration) and in `samples` drawn
     configurations, on Dask; each claim evaluated per configuration."""
+    import os
     import time
 
-    from smarobot.cosim.sweep import Task, dask_client, run_tasks
+    from smarobot.cosim.sweep import Budget, Task, dask_client, run_tasks
 
     if samples < 1:
         raise ClaimsError(f"--samples {samples}: expected an integer >= 1")
+    budget = budget or Budget()
+    budget.count(samples, f"--samples {samples}")
     needed = {c.study for c in claims}
     studies = {k: s for k, s in STUDIES.items() if k in needed}
     base = {k: study_data(s, scenarios_dir) for k, s in studies.items()}
+    budget.memory((samples + 1) * len(studies), [b[1] for b in base.values()], workers or os.cpu_count() or 1,
+                  f"--samples {samples}")
     nominal_start = nominal_values(unknowns)
     configs = draw(samples, seed, unknowns)
     tasks = []

@@ -53,6 +53,55 @@ class SweepError(SmarobotError, ValueError):
     scheduler. The message is one line naming the culprit."""
 
 
+# -- the budget, checked before any configuration is made -------------------------------------
+MAX_CONFIGURATIONS = 10_000          # configurations of a sweep or a claims run (--max-configurations)
+MAX_MEMORY_GIB = 4.0                 # estimated memory of the tasks and their results (--max-memory)
+TASK_OVERHEAD = 16 * 1024            # bytes per task besides its scenario data: future, overrides, summary
+RUN_SIGNALS = 64                     # recorded signals assumed per run when estimating a worker's memory
+
+
+@dataclass(frozen=True)
+class Budget:
+    """The limits of a sweep or claims run; the command line's --max-configurations and --max-memory."""
+
+    configurations: int = MAX_CONFIGURATIONS
+    memory_gib: float = MAX_MEMORY_GIB
+
+    def count(self, n, what: str) -> None:
+        """Refuse `n` configurations above the limit, naming `what` gave them (an option and its value)."""
+        if n > self.configurations:
+            raise SweepError(f"{what}: {_count(n)} configurations, above the limit of {self.configurations} "
+                             f"(--max-configurations N raises it)")
+
+    def memory(self, tasks: int, datas: list, workers: int, what: str) -> float:
+        """The estimated memory [bytes] of `tasks` scenario runs over these scenario data: each task's
+        pickled data and TASK_OVERHEAD on the client and the scheduler, and on each of `workers` the
+        recorded values of one run (RUN_SIGNALS signals over the longest scenario's samples); refused above
+        the limit."""
+        import pickle
+
+        per_task = max((len(pickle.dumps(d)) for d in datas), default=0) + TASK_OVERHEAD
+        samples = max((_samples(d) for d in datas), default=0)
+        estimate = 2.0 * tasks * per_task + workers * samples * RUN_SIGNALS * 8.0
+        if estimate > self.memory_gib * 2 ** 30:
+            raise SweepError(f"{what}: {tasks} scenario runs need an estimated {estimate / 2 ** 30:.3g} GiB "
+                             f"({per_task / 1024:.0f} KiB per task, {workers} worker(s)), above the limit of "
+                             f"{self.memory_gib:g} GiB (--max-memory GIB raises it)")
+        return estimate
+
+
+def _count(n) -> str:
+    return f"{n:,}".replace(",", " ") if n < 10 ** 15 else f"{float(n):.3g}"
+
+
+def _samples(data: dict) -> float:
+    duration, dt = data.get("duration"), data.get("dt")
+    try:
+        return float(duration) / float(dt) + 1.0 if float(dt) > 0 else 0.0
+    except (TypeError, ValueError, OverflowError):
+        return 0.0
+
+
 NAME_GRAMMAR = ("dt, duration, seed, plant.parameters.<variable>, reference.<key>[i], stiffness.<key>[i] or "
                 "controller.<block>.<parameter>")
 PARAM_GRAMMAR = "NAME=LO:HI:N (N an integer >= 1), NAME=LO:HI (with --samples) or NAME=V1,V2,..."
@@ -185,8 +234,9 @@ def _number(text: str, spec: str) -> float:
     return int(v) if v.is_integer() and "." not in text and "e" not in text.lower() else v
 
 
-def parse_param(spec: str) -> Param:
-    """NAME=LO:HI:N | NAME=LO:HI | NAME=V1,V2,...  (see the module docstring)."""
+def parse_param(spec: str, budget: Budget = Budget()) -> Param:
+    """NAME=LO:HI:N | NAME=LO:HI | NAME=V1,V2,...  (see the module docstring); N and the number of
+    values are checked against the budget before any value is made."""
     name, sep, value = spec.partition("=")
     name, value = name.strip(), value.strip()
     if not sep or not name or not value:
@@ -209,18 +259,22 @@ def parse_param(spec: str) -> Param:
         except ValueError:
             n = 0
         if n < 1 or str(n) != parts[2].strip():
-            raise SweepError(f"--param {spec!r}: N = {parts[2].strip()!r} is not an integer >= 1; "
+            raise SweepError(f"--param {spec!r}: N = {parts[2].strip()[:40]!r} is not an integer >= 1; "
                              f"expected {PARAM_GRAMMAR}")
+        budget.count(n, f"--param {spec!r}: N = {n}")
         if n == 1 and lo != hi:
             raise SweepError(f"--param {spec!r}: one value (N = 1) needs LO = HI")
         grid = np.linspace(lo, hi, n)
         ints = all(isinstance(v, int) for v in (lo, hi)) and all(float(g).is_integer() for g in grid)
         return Param(name, values=[int(g) if ints else float(g) for g in grid])
+    budget.count(value.count(",") + 1, f"--param {spec[:60]!r}...: its list of values" if len(spec) > 60 else
+                 f"--param {spec!r}: its list of values")
     return Param(name, values=[_number(v, spec) for v in value.split(",")])
 
 
-def configurations(params: list, samples: int | None = None, seed: int = 0) -> list:
-    """The grid of the parameters' values, or `samples` random draws (made up front, in order)."""
+def configurations(params: list, samples: int | None = None, seed: int = 0, budget: Budget = Budget()) -> list:
+    """The grid of the parameters' values, or `samples` random draws (made up front, in order); their
+    number is checked against the budget before any is made."""
     names = [p.name for p in params]
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
@@ -230,9 +284,12 @@ def configurations(params: list, samples: int | None = None, seed: int = 0) -> l
         if ranged:
             raise SweepError(f"--param {ranged[0]}=LO:HI: a range without N is drawn from, so it needs --samples "
                              f"(or give LO:HI:N for a grid)")
+        sizes = [len(p.values) for p in params]
+        budget.count(math.prod(sizes), f"the grid of {', '.join(names)} ({' x '.join(map(str, sizes))})")
         return [dict(zip(names, combo)) for combo in itertools.product(*(p.values for p in params))]
     if samples < 1:
         raise SweepError(f"--samples {samples}: expected an integer >= 1")
+    budget.count(samples, f"--samples {samples}")
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(samples):
@@ -421,11 +478,14 @@ class SweepResult:
 
 
 def sweep(path: str | Path, params: list, samples: int | None = None, seed: int = 0, summarise=metrics_only,
-          scheduler: str | None = None, workers: int | None = None, progress: bool = True) -> SweepResult:
-    """Run the scenario's controllers in every configuration of `params` (Param objects)."""
+          scheduler: str | None = None, workers: int | None = None, progress: bool = True,
+          budget: Budget = Budget()) -> SweepResult:
+    """Run the scenario's controllers in every configuration of `params` (Param objects); the
+    configuration count and the estimated memory are checked against `budget` first."""
     path = str(path)
     data = read_data(path)
-    configs = configurations(params, samples, seed)
+    configs = configurations(params, samples, seed, budget)
+    budget.memory(len(configs), [data], workers or os.cpu_count() or 1, f"the sweep of {path}")
     tasks = [Task(path, data, c, label=_describe(c)) for c in configs]
     results = run_tasks(tasks, summarise, scheduler=scheduler, workers=workers, progress=progress)
     return SweepResult(path, params, configs, results, samples, seed)

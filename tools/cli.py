@@ -221,6 +221,9 @@ def cmd_list(args) -> int:
     return 0
 
 
+MAX_CONFIGURATIONS, MAX_MEMORY_GIB = 10_000, 4.0     # cosim/sweep.py's (kept here: no import at start-up)
+
+
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="smarobot", description="SMA soft-robot co-simulation toolkit")
     p.add_argument("--version", action="version", version=f"smarobot {version('smarobot')}")
@@ -277,6 +280,10 @@ def parser() -> argparse.ArgumentParser:
         q.add_argument("--workers", type=int, help="local cluster size (default: the number of cores)")
         q.add_argument("-o", "--output", default=out, help=f"output folder (default: {out})")
         q.add_argument("--quiet", action="store_true", help="no progress bar")
+        q.add_argument("--max-configurations", type=int, default=MAX_CONFIGURATIONS, metavar="N",
+                       help=f"refuse more configurations than this (default {MAX_CONFIGURATIONS})")
+        q.add_argument("--max-memory", type=_positive, default=MAX_MEMORY_GIB, metavar="GIB",
+                       help=f"refuse a run whose estimated memory is above this (default {MAX_MEMORY_GIB:g} GiB)")
     w.set_defaults(func=cmd_sweep)
     c.set_defaults(func=cmd_claims)
     ls = sub.add_parser("list", help="list the diagrams, the loop's blocks and the controllers")

@@ -4,20 +4,24 @@ the sweep's plot (the engine is cosim/sweep.py, the claims analysis/claims.py)."
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 
 def cmd_sweep(args) -> int:
     from smarobot.analysis.claims import summarise
     from smarobot.cosim.results import prepare_folder
-    from smarobot.cosim.sweep import SweepError, parse_param, sweep, write_sweep
+    from smarobot.cosim.sweep import SweepError, configurations, parse_param, read_data, sweep, write_sweep
 
     if not args.param:
         raise SweepError("smarobot sweep: give at least one --param NAME=LO:HI:N")
-    params = [parse_param(p) for p in args.param]
+    budget = _budget(args)
+    params = [parse_param(p, budget) for p in args.param]
+    n = len(configurations(params, args.samples, args.seed, budget))      # the budget, before the folder
+    budget.memory(n, [read_data(args.scenario)], args.workers or os.cpu_count() or 1, f"the sweep of {args.scenario}")
     out = prepare_folder(args.output)
     result = sweep(args.scenario, params, samples=args.samples, seed=args.seed, summarise=summarise,
-                   scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
+                   scheduler=args.scheduler, workers=args.workers, progress=not args.quiet, budget=budget)
     stem = f"{Path(args.scenario).stem}_sweep"
     paths = write_sweep(result, out, stem)
     paths.append(plot_sweep(result, out / f"{stem}.png"))
@@ -32,6 +36,16 @@ def cmd_sweep(args) -> int:
     for p in paths:
         print(p)
     return 0
+
+
+def _budget(args):
+    from smarobot.cosim.sweep import Budget, SweepError
+
+    if args.max_configurations < 1:
+        raise SweepError(f"--max-configurations {args.max_configurations}: expected an integer >= 1")
+    if not (args.max_memory > 0 and math.isfinite(args.max_memory)):
+        raise SweepError(f"--max-memory {args.max_memory:g}: expected a positive number of GiB")
+    return Budget(args.max_configurations, args.max_memory)
 
 
 def _health_counts(result) -> dict:
@@ -96,9 +110,11 @@ def cmd_claims(args) -> int:
 
     if args.samples < 1:
         raise ClaimsError(f"--samples {args.samples}: expected an integer >= 1")
+    budget = _budget(args)
+    budget.count(args.samples, f"--samples {args.samples}")
     out = prepare_folder(args.output)
     st = run_claims(samples=args.samples, seed=args.seed, scenarios_dir=args.scenarios_dir,
-                    scheduler=args.scheduler, workers=args.workers, progress=not args.quiet)
+                    scheduler=args.scheduler, workers=args.workers, progress=not args.quiet, budget=budget)
     paths = write_report(st, out)
     summ = summary(st)
     print(f"{st.samples} configurations (seed {st.seed}), {st.wall_time:.0f} s on {st.workers} worker(s)")

@@ -218,3 +218,51 @@ def test_sweep_files(sweeps, tmp_path):
     assert [c["overrides"] for c in doc["configurations"]] == one.configs
     assert doc["configurations"][3]["runs"]["tde"]["metrics"]["e_RMS 12-24 s"] == \
         one.results[3]["runs"]["tde"]["metrics"]["e_RMS 12-24 s"]
+
+
+# -- the budget: refused at once, before any configuration is made ---------------------------------------------------
+BUDGET_CASES = [
+    ("grid-of-1e8", ["--param", "controller.tde.B=0.004:0.006:100000000"], "N = 100000000: 100 000 000 configurations"),
+    ("grid-of-1e23", ["--param", "controller.tde.B=0.004:0.006:" + "1" + "0" * 23], "1e+23 configurations"),
+    ("grid-product", ["--param", "controller.tde.B=0.004:0.006:1000", "--param", "seed=1:100:100"],
+     "the grid of controller.tde.B, seed (1000 x 100): 100 000 configurations"),
+    ("grid-product-of-three", ["--param", "controller.tde.B=0.004:0.006:30", "--param", "seed=1:30:30",
+                               "--param", "dt=0.05,0.1,0.2,0.25,0.5,1.0,2.0,4.0,8.0,12.0,24.0,3.0"],
+     "(30 x 30 x 12): 10 800 configurations"),
+    ("value-list", ["--param", "seed=" + ",".join(map(str, range(10001)))], "its list of values: 10 001 configurations"),
+    ("samples", ["--param", "controller.tde.B=0.004:0.006", "--samples", "100000"], "--samples 100000: 100 000"),
+    ("samples-huge", ["--param", "controller.tde.B=0.004:0.006", "--samples", "9" * 30], "configurations, above"),
+    ("lowered-limit", ["--param", "controller.tde.B=0.004:0.006:11", "--max-configurations", "10"],
+     "11 configurations, above the limit of 10"),
+    ("memory", ["--param", "controller.tde.B=0.004:0.006:10", "--max-memory", "0.00001"],
+     "above the limit of 1e-05 GiB (--max-memory GIB raises it)"),
+    ("max-configurations-zero", ["--param", "seed=1,2", "--max-configurations", "0"], "--max-configurations 0"),
+]
+
+
+@pytest.mark.parametrize("case, args, fragment", BUDGET_CASES, ids=[c[0] for c in BUDGET_CASES])
+def test_a_sweep_beyond_its_budget_is_refused_at_once(case, args, fragment, tiny, tmp_path, capsys):
+    import time
+
+    from smarobot.tools.cli import main
+
+    start = time.perf_counter()
+    status = main(["sweep", str(tiny), *args, "-o", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 1 and len(err.splitlines()) == 1 and fragment in err, err
+    assert "raises it" in err or "expected an integer" in err, err
+    assert time.perf_counter() - start < 10 and not (tmp_path / "out").exists()
+
+
+def test_claims_beyond_the_budget_are_refused_at_once(tmp_path, capsys):
+    from smarobot.tools.cli import main
+
+    assert main(["claims", "--samples", "100000", "-o", str(tmp_path / "c")]) == 1
+    err = capsys.readouterr().err
+    assert err == "smarobot: error: --samples 100000: 100 000 configurations, above the limit of 10000 " \
+                  "(--max-configurations N raises it)\n"
+    assert not (tmp_path / "c").exists()
+    assert main(["claims", "--samples", "5", "--max-memory", "1e-6", "-o", str(tmp_path / "c")]) == 1
+    err = capsys.readouterr().err
+    assert "--samples 5: 36 scenario runs need an estimated" in err and "above the limit of 1e-06 GiB" in err
+    assert len(err.splitlines()) == 1
