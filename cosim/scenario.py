@@ -73,7 +73,7 @@ else:  # pragma: no cover
 
 from smarobot.controllers import (REGISTRY, Controller, ControllerError, FlexSensorReader, SelfSensingStiffness,
                                   StiffnessSmcRbf)
-from smarobot.controllers.expressions import ExpressionError, with_derivatives
+from smarobot.controllers.expressions import MAX_NODES, ExpressionError, tree_size, with_derivatives
 from smarobot.controllers.references import POSITION_OUTPUTS
 from smarobot.cosim import loop
 from smarobot.cosim.blocks import BlockError, with_params
@@ -82,6 +82,7 @@ from smarobot.models.catalog import DEFAULT
 from smarobot.models.errors import MAX_INT_DIGITS, SmarobotError, finite
 
 MAX_FILE_BYTES = 1 << 20
+MAX_ROWS = 200                # rows of [reference] and [stiffness] together (segments, pulses)
 MAX_VALUES = 50_000_000
 DIVIDES_RTOL = 1e-9
 PARAMETER_SCALE = 1e6
@@ -287,6 +288,9 @@ class _Checker:
         kinds = kinds or {}
         if not isinstance(value, list) or not value:
             self.fail(key, f"a non-empty list of [{', '.join(columns)}] rows", value)
+        if len(value) > MAX_ROWS:                # counted before any row is read
+            self.fail(key, f"at most {MAX_ROWS} rows (each is a branch the loop's blocks compile and evaluate at "
+                           f"every step), got {len(value)} rows")
         out = []
         for i, row in enumerate(value):
             if not (isinstance(row, list) and len(row) == len(columns)):
@@ -372,11 +376,17 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
     _budget(ck, duration, dt, len(controllers), len(POSITION_OUTPUTS) + len(FlexSensorReader.outputs)
             + len(record))
     stiffness = _stiffness(ck, data.get("stiffness", {"kind": "none"}))
+    reference = _reference(ck, data["reference"], duration, dt)
+    rows = len(reference.segments) + len(stiffness.pulses) + len(stiffness.segments)
+    if rows > MAX_ROWS:
+        part = "stiffness.pulses" if stiffness.pulses else "stiffness.segments"
+        ck.fail(part, f"at most {MAX_ROWS} rows in [reference] and [stiffness] together, got "
+                      f"{len(reference.segments)} + {rows - len(reference.segments)} = {rows}")
     return Scenario(
         path=path, title=ck.string(data.get("title", path.stem), "title", line=True),
         figure=ck.string(data.get("figure", ""), "figure", line=True), duration=duration, dt=dt,
         seed=_seed(ck, data.get("seed", 1)), controllers=controllers, plant=_plant(ck, data.get("plant", {})),
-        reference=_reference(ck, data["reference"], duration, dt), stiffness=stiffness,
+        reference=reference, stiffness=stiffness,
         controller_parameters=_controller_parameters(ck, data.get("controller", {}), classes),
         metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness, tuple(REGISTRY) + tuple(
             n for n in classes if n not in REGISTRY)),
@@ -466,6 +476,11 @@ def _stiffness(ck, st) -> Stiffness:
     if kind in STIFFNESS_ROWS:
         part = STIFFNESS_KEYS[kind][0]
         rows = ck.rows(st.get(part), f"stiffness.{part}", STIFFNESS_ROWS[kind], {"expr": "expr"})
+    if kind == "closed_loop":                 # the S_d formulas compile into one block: their nodes together
+        nodes = sum(tree_size(with_derivatives(row[2])[0]) for row in rows)
+        if nodes > MAX_NODES:
+            ck.fail("stiffness.segments", f"formulas of at most {MAX_NODES} nodes together (they compile into one "
+                                          f"block), got {nodes}")
     initial = ck.number(st["initial"], "stiffness.initial", positive=True) if "initial" in st else None
     return Stiffness(kind, pulses=rows if kind == "open_loop" else (),
                      segments=rows if kind == "closed_loop" else (), initial=initial)

@@ -159,6 +159,27 @@ CASES = [
     ("expr-on-a-long-grid", edit("duration = 20.0", "duration = 400000.0", ref(
         'kind = "expr"\nexpr = "20 + max(sin(t), sin(2*t), sin(3*t), sin(4*t), sin(5*t), sin(6*t))"')),
      "reference.expr", "node evaluations (at most 2e+09)"),
+    # the cost of the tables: rows counted before any is read, formulas' nodes together
+    ("square-20000-segments", ref('kind = "square"\nsegments = [' + ", ".join(
+        f"[{i * 0.001:.3f}, {(i + 1) * 0.001:.3f}, {20 + i % 2 * 10}]" for i in range(20000)) + "]"),
+     "reference.segments", "at most 200 rows"),
+    ("sine-201-segments", ref('kind = "sine"\nsegments = [' + ", ".join(
+        f"[{i * 0.05:.2f}, {(i + 1) * 0.05:.2f}, 30, 1, 0.1]" for i in range(201)) + "]"),
+     "reference.segments", "got 201 rows"),
+    ("pulses-201", add('[stiffness]\nkind = "open_loop"\npulses = [' + ", ".join(
+        f"[{i * 0.05:.2f}, {(i + 1) * 0.05:.2f}, 1.0]" for i in range(201)) + "]"), "stiffness.pulses", "got 201 rows"),
+    ("stiffness-segments-201", add('[stiffness]\nkind = "closed_loop"\nsegments = [' + ", ".join(
+        f'[{i * 0.05:.2f}, {(i + 1) * 0.05:.2f}, "700"]' for i in range(201)) + "]"), "stiffness.segments",
+     "got 201 rows"),
+    ("rows-together", ref('kind = "square"\nsegments = [' + ", ".join(
+        f"[{i * 0.05:.2f}, {(i + 1) * 0.05:.2f}, 30]" for i in range(150)) + "]") +
+     '[stiffness]\nkind = "open_loop"\npulses = [' + ", ".join(
+        f"[{i * 0.05:.2f}, {(i + 1) * 0.05:.2f}, 1.0]" for i in range(100)) + "]\n", "stiffness.pulses",
+     "150 + 100 = 250"),
+    ("stiffness-formulas-together", add('[stiffness]\nkind = "closed_loop"\nsegments = [' + ", ".join(
+        f'[{i}, {i + 1}, "700 + ' + "+".join("(" + "+".join(f"sin({4 * g + k}*t)" for k in range(1, 5)) + ")"
+                                             for g in range(20)) + '"]' for i in range(18)) + "]"),
+     "stiffness.segments", "nodes together"),
     ("stiffness-formula-too-long", add('[stiffness]\nkind = "closed_loop"\nsegments = [[1, 5, "700 + ' +
                                        "*".join(f"sin({i}*t)" for i in range(1, 120)) + '"]]'),
      "stiffness.segments[0][2]", "characters long"),
