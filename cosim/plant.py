@@ -15,6 +15,7 @@ Python frame per call) and test the returned status.
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import tempfile
 import zipfile
@@ -59,6 +60,63 @@ def callbacks(log) -> fmi2CallbackFunctions:
     return cb
 
 
+MAX_FMU_MB = 1024                # total uncompressed size of an FMU archive [MiB] (SMAROBOT_FMU_MAX_MB raises it)
+MAX_FMU_ENTRIES = 10_000         # entries of an FMU archive (SMAROBOT_FMU_MAX_ENTRIES raises it)
+MAX_DESCRIPTION_MB = 64          # modelDescription.xml, parsed in memory
+
+
+def _limit(name: str, default: int) -> int:
+    text = os.environ.get(name, "")
+    if not text:
+        return default
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise FmuError(f"{name}={text[:40]!r}: expected a positive integer")
+    return value
+
+
+def check_archive(path: Path) -> None:
+    """An FMU archive within the budget, read from its directory before anything is inflated: at most
+    MAX_FMU_ENTRIES entries and MAX_FMU_MB MiB uncompressed (zipfile stops each entry at its declared
+    size, so the sum is what extraction can write), modelDescription.xml at most MAX_DESCRIPTION_MB."""
+    entries, megabytes = _limit("SMAROBOT_FMU_MAX_ENTRIES", MAX_FMU_ENTRIES), _limit("SMAROBOT_FMU_MAX_MB", MAX_FMU_MB)
+    try:
+        with zipfile.ZipFile(path) as z:
+            infos = z.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
+        raise FmuError(f"{path}: not an FMU (a damaged zip archive: {one_line(e)})") from None
+    if len(infos) > entries:
+        raise FmuError(f"{path}: the archive has {len(infos)} entries, above the limit of {entries} for an FMU "
+                       f"(SMAROBOT_FMU_MAX_ENTRIES raises it)")
+    total = sum(i.file_size for i in infos)
+    if total > megabytes * 2 ** 20:
+        raise FmuError(f"{path}: the archive inflates to {total / 2 ** 20:.4g} MiB, above the limit of {megabytes} MiB "
+                       f"for an FMU (SMAROBOT_FMU_MAX_MB raises it)")
+    xml = [i for i in infos if i.filename == "modelDescription.xml"]
+    if xml and xml[0].file_size > MAX_DESCRIPTION_MB * 2 ** 20:
+        raise FmuError(f"{path}: modelDescription.xml inflates to {xml[0].file_size / 2 ** 20:.4g} MiB, above the "
+                       f"limit of {MAX_DESCRIPTION_MB} MiB")
+
+
+UNZIP_PREFIX = "smarobot-fmu-"   # + the pid of the process that unpacked it + a random part
+_swept = False
+
+
+def remove_stale_folders() -> list:
+    """Remove the unpacked FMUs in the temporary folder that no living process owns (a run killed
+    with SIGKILL cannot remove its own); done once per process, before its first unpacking."""
+    global _swept
+    if _swept:
+        return []
+    _swept = True
+    from smarobot.fmu.build import remove_stale
+
+    return remove_stale(Path(tempfile.gettempdir()), UNZIP_PREFIX)
+
+
 def model_description(path: str | Path):
     """fmpy's model description of an .fmu archive; FmuError (one line) if it is not one."""
     path = Path(path)
@@ -67,6 +125,7 @@ def model_description(path: str | Path):
                        else f"FMU {str(path)!r} is not a file")
     if not zipfile.is_zipfile(path):
         raise FmuError(f"{path}: not an FMU (not a zip archive)")
+    check_archive(path)
     try:
         return read_model_description(str(path))
     except Exception as e:     # a damaged archive or XML: fmpy raises many kinds (KeyError, lxml, ValueError)
@@ -85,10 +144,17 @@ class FmuPlant:
         self.vr = {name: v.valueReference for name, v in self.variables.items()}
         self.messages: list[str] = []
         self._reported = 0              # messages before this index belong to errors already raised
-        self.unzipped = tempfile.mkdtemp(prefix="smarobot-fmu-")
+        remove_stale_folders()
+        self.unzipped = tempfile.mkdtemp(prefix=f"{UNZIP_PREFIX}{os.getpid()}-")
         self.fmu = None
         try:
-            extract(str(self.path), unzipdir=self.unzipped)
+            try:
+                extract(str(self.path), unzipdir=self.unzipped)
+            except OSError as e:          # a full disk, a file that cannot be written
+                raise FmuError(f"{self.path.name}: cannot unpack the archive into {tempfile.gettempdir()} "
+                               f"({e.strerror or one_line(e)})") from None
+            except Exception as e:        # noqa: BLE001 - fmpy's own refusals (illegal paths), zipfile's errors
+                raise FmuError(f"{self.path.name}: cannot unpack the archive ({one_line(e)})") from None
             self._callbacks = callbacks(self._log)
             try:
                 self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipped,

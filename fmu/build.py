@@ -150,13 +150,14 @@ def write_sources(model: FlatModel, folder: Path) -> Generated:
     return gen
 
 
-def compile_binary(sources: Path, output: Path, extra_flags=()) -> None:
+def compile_binary(sources: Path, output: Path, extra_flags=(), tmpdir: Path | None = None) -> None:
     cmd = [*_compiler(), *CFLAGS, *extra_flags, "-I", str(sources), "-o", str(output),
            *(str(sources / f) for f in SOURCES), "-lm"]
     if sys.platform.startswith("linux"):
         cmd[1:1] = ["-static-libgcc", "-DSMAROBOT_PIN_GLIBC"]
     try:
-        res = subprocess.run(cmd, capture_output=True, text=True)
+        env = None if tmpdir is None else {**os.environ, "TMPDIR": str(tmpdir)}
+        res = subprocess.run(cmd, capture_output=True, text=True, env=env)
     except OSError as e:
         raise BuildError(f"cannot run the C compiler {cmd[0]!r}: {e}") from None
     if res.returncode != 0:   # the compiler's own lines, line breaks kept
@@ -181,15 +182,54 @@ def build_fmu(model: FlatModel | Diagram, path: str | os.PathLike | None = None,
         raise BuildError(f"cannot write the FMU {str(path)!r}: {e.strerror or e}") from None
 
 
+BUILD_PREFIX = ".smarobot-build-"     # + pid + "-" + random: a build's sources, objects and compiler temporaries
+
+
+def remove_stale(folder: Path, prefix: str) -> list:
+    """Remove the folders `prefix<pid>-*` in `folder` whose process is gone (killed with SIGKILL, it
+    could not remove them itself); those of living processes, and other users', are left alone."""
+    removed = []
+    try:
+        entries = list(Path(folder).glob(f"{prefix}*-*"))
+    except OSError:
+        return removed
+    for entry in entries:
+        pid = entry.name[len(prefix):].partition("-")[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        try:
+            if entry.is_dir() and not entry.is_symlink() and entry.stat().st_uid == os.getuid():
+                shutil.rmtree(entry, ignore_errors=True)
+                removed.append(entry)
+        except OSError:
+            pass
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):   # another user's process, or no such number
+        return True
+    return True
+
+
 def _build(model: FlatModel, path: Path, folder: str, suffix: str, extra_flags) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    with locked(path), tempfile.TemporaryDirectory(prefix="smarobot-fmu-") as tmp:
+    remove_stale(path.parent, BUILD_PREFIX)
+    # the build folder sits beside the FMU (build/), and the compiler's own temporaries inside it
+    # (TMPDIR): a build killed with SIGKILL leaves one hidden folder there, removed at the next build
+    with locked(path), tempfile.TemporaryDirectory(prefix=f"{BUILD_PREFIX}{os.getpid()}-", dir=path.parent) as tmp:
         root = Path(tmp)
         gen = write_sources(model, root / "sources")
         (root / "modelDescription.xml").write_text(gen.files["modelDescription.xml"], encoding="utf-8")
         binary = root / "binaries" / folder / (gen.layout.identifier + suffix)
         binary.parent.mkdir(parents=True)
-        compile_binary(root / "sources", binary, extra_flags)
+        (root / "tmp").mkdir()
+        compile_binary(root / "sources", binary, extra_flags, tmpdir=root / "tmp")
+        shutil.rmtree(root / "tmp")
         _zip(root, path)
     return path
 

@@ -1,6 +1,7 @@
 """FMU and formula errors inside a run: one line naming the instance, the FMU, the time, the
 FMI call and the FMU's own log message, on every call path (the fast ones included)."""
 
+import os
 import shutil
 import zipfile
 
@@ -150,3 +151,90 @@ def test_no_unzipped_copy_is_left_behind(fmu_path, tmp_path):
     p.close()
     p.close()                                   # closing twice is harmless
     assert not (tmp_path / unzipped).exists()
+
+
+# --- an FMU archive's budget, read from its directory before anything is inflated -----------------------------------
+def _archive(path, entries=(), big=0, description="<fmiModelDescription/>"):
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", description)
+        for name in entries:
+            z.writestr(name, b"")
+        if big:
+            with z.open("resources/zeros.bin", "w", force_zip64=True) as f:
+                chunk = b"\0" * (1 << 20)
+                for _ in range(big):
+                    f.write(chunk)
+    return path
+
+
+@pytest.mark.parametrize("case, make, env, fragment", [
+    ("10001-entries", lambda d: _archive(d / "many.fmu", [f"resources/{k}" for k in range(10001)]), {},
+     "the archive has 10002 entries, above the limit of 10000 for an FMU (SMAROBOT_FMU_MAX_ENTRIES raises it)"),
+    ("entries-lowered", lambda d: _archive(d / "few.fmu", ["a", "b", "c"]), {"SMAROBOT_FMU_MAX_ENTRIES": "3"},
+     "4 entries, above the limit of 3"),
+    ("inflates-to-1100-MiB", lambda d: _archive(d / "bomb.fmu", big=1100), {},
+     "the archive inflates to 1100 MiB, above the limit of 1024 MiB for an FMU (SMAROBOT_FMU_MAX_MB raises it)"),
+    ("inflates-lowered", lambda d: _archive(d / "bomb.fmu", big=3), {"SMAROBOT_FMU_MAX_MB": "2"},
+     "inflates to 3 MiB, above the limit of 2 MiB"),
+    ("huge-description", lambda d: _archive(d / "xml.fmu", description="<a>" + " " * (65 << 20) + "</a>"), {},
+     "modelDescription.xml inflates to 65 MiB, above the limit of 64 MiB"),
+    ("bad-limit", lambda d: _archive(d / "x.fmu"), {"SMAROBOT_FMU_MAX_MB": "lots"},
+     "SMAROBOT_FMU_MAX_MB='lots': expected a positive integer"),
+])
+def test_an_fmu_archive_beyond_its_budget_is_one_line(case, make, env, fragment, tmp_path, monkeypatch):
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    path = make(tmp_path)
+    with pytest.raises(FmuError) as e:
+        FmuPlant(path)
+    assert fragment in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+def test_a_full_disk_while_unpacking_is_one_line(fmu_path, monkeypatch):
+    import errno
+
+    import smarobot.cosim.plant as plant
+
+    def full(*a, **kw):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(plant, "extract", full)
+    with pytest.raises(FmuError) as e:
+        FmuPlant(fmu_path("Thermostat"))
+    assert str(e.value).startswith("Thermostat.fmu: cannot unpack the archive into ")
+    assert str(e.value).endswith("(No space left on device)")
+
+
+def test_unpacked_fmus_of_dead_processes_are_removed(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    from smarobot.fmu.build import remove_stale
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / f"smarobot-fmu-{dead.pid}-abc").mkdir()
+    (tmp_path / f"smarobot-fmu-{dead.pid}-abc" / "f").write_text("x")
+    alive = tmp_path / f"smarobot-fmu-{os.getppid()}-def"
+    alive.mkdir()
+    other = tmp_path / "smarobot-fmu-oldstyle"
+    other.mkdir()
+    assert remove_stale(tmp_path, "smarobot-fmu-") == [tmp_path / f"smarobot-fmu-{dead.pid}-abc"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([alive.name, other.name])
+
+
+def test_a_build_leaves_no_folder_and_keeps_the_compiler_temporaries_inside_it(tmp_path, monkeypatch):
+    from smarobot.fmu.build import build_fmu
+    from smarobot.models import examples
+
+    log = tmp_path / "tmpdir.txt"
+    wrapper = tmp_path / "cc.sh"
+    wrapper.write_text(f'#!/bin/sh\necho "$TMPDIR" >> {log}\nexec cc "$@"\n')
+    wrapper.chmod(0o755)
+    monkeypatch.setenv("CC", str(wrapper))
+    out = tmp_path / "build"
+    out.mkdir()
+    (out / ".smarobot-build-999999999-stale").mkdir()          # a pid no process has: a killed build's folder
+    build_fmu(examples.FirstOrderLag(), out / "Lag.fmu")
+    assert sorted(p.name for p in out.iterdir()) == ["Lag.fmu", "Lag.fmu.lock"]      # the lock stays, by design
+    used = log.read_text().split()
+    assert used and all(u.startswith(str(out / ".smarobot-build-")) for u in used), used
