@@ -66,8 +66,8 @@ class EstimatedForceController(SampledBlock):
                                           "(as printed), 0 once per sample", min=0.0, max=1.0),
         "L": Param(0.1, "m", "backbone length L, Eq 10 (Table 1)", min=1e-9),
         "d": Param(8e-3, "m", "tendon offset d, Eq 10 (Table 1)", min=1e-9),
-        "V_min": Param(0.0, "V", "lowest voltage command (the driver's)"),
-        "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)"),
+        "V_min": Param(0.0, "V", "lowest voltage command (the driver's)", min=0.0),
+        "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)", min=0.0),
         "tau_f": Param(0.075, "s", "time constant of each stage of the critically damped low-pass on x_meas for "
                                   "de/dt (the TDE's filter): a 6 dB gain margin on the linearised heating loop "
                                   "kept, as for TDE's B_bar; 0: the printed law", min=0.0),
@@ -98,6 +98,8 @@ class EstimatedForceController(SampledBlock):
 
     # what the runner provides (docs/develop.md, "Adding a controller")
     calibrated = ("n1", "n2", "n3", "m1", "m2", "m3")
+    ordered = (("V_min", "V_max"),)
+    diagnostics = ("F_d_est", "V_ff")      # recorded for the figures, read by no other block (cosim/runner.py)
     plant_settings: dict = {}
     plots = {"input": ("V_sma2", 1.0, "V_SMA-2"), "force": ("F_d_est", 1.0, "estimated F_d")}
 

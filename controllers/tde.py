@@ -44,8 +44,8 @@ class TimeDelayController(SampledBlock):
                                  "(and on u(k-1) if filter_u = 1); 0: the literal Eq 32", min=0.0),
         "filter_u": Param(0.0, "1", "1: u(k-1) in the Eq 28 estimate goes through the same low-pass as x_meas; "
                                     "0: the unfiltered applied u(k-1)", min=0.0, max=1.0),
-        "V_min": Param(0.0, "V", "lowest voltage command (the driver's)"),
-        "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)"),
+        "V_min": Param(0.0, "V", "lowest voltage command (the driver's)", min=0.0),
+        "V_max": Param(_V_MAX, "V", "highest voltage command (the driver's V_max)", min=0.0),
         "u_start": Param(0.0, "V", "u(k-1) at the first sample (the voltage held before the loop closes)"),
     }
     inputs = {"x_ref": Port("mm", "desired position x_d"),
@@ -61,6 +61,7 @@ class TimeDelayController(SampledBlock):
                 "us": Memory(0.0, "V", "first stage of the command filter at k-2")}
 
     calibrated = ()
+    ordered = (("V_min", "V_max"),)
     plant_settings: dict = {}
     plots = {"input": ("V_sma2", 1.0, "V_SMA-2")}
 

@@ -146,6 +146,12 @@ def check_class(cls, spec: str) -> None:
         names = (None,)
     if not all(isinstance(n, str) for n in names):
         raise LoopError(f"controller {spec!r}: calibrated must be a tuple of parameter names")
+    try:
+        recorded = diagnostics(cls)
+    except TypeError:
+        recorded = (None,)
+    if not all(isinstance(n, str) and n in outputs for n in recorded):
+        raise LoopError(f"controller {spec!r}: diagnostics must be a tuple of its outputs ({', '.join(outputs)})")
 
 
 def _finite(v) -> bool:
@@ -157,6 +163,11 @@ def _finite(v) -> bool:
 
 def calibrated(cls) -> tuple:
     return tuple(getattr(cls, "calibrated", ()))
+
+
+def diagnostics(cls) -> tuple:
+    """Outputs the controller declares as recorded only (no FMU input or block reads them)."""
+    return tuple(getattr(cls, "diagnostics", ()))
 
 
 def plant_settings(cls) -> dict:

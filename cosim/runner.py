@@ -340,16 +340,67 @@ def _budget(sc: Scenario, loops: list):
                             f"(shorten the run or lengthen dt)")
 
 
+def _listing(names, limit: int = 12) -> str:
+    names = sorted(names)
+    return ", ".join(names[:limit]) + (f", ... ({len(names)} in all)" if len(names) > limit else "") or "none"
+
+
+def _check_sections(sc: Scenario):
+    """A [controller.*] table for a block the loop does not have changes nothing: an error."""
+    if "estimator" in sc.controller_parameters and not any(needs_estimator(sc, c) for c in sc.controllers):
+        raise ScenarioError(f"{sc.key('controller.estimator')}: this loop has no estimator (only a controller that "
+                            f"reads S_b_est, with open-loop or no stiffness control, has one): the table would change "
+                            f"nothing")
+    if sc.stiffness.kind != "closed_loop":
+        for section in ("stiffness", "self_sensing"):
+            if section in sc.controller_parameters:
+                raise ScenarioError(f"{sc.key(f'controller.{section}')}: this loop has no {section} block (only "
+                                    f"stiffness.kind = \"closed_loop\" has one; here it is {sc.stiffness.kind!r}): "
+                                    f"the table would change nothing")
+
+
+def _check_effect(sc: Scenario, i: int, controller: str, cosim: CoSimulation):
+    """What the scenario wires must have an effect: every input of a [[fmus]] FMU reads a signal the
+    loop produces, and every output of the controller drives an FMU input or a block (or is declared
+    in its `diagnostics`, recorded only)."""
+    name = loop.name_of(controller)
+    produced = set(cosim.signals)
+    nodes = {f.name: f for f in cosim.fmus}
+    for j, f in enumerate(sc.fmus):
+        for var, sig in f.inputs.items():
+            if var not in nodes[f.name].inputs:
+                raise ScenarioError(f"{sc.key(join(f'fmus[{j}].inputs', var))}: expected a signal the loop produces "
+                                    f"(with {name}), got {sig!r}; signals: {_listing(produced)}")
+    read = {sig for f in cosim.fmus for sig in f.inputs.values()} | {sig for b in cosim.blocks
+                                                                     for sig in b.inputs.values()}
+    ctrl = next(b for b in cosim.blocks if b.name == "controller")
+    cls = loop.controller_class(sc, controller)
+    diagnostics = loop.diagnostics(cls)
+    for port, sig in ctrl.outputs.items():
+        if sig not in read and port not in diagnostics:
+            name = loop.origin(cls) if loop.is_file_spec(controller) else name
+            inputs = [v for f in cosim.fmus if f.name == "plant" for v in f.plant.variables
+                      if f.plant.variables[v].causality == "input"]
+            raise ScenarioError(f"{sc.key(f'controllers[{i}]')}: {name}'s output {port!r} (signal {sig!r}) drives "
+                                f"nothing: no FMU input or block reads it (the plant's inputs: {_listing(inputs)}); "
+                                f"declare it in the class's diagnostics = (...) if it is only to be recorded")
+
+
 def check(sc: Scenario) -> None:
     """Everything that can be checked before a run (see the module docstring)."""
     _check_reference(sc)
     _check_stiffness_reference(sc)
     _check_wiring_keys(sc)
+    _check_sections(sc)
     with _open(sc, "plant.fmu", sc.plant.fmu, "plant") as plant:
         _check_plant(sc, plant)
         extras = _open_extras(sc, check=True)
         try:
-            _budget(sc, [_loop(sc, c, plant, None, extras) for c in sc.controllers])
+            loops = []
+            for i, c in enumerate(sc.controllers):
+                loops.append(_loop(sc, c, plant, None, extras))
+                _check_effect(sc, i, c, loops[-1])
+            _budget(sc, loops)
         finally:
             _close(extras)
 

@@ -222,6 +222,7 @@ class Block:
     outputs: dict = {}
     states: dict = {}
     memories: dict = {}
+    ordered: tuple = ()      # (lower, upper) parameter pairs whose values must not contradict each other
 
     def __init__(self, start: dict | None = None, **values):
         """Override parameter values by keyword and state/memory start values with `start`."""
@@ -238,6 +239,11 @@ class Block:
             if decl is None:
                 raise ModelError(f"{kind}: start value for unknown state {name!r}")
             self.start_values[name] = float(value)
+        for lower, upper in self.ordered:
+            lo, hi = self.param_value(lower), self.param_value(upper)
+            if hi < lo:
+                raise ModelError(f"{kind}: {upper} = {hi:g} is below {lower} = {lo:g} (the bounds contradict each "
+                                 f"other: {lower} <= {upper} is expected)")
 
     # Equations: subclasses override what they have.
     def deriv(self, t, x, u, p) -> dict:
@@ -329,5 +335,9 @@ def _checked_value(what: str, value, decl) -> float:
     if not math.isfinite(v):
         raise ModelError(f"{what}: value {v} is not finite")
     if decl.min is not None and v < decl.min or decl.max is not None and v > decl.max:
-        raise ModelError(f"{what}: value {v} is outside [{decl.min}, {decl.max}]")
+        if decl.max is None:
+            raise ModelError(f"{what}: value {v:g} is below its declared minimum {decl.min:g}")
+        if decl.min is None:
+            raise ModelError(f"{what}: value {v:g} is above its declared maximum {decl.max:g}")
+        raise ModelError(f"{what}: value {v:g} is outside [{decl.min:g}, {decl.max:g}]")
     return v

@@ -239,6 +239,12 @@ HOSTILE_CASES = [
      "a value that cannot be read: LookupError"),
     ("step-bad-number", {"top": _BAD_NUM, "step": "        return {'V_sma2': BadNum(1.0)}"}, "step", "t = 0.15 s",
      "ValueError: no float"),
+    ("output-drives-nothing", {"attrs": "    outputs = ('V_sma2', 'junk')"}, "output 'junk' (signal 'junk') drives "
+     "nothing", None, "diagnostics"),
+    ("output-typo", {"attrs": "    outputs = ('V_SMA2',)"}, "output 'V_SMA2' (signal 'V_SMA2') drives nothing", None,
+     "the plant's inputs: "),
+    ("diagnostics-not-an-output", {"attrs": "    diagnostics = ('nope',)"}, "diagnostics must be a tuple of its "
+     "outputs", None, "ctrl.py:C"),
     ("dataclass-reset-raises", {"top": _DATACLASS.format(reset="raise RuntimeError('dc reset')", step="1.0"),
                                 "tail": "C = D"}, "__init__", "t = 0 s", "RuntimeError: dc reset"),
     ("dataclass-step-nan", {"top": _DATACLASS.format(reset="pass", step="math.nan"), "tail": "C = D"}, "step",
@@ -271,3 +277,18 @@ def test_a_failing_controller_is_one_line_with_status_1(case, parts, method, whe
     if when is not None:
         assert when in err, err
     assert not out.exists() or list(out.iterdir()) == []          # nothing written
+
+
+def test_an_output_declared_as_a_diagnostic_is_recorded(tmp_path):
+    (tmp_path / "ctrl.py").write_text("class C:\n    inputs = ('x_meas',)\n    outputs = ('V_sma2', 'junk')\n"
+                                      "    diagnostics = ('junk',)\n\n    def __init__(self, dt):\n        pass\n\n"
+                                      "    def reset(self):\n        pass\n\n    def step(self, t, u):\n"
+                                      "        return {'V_sma2': 1.0, 'junk': t}\n")
+    path = tmp_path / "s.toml"
+    path.write_text(HOSTILE_SCENARIO)
+    from smarobot.cosim.runner import check
+
+    sc = load(path)
+    check(sc)
+    run, = run_scenario(sc, progress=False)
+    assert list(run.result["junk"][4:7]) == pytest.approx([0.2, 0.25, 0.3])
