@@ -75,6 +75,7 @@ class Batch:
             raise ResultsError(f"{path}: could not be written ({_why(e)}); nothing was left there") from None
         self.pending.append((tmp, path))
         try:
+            os.fchmod(fd, 0o666 & ~_umask())   # a result file's mode is the umask's, as open() would give
             with os.fdopen(fd, "wb") as f:
                 write(f)
                 f.flush()
@@ -86,14 +87,41 @@ class Batch:
         return path
 
     def commit(self) -> list:
-        done = []
+        """Rename every file into place, or none: a destination that is a directory is refused before
+        anything moves; an existing file is first moved aside, and a rename that fails part-way puts
+        back what was already moved (the earlier results, or nothing)."""
+        for _, path in self.pending:
+            if path.is_dir() and not path.is_symlink():
+                self.discard()
+                raise ResultsError(f"{path}: is a directory, where a result file goes; none of its result files "
+                                   f"were written")
+        done, saved = [], []                   # (path, its backup or None) in the order they moved
+        path = None
         try:
             for tmp, path in self.pending:
+                backup = None
+                if os.path.lexists(path):
+                    fd, backup = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent)
+                    os.close(fd)
+                    os.rename(path, backup)    # aside, over a name of our own: renamed back on failure
+                saved.append((path, backup))
                 os.replace(tmp, path)          # replaces a symlink itself, never the file it points to
                 done.append(path)
         except OSError as e:
+            for moved, backup in reversed(saved):
+                try:
+                    if moved in done:
+                        os.unlink(moved)
+                    if backup is not None:
+                        os.rename(backup, moved)
+                except OSError:
+                    pass
             self.discard()
-            raise ResultsError(f"{path}: could not be renamed into place ({_why(e)})") from None
+            raise ResultsError(f"{path}: could not be renamed into place ({_why(e)}); the results already "
+                               f"renamed were rolled back, none of this batch was left there") from None
+        for _, backup in saved:
+            if backup is not None:
+                _discard(backup)
         self.pending = []
         return done
 
@@ -119,6 +147,20 @@ def atomic_write(path: Path, write, batch: Batch | None = None) -> Path:
         return batch.write(path, write)
     with Batch() as single:
         return single.write(path, write)
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where Linux says it (/proc), else set and restored."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _discard(tmp):

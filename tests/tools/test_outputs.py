@@ -160,3 +160,52 @@ def test_simulate_checks_its_size_before_allocating(fmu_path, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err == "smarobot: error: Thermostat.fmu: --stop-time / --step = 1e+12 output points, at most 1e+07\n"
     assert list(tmp_path.iterdir()) == []
+
+
+# --- all or nothing also when a later rename fails; modes from the umask -------------------------------------------
+@pytest.mark.parametrize("blocked", ["tiny_tde.json", "tiny.png", "tiny_tde.csv"])
+def test_a_directory_named_like_a_result_leaves_no_result(blocked, tmp_path, tiny, capsys):
+    out = tmp_path / "out"
+    (out / blocked).mkdir(parents=True)
+    assert main(["run", str(tiny), "-o", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and f"{blocked}: is a directory, where a result file goes" in err, err
+    assert sorted(p.name for p in out.iterdir()) == [blocked]          # no CSV, JSON nor PNG beside it
+
+
+@pytest.mark.parametrize("fail_at", [0, 1, 2])
+def test_a_rename_that_fails_part_way_rolls_back(fail_at, tmp_path, monkeypatch):
+    import os
+
+    import smarobot.cosim.results as results
+
+    for name in ("a.csv", "a.json"):                     # an earlier result, which must survive
+        (tmp_path / name).write_text(f"old {name}")
+    real, calls = os.replace, []
+
+    def flaky(src, dst):
+        calls.append(dst)
+        if len(calls) == fail_at + 1:
+            raise OSError(13, "Permission denied")
+        return real(src, dst)
+    monkeypatch.setattr(results.os, "replace", flaky)
+    with pytest.raises(ResultsError, match="could not be renamed into place .*rolled back"):
+        with Batch() as b:
+            for name in ("a.csv", "a.json", "a.png"):
+                b.write(tmp_path / name, lambda f, n=name: f.write(f"new {n}".encode()))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "a.json"]     # no .part, no .old
+    assert (tmp_path / "a.csv").read_text() == "old a.csv" and (tmp_path / "a.json").read_text() == "old a.json"
+
+
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664), (0o000, 0o666)])
+def test_result_files_take_their_mode_from_the_umask(umask, mode, tmp_path):
+    import os
+    import stat
+
+    old = os.umask(umask)
+    try:
+        with Batch() as b:
+            b.write(tmp_path / "r.csv", lambda f: f.write(b"1\n"))
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "r.csv").stat().st_mode) == mode
