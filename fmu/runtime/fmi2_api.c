@@ -265,19 +265,32 @@ NO_VARIABLES(fmi2SetBoolean, "Boolean", MASK_SET_REAL, const fmi2Boolean)
 NO_VARIABLES(fmi2SetString, "String", MASK_SET_REAL, const fmi2String)
 
 /* --- FMU state ------------------------------------------------------------------------ */
+#define NOT_OURS(fn) #fn ": FMUstate %p was not made by this instance (%s): a state is used only by the instance " \
+    "that made it, another instance's or FMU's passes through fmi2SerializeFMUstate and fmi2DeSerializeFMUstate"
+
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     BEGIN(fmi2GetFMUstate, MASK_FMU_STATE);
     NEED(FMUstate, "fmi2GetFMUstate: FMUstate is NULL");
-    if (!*FMUstate) *FMUstate = instance_alloc(c, sizeof(ModelData));
-    NEED(*FMUstate, "fmi2GetFMUstate: out of memory");
-    memcpy(*FMUstate, &c->d, sizeof(ModelData));
+    ModelData *d;
+    if (*FMUstate) {
+        d = instance_state_data(c, *FMUstate);
+        NEED(d, NOT_OURS(fmi2GetFMUstate), *FMUstate, c->name);
+    } else {
+        void *made = instance_state_new(c);
+        NEED(made, "fmi2GetFMUstate: out of memory");
+        *FMUstate = made;
+        d = instance_state_data(c, made);
+    }
+    memcpy(d, &c->d, sizeof(ModelData));
     return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     BEGIN(fmi2SetFMUstate, MASK_FMU_STATE);
     NEED(FMUstate, "fmi2SetFMUstate: FMUstate is NULL");
-    memcpy(&c->d, FMUstate, sizeof(ModelData));
+    const ModelData *d = instance_state_data(c, FMUstate);
+    NEED(d, NOT_OURS(fmi2SetFMUstate), FMUstate, c->name);
+    memcpy(&c->d, d, sizeof(ModelData));
     if (c->state == S_ERROR && !c->d.failed) c->state = c->type == fmi2CoSimulation ? S_STEP_COMPLETE : S_EVENT_MODE;
     c->dirty = 1;
     return fmi2OK;
@@ -286,7 +299,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
 fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     BEGIN(fmi2FreeFMUstate, MASK_FMU_STATE);
     NEED(FMUstate, "fmi2FreeFMUstate: FMUstate is NULL");
-    if (*FMUstate) instance_release(c, *FMUstate);
+    if (*FMUstate) NEED(instance_state_free(c, *FMUstate) == 0, NOT_OURS(fmi2FreeFMUstate), *FMUstate, c->name);
     *FMUstate = NULL;
     return fmi2OK;
 }
@@ -294,6 +307,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
     BEGIN(fmi2SerializedFMUstateSize, MASK_FMU_STATE);
     NEED(FMUstate && size, "fmi2SerializedFMUstateSize: FMUstate or size is NULL");
+    NEED(instance_state_data(c, FMUstate), NOT_OURS(fmi2SerializedFMUstateSize), FMUstate, c->name);
     *size = instance_serialized_size();
     return fmi2OK;
 }
@@ -302,9 +316,11 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2
                                  size_t size) {
     BEGIN(fmi2SerializeFMUstate, MASK_FMU_STATE);
     NEED(FMUstate && serializedState, "fmi2SerializeFMUstate: FMUstate or serializedState is NULL");
+    const ModelData *d = instance_state_data(c, FMUstate);
+    NEED(d, NOT_OURS(fmi2SerializeFMUstate), FMUstate, c->name);
     NEED(size >= instance_serialized_size(), "fmi2SerializeFMUstate: buffer of %zu bytes is too small (%zu needed)",
          size, instance_serialized_size());
-    instance_serialize((const ModelData *)FMUstate, serializedState);
+    instance_serialize(d, serializedState);
     return fmi2OK;
 }
 
@@ -313,9 +329,27 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     BEGIN(fmi2DeSerializeFMUstate, MASK_FMU_STATE);
     NEED(serializedState && FMUstate, "fmi2DeSerializeFMUstate: serializedState or FMUstate is NULL");
     if (instance_check_serialized(c, serializedState, size)) return fmi2Error;
-    if (!*FMUstate) *FMUstate = instance_alloc(c, sizeof(ModelData));
-    NEED(*FMUstate, "fmi2DeSerializeFMUstate: out of memory");
-    instance_deserialize(serializedState, (ModelData *)*FMUstate);
+    ModelData *tmp = (ModelData *)instance_alloc(c, sizeof(ModelData));
+    NEED(tmp, "fmi2DeSerializeFMUstate: out of memory");
+    instance_deserialize(serializedState, tmp);
+    if (instance_check_values(c, tmp, "fmi2DeSerializeFMUstate")) {
+        instance_release(c, tmp);
+        return fmi2Error;
+    }
+    ModelData *d = NULL;
+    if (*FMUstate) {
+        d = instance_state_data(c, *FMUstate);
+        if (!d) instance_release(c, tmp);
+        NEED(d, NOT_OURS(fmi2DeSerializeFMUstate), *FMUstate, c->name);
+    } else {
+        void *made = instance_state_new(c);
+        if (!made) instance_release(c, tmp);
+        NEED(made, "fmi2DeSerializeFMUstate: out of memory");
+        *FMUstate = made;
+        d = instance_state_data(c, made);
+    }
+    memcpy(d, tmp, sizeof(ModelData));
+    instance_release(c, tmp);
     return fmi2OK;
 }
 

@@ -21,13 +21,17 @@ ModelInstance *instance_new(const ModelInstance *probe) {
     const fmi2CallbackFunctions *cb = &probe->cb;
     ModelInstance *c = cb->allocateMemory ? (ModelInstance *)cb->allocateMemory(1, sizeof *c)
                                           : (ModelInstance *)calloc(1, sizeof *c);
+    static unsigned long long made = 0;
     if (!c) return NULL;
     memcpy(c, probe, sizeof *c);
+    c->states = NULL;
+    c->token = 0x736d726f626f7431ULL ^ ((unsigned long long)(uintptr_t)c * 0x9E3779B97F4A7C15ULL) ^ ++made;
     instance_reset(c);
     return c;
 }
 
 void instance_free(ModelInstance *c) {
+    instance_states_free(c);
     c->state = S_START_END;
     if (c->cb.freeMemory) c->cb.freeMemory(c);
     else free(c);
@@ -280,6 +284,78 @@ void *instance_alloc(ModelInstance *c, size_t size) {
 void instance_release(ModelInstance *c, void *p) {
     if (c->cb.freeMemory) c->cb.freeMemory(p);
     else free(p);
+}
+
+#define STATE_MAGIC 0x534d524f424f5453ULL   /* "SMROBOTS" */
+struct StateBox {
+    unsigned long long magic, token;        /* STATE_MAGIC and the token of the instance that made it */
+    StateBox *next;
+    ModelData d;
+};
+
+void *instance_state_new(ModelInstance *c) {
+    StateBox *b = (StateBox *)instance_alloc(c, sizeof *b);
+    if (!b) return NULL;
+    b->magic = STATE_MAGIC;
+    b->token = c->token;
+    b->next = c->states;
+    c->states = b;
+    return b;
+}
+
+static StateBox **find_state(ModelInstance *c, void *state) {
+    for (StateBox **p = &c->states; *p; p = &(*p)->next)
+        if ((void *)*p == state) return (*p)->magic == STATE_MAGIC && (*p)->token == c->token ? p : NULL;
+    return NULL;
+}
+
+ModelData *instance_state_data(ModelInstance *c, void *state) {
+    StateBox **p = state ? find_state(c, state) : NULL;
+    return p ? &(*p)->d : NULL;
+}
+
+int instance_state_free(ModelInstance *c, void *state) {
+    StateBox **p = find_state(c, state);
+    if (!p) return -1;
+    StateBox *b = *p;
+    *p = b->next;
+    b->magic = 0;                           /* a stale handle to freed memory no longer looks like a state */
+    instance_release(c, b);
+    return 0;
+}
+
+void instance_states_free(ModelInstance *c) {
+    while (c->states) instance_state_free(c, c->states);
+}
+
+int instance_check_values(ModelInstance *c, const ModelData *d, const char *fn) {
+    if (!isfinite(d->time)) {
+        log_message(c, fmi2Error, LOG_ERROR, "%s: the state's time %g is not finite", fn, d->time);
+        return -1;
+    }
+    for (int i = 0; i < N_REALS; i++) {
+        const VarInfo *v = &MODEL_VARS[i];
+        if (!isfinite(d->r[i])) {
+            log_message(c, fmi2Error, LOG_ERROR, "%s: the state's value %g for %s is not finite", fn, d->r[i], v->name);
+            return -1;
+        }
+        if ((v->kind == VK_PARAMETER || v->kind == VK_INPUT) && !(d->r[i] >= v->min && d->r[i] <= v->max)) {
+            log_message(c, fmi2Error, LOG_ERROR, "%s: the state's value %g for %s is outside its range [%g, %g]", fn,
+                        d->r[i], v->name, v->min, v->max);
+            return -1;
+        }
+    }
+    for (int k = 0; k < N_EVENTS; k++) {
+        if ((d->cond[k] != 0 && d->cond[k] != 1) || !isfinite(d->band[k]) || d->band[k] < 0) {
+            log_message(c, fmi2Error, LOG_ERROR, "%s: the state's event indicator %d is malformed", fn, k);
+            return -1;
+        }
+    }
+    if (!isfinite(d->solver.h) || d->solver.h < 0 || (d->failed != 0 && d->failed != 1)) {
+        log_message(c, fmi2Error, LOG_ERROR, "%s: the state's integrator memory is malformed", fn);
+        return -1;
+    }
+    return 0;
 }
 
 size_t instance_serialized_size(void) { return sizeof(SerialHeader) + sizeof(ModelData); }

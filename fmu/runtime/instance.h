@@ -29,8 +29,12 @@ typedef struct {
     unsigned long n_events;
 } ModelData;
 
+typedef struct StateBox StateBox;   /* an FMU state made by an instance (instance.c) */
+
 typedef struct {
     ModelData d;
+    StateBox *states;                 /* the FMU states this instance made, to check a handle before using it */
+    unsigned long long token;         /* this instance's token, carried by each of its states */
     ModelState state;
     fmi2Type type;
     char name[128];
@@ -79,7 +83,17 @@ SMAROBOT_INTERNAL int event_instant(ModelInstance *c);              /* 0 on succ
 /* CoSimulation: from d.time to t_end; 0 on success, -1 with a log message (values then unspecified). */
 SMAROBOT_INTERNAL int instance_do_step(ModelInstance *c, double t_end);
 
-/* FMU state snapshots: a ModelData in memory, serialised behind a header. */
+/* FMU state snapshots: a ModelData in memory, behind the instance's token, listed by the instance that
+ * made it; a handle is looked up in that list (by address, nothing read through it) before it is used,
+ * so a state of another instance or FMU, freed or made up, is refused. */
+SMAROBOT_INTERNAL void *instance_state_new(ModelInstance *c);                 /* NULL: out of memory */
+SMAROBOT_INTERNAL ModelData *instance_state_data(ModelInstance *c, void *state); /* NULL: not this instance's */
+SMAROBOT_INTERNAL int instance_state_free(ModelInstance *c, void *state);      /* 0, or -1: not this instance's */
+SMAROBOT_INTERNAL void instance_states_free(ModelInstance *c);                 /* all of them (fmi2FreeInstance) */
+/* 0, or -1 with a log message: a deserialized state whose time or values are not finite, or whose
+ * parameters and inputs leave their declared ranges */
+SMAROBOT_INTERNAL int instance_check_values(ModelInstance *c, const ModelData *d, const char *fn);
+/* Serialised: a ModelData behind a header with a hash of the instantiation token. */
 SMAROBOT_INTERNAL void *instance_alloc(ModelInstance *c, size_t size);
 SMAROBOT_INTERNAL void instance_release(ModelInstance *c, void *p);
 SMAROBOT_INTERNAL size_t instance_serialized_size(void);

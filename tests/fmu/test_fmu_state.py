@@ -282,15 +282,99 @@ def test_free_fmu_state(fmu_path):
                              "fmi2SerializedFMUstateSize: FMUstate or size is NULL"]
 
 
-def test_snapshot_restored_into_another_instance(fmu_path):
+def test_a_snapshot_moves_to_another_instance_only_serialized(fmu_path):
+    """An in-memory state belongs to the instance that made it (it carries that instance's token and is
+    looked up in its list by address): another instance refuses it, and takes its serialized form."""
     path = fmu_path("VanDerPol")
     a, t1 = started(path, 5, 0.1, name="a")
     state = a.fmu.getFMUstate()
     expected, _ = run(a, t1, 0.1, 5, ("x0", "x1"))
     b = Instance(path, name="b").initialize()
-    b.fmu.setFMUstate(state)                                              # a snapshot of another instance
+    message = rejected(b, b.fmu.setFMUstate, state)                       # a snapshot of another instance
+    assert message.startswith("fmi2SetFMUstate: FMUstate 0x") and "was not made by this instance (b)" in message
+    _unaffected(b, path, "VanDerPol")
+    b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(a.fmu.serializeFMUstate(state)))
     assert run(b, t1, 0.1, 5, ("x0", "x1"))[0] == expected
     assert b.fmu.serializeFMUstate(b.fmu.getFMUstate()) == a.fmu.serializeFMUstate(a.fmu.getFMUstate())
+
+
+def _foreign(fmu_path, other="BouncingBall"):
+    src = Instance(fmu_path(other), name="other").initialize()
+    return src, src.fmu.getFMUstate()
+
+
+def _made_up(_fmu_path):
+    buf = ctypes.create_string_buffer(b"\x01" * 64)
+    return buf, ctypes.c_void_p(ctypes.addressof(buf))
+
+
+def _freed(fmu_path):
+    inst = Instance(fmu_path("VanDerPol"), name="self").initialize()
+    state = inst.fmu.getFMUstate()
+    stale = ctypes.c_void_p(state.value)
+    inst.fmu.freeFMUstate(state)
+    return inst, stale
+
+
+# (id, how the handle is made, the FMI call) -> fmi2Error with a log message, nothing read through the handle
+HANDLES = {"another FMU's state": _foreign, "another instance's state": lambda p: _foreign(p, "VanDerPol"),
+           "a made-up pointer": _made_up, "a freed state": _freed}
+CALLS = {
+    "fmi2SetFMUstate": lambda f, h: f.fmi2SetFMUstate(f.component, h),
+    "fmi2GetFMUstate into it": lambda f, h: f.fmi2GetFMUstate(f.component, ctypes.byref(h)),
+    "fmi2FreeFMUstate": lambda f, h: f.fmi2FreeFMUstate(f.component, ctypes.byref(h)),
+    "fmi2SerializedFMUstateSize": lambda f, h: f.fmi2SerializedFMUstateSize(f.component, h,
+                                                                            ctypes.byref(ctypes.c_size_t())),
+    "fmi2SerializeFMUstate": lambda f, h: f.fmi2SerializeFMUstate(f.component, h, ctypes.create_string_buffer(1 << 16),
+                                                                  1 << 16),
+}
+
+
+@pytest.mark.parametrize("call", list(CALLS))
+@pytest.mark.parametrize("handle", list(HANDLES))
+def test_a_state_handle_not_made_by_the_instance_is_refused(handle, call, fmu_path):
+    owner, h = HANDLES[handle](fmu_path)
+    inst = owner if handle == "a freed state" else Instance(fmu_path("VanDerPol"), name="self").initialize()
+    h = ctypes.c_void_p(h.value)
+    message = rejected(inst, CALLS[call], inst.fmu, h)
+    assert "was not made by this instance (self)" in message and call.split()[0] in message, message
+    _unaffected(inst, fmu_path("VanDerPol"), "VanDerPol")
+    if handle.startswith("another"):                  # the owner's state is untouched: it still restores
+        owner.fmu.setFMUstate(ctypes.c_void_p(h.value))
+
+
+def test_deserializing_into_a_foreign_handle_is_refused(fmu_path):
+    blob = _blob(fmu_path, "VanDerPol")
+    _, h = _foreign(fmu_path, "VanDerPol")
+    inst = Instance(fmu_path("VanDerPol"), name="self").initialize()
+    handle = ctypes.c_void_p(h.value)
+    assert "was not made by this instance" in rejected(
+        inst, inst.fmu.fmi2DeSerializeFMUstate, inst.fmu.component, blob, len(blob), ctypes.byref(handle))
+
+
+def _patched(blob: bytes, offset: int, value: float) -> bytes:
+    import struct
+    return blob[:offset] + struct.pack("<d", value) + blob[offset + 8:]
+
+
+HEADER = 24                                            # magic, token, size; then time, then r[0..]
+
+
+@pytest.mark.parametrize("what, offset, value, fragment", [
+    ("time inf", 0, math.inf, "the state's time inf is not finite"),
+    ("time -inf", 0, -math.inf, "the state's time -inf is not finite"),
+    ("time nan", 0, math.nan, "the state's time nan is not finite"),
+    ("a parameter nan", 8, math.nan, "the state's value nan for osc.mu is not finite"),
+    ("a parameter inf", 8, math.inf, "is not finite"),
+    ("a parameter below its range", 8, -1.0, "the state's value -1 for osc.mu is outside its range"),
+])
+def test_a_deserialized_state_with_bad_values_is_refused(what, offset, value, fragment, fmu_path):
+    inst = Instance(fmu_path("VanDerPol")).initialize()
+    names = [v.name for v in inst.md.modelVariables] if hasattr(inst, "md") else []
+    blob = _patched(_blob(fmu_path, "VanDerPol"), HEADER + offset, value)
+    message = rejected(inst, inst.fmu.deSerializeFMUstate, blob)
+    assert message.startswith("fmi2DeSerializeFMUstate: ") and fragment.split(" for ")[0] in message, (message, names)
+    _unaffected(inst, fmu_path("VanDerPol"), "VanDerPol")
 
 
 # --- ModelExchange ---------------------------------------------------------------------------------

@@ -556,7 +556,8 @@ def test_set_fmu_state_recovers_from_error_state(fmu_path):
     state = healthy.fmu.getFMUstate()
     inst = stiff_vdp(path)
     rejected(inst, inst.fmu.doStep, 0.0, STEP)
-    inst.fmu.setFMUstate(state)                                           # same binary: the snapshot fits
+    # same binary: the snapshot fits, moved to this instance serialized (an in-memory state is its maker's)
+    inst.fmu.setFMUstate(inst.fmu.deSerializeFMUstate(healthy.fmu.serializeFMUstate(state)))
     assert inst.get("osc.mu") == 1.0
     assert run(inst, STEP, 3, "x0", "x1") == run(healthy, STEP, 3, "x0", "x1")
 

@@ -102,3 +102,81 @@ def test_the_runtime_is_free_of_undefined_behaviour(tmp_path):
             if k is not None:            # the twin raises for an infinite k; the C side returns a number
                 assert value == gauss_noise.python(seed, k), (t, rate)
             assert math.isfinite(value)
+
+
+# --- FMU state handles under AddressSanitizer and UBSan: every hostile handle is fmi2Error, nothing read ---------
+ASAN = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g"]
+
+STATE_CHILD = textwrap.dedent("""
+    import ctypes, json, math, struct, sys
+    sys.path.insert(0, {support!r})
+    from support.fmi import Instance
+    from fmpy.fmi1 import FMICallException
+    own_path, other_path = sys.argv[1], sys.argv[2]
+    a = Instance(own_path, name="a").initialize()
+    twin = Instance(own_path, name="twin").initialize()
+    other = Instance(other_path, name="other").initialize()
+    a.fmu.doStep(0.0, 1.0)
+    mine = a.fmu.getFMUstate()
+    blob = a.fmu.serializeFMUstate(mine)
+    freed = twin.fmu.getFMUstate()
+    stale = ctypes.c_void_p(freed.value)
+    twin.fmu.freeFMUstate(freed)
+    buf = ctypes.create_string_buffer(b"\\x01" * 16)
+    handles = {{"other FMU": other.fmu.getFMUstate().value, "twin instance": twin.fmu.getFMUstate().value,
+               "freed": stale.value, "made up": ctypes.addressof(buf), "one past": ctypes.addressof(buf) + 8}}
+    f = a.fmu
+    out = {{}}
+
+    def status(name, call):
+        try:
+            call()
+            out[name] = 0
+        except FMICallException as e:
+            out[name] = e.status
+
+    for label, h in handles.items():
+        status(f"set {{label}}", lambda: f.fmi2SetFMUstate(f.component, ctypes.c_void_p(h)))
+        status(f"get into {{label}}", lambda: f.fmi2GetFMUstate(f.component, ctypes.byref(ctypes.c_void_p(h))))
+        status(f"free {{label}}", lambda: f.fmi2FreeFMUstate(f.component, ctypes.byref(ctypes.c_void_p(h))))
+        status(f"size {{label}}", lambda: f.fmi2SerializedFMUstateSize(f.component, ctypes.c_void_p(h),
+                                                                       ctypes.byref(ctypes.c_size_t())))
+        status(f"serialize {{label}}", lambda: f.fmi2SerializeFMUstate(f.component, ctypes.c_void_p(h),
+                                                                       ctypes.create_string_buffer(1 << 16), 1 << 16))
+        status(f"deserialize into {{label}}", lambda: f.fmi2DeSerializeFMUstate(
+            f.component, blob, len(blob), ctypes.byref(ctypes.c_void_p(h))))
+    for label, offset, value in (("time inf", 24, math.inf), ("time nan", 24, math.nan), ("value inf", 32, math.inf),
+                                 ("value nan", 32, math.nan), ("time -inf", 24, -math.inf)):
+        bad = blob[:offset] + struct.pack("<d", value) + blob[offset + 8:]
+        status(f"deserialize {{label}}", lambda: f.deSerializeFMUstate(bad))
+    for label, bad in (("truncated", blob[:-1]), ("header only", blob[:24]), ("other FMU's", other.fmu.serializeFMUstate(
+            other.fmu.getFMUstate())), ("garbage", bytes(len(blob)))):
+        status(f"deserialize {{label}}", lambda: f.deSerializeFMUstate(bad))
+    status("own state still restores", lambda: f.setFMUstate(mine))
+    status("own step after all that", lambda: f.doStep(1.0, 1.0))
+    print(json.dumps(out))
+""")
+
+
+@pytest.mark.skipif(not shutil.which("cc") or not shutil.which("gcc"), reason="needs gcc with AddressSanitizer")
+def test_fmu_state_handles_under_address_sanitizer(tmp_path):
+    import os
+    from pathlib import Path
+
+    from smarobot.models import examples
+
+    libasan = subprocess.run(["gcc", "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
+    if not os.path.isabs(libasan) or not os.path.exists(libasan):
+        pytest.skip("no libasan.so")
+    own = build_fmu(examples.Thermostat(), tmp_path / "Thermostat.fmu", extra_flags=ASAN)
+    other = build_fmu(examples.VanDerPol(), tmp_path / "VanDerPol.fmu", extra_flags=ASAN)
+    support = str(Path(__file__).parent.parent)
+    env = {**os.environ, "LD_PRELOAD": libasan, "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1"}
+    res = subprocess.run([sys.executable, "-c", STATE_CHILD.format(support=support), str(own), str(other)],
+                         capture_output=True, text=True, timeout=300, env=env)
+    assert "AddressSanitizer" not in res.stderr and "runtime error" not in res.stderr, res.stderr[-3000:]
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = json.loads(res.stdout.splitlines()[-1])
+    hostile = {k: v for k, v in out.items() if not k.startswith("own")}
+    assert len(hostile) == 39 and set(hostile.values()) == {3}, out          # fmi2Error every time
+    assert out["own state still restores"] == 0 and out["own step after all that"] == 0
