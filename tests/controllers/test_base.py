@@ -55,7 +55,7 @@ def test_vector_parameter_needs_a_list_of_its_length():
 
 
 def test_a_bound_of_the_declaration_is_checked():
-    with pytest.raises(BlockError, match=r"'period': value 0.0 is outside"):
+    with pytest.raises(BlockError, match=r"'period': value 0 is below its declared minimum"):
         with_params(TimeDelayController, {"period": 0.0})
 
 
