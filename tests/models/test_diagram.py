@@ -67,7 +67,7 @@ def test_events_and_memories_are_flattened_with_dotted_names():
 
 def test_parameter_override_is_checked_against_bounds():
     assert Lag(T=3.0).param_value("T") == 3.0
-    with pytest.raises(ModelError, match=r"Lag parameter 'T': value -1.0 is outside \[1e-06, None\]"):
+    with pytest.raises(ModelError, match=r"Lag parameter 'T': value -1 is below its declared minimum 1e-06"):
         Lag(T=-1)
     with pytest.raises(ModelError, match="Lag: unknown parameter 'tau' \\(parameters: T\\)"):
         Lag(tau=1)
