@@ -233,7 +233,9 @@ def make(cls, dt: float, values: dict, where: str):
             raise LoopError(f"{where}: {cls.__name__}(...) rejected the parameters {sorted(values)}: "
                             f"{describe(e)}") from None
     except (BlockError, SmarobotError) as e:
-        raise LoopError(f"{where}: {e}") from None
+        who = origin(cls)
+        named = f"controller {who}: " if who != getattr(cls, "__name__", who) and who not in str(e) else ""
+        raise LoopError(f"{where}: {named}{e}") from None
     except KeyboardInterrupt:
         raise
     except BaseException as e:               # noqa: BLE001 - the user's __init__ (or a block's)
@@ -291,6 +293,8 @@ class Guarded:
                     raise ControllerFailure(f"{where} no value for its output {port!r} (it returned the keys "
                                             f"{_short(list(y))})")
                 v = y[port]
+                if type(v).__name__ == "ndarray" and getattr(v, "shape", None) == () and v.dtype.kind in "iuf":
+                    v = v.item()                 # a NumPy 0-d array of a real number
                 if isinstance(v, bool) or not isinstance(v, numbers.Real) or not _finite(v):
                     raise ControllerFailure(f"{where} {_short(v)} ({type(v).__name__}) for {port!r}; expected a "
                                             f"finite real number")

@@ -163,12 +163,20 @@ class CoSimulation:
         plan = [(b.block.step, list(b.inputs.items()), list(b.outputs.items())) for b in self.blocks]
         try:
             return self._run(n, dt, io, plan, progress)
-        except (ArithmeticError, ValueError) as e:       # caught outside the loop: no cost per step
+        except (ArithmeticError, ValueError, TypeError) as e:     # caught outside the loop: no cost per step
             if isinstance(e, SmarobotError):
                 raise
             where = _frame_of(e, self._run.__code__)     # the time and the block, read off the loop's frame
             t, step = where.get("t", math.nan), where.get("step")
             failed = next((b.name for b, (s, _, _) in zip(self.blocks, plan) if s == step), "?")
+            if isinstance(e, TypeError):                 # a value that is not a real number reached an FMU or a row
+                producers = {sig: b.name for b in self.blocks for sig in b.outputs.values()}
+                bad = next(((sig, v) for sig, v in (where.get("bus") or {}).items()
+                            if not isinstance(v, (int, float)) or isinstance(v, bool)), None)
+                if bad is None:
+                    raise
+                failed = producers.get(bad[0], failed)
+                e = ValueError(f"its signal {bad[0]!r} is {bad[1]!r} ({type(bad[1]).__name__}), not a real number")
             raise BlockFailure(failed, t, e) from None
 
     def _run(self, n, dt, io, plan, progress) -> Result:

@@ -407,9 +407,16 @@ def check(sc: Scenario) -> None:
 
 # ---- the run ---------------------------------------------------------------------------------
 
-def _block_failure(sc: Scenario, controller: str, e: BlockFailure) -> ScenarioError:
+def _block_failure(sc: Scenario, controller: str, e: BlockFailure, spec: str | None = None) -> ScenarioError:
     """A block that failed at run time, as one line: a reference or S_d formula by its key and the
-    time (the formula is evaluated again there for its own message), any other block by name."""
+    time (the formula is evaluated again there for its own message), the controller by its file and
+    class, any other block by name."""
+    if e.block == "controller" and spec is not None:
+        from smarobot.models.errors import describe
+
+        who = loop.origin(loop.controller_class(sc, spec))
+        return ScenarioError(f"{sc.key(f'the run with {controller}')}: controller {who}: its equations (update and "
+                             f"output) at t = {e.t:g} s raised {describe(e.error)}")
     formulas = {"reference": [sc.reference.expr] if sc.reference.expr is not None else [],
                 "stiffness_reference": [row[2] for row in sc.stiffness.segments]}
     for text in formulas.get(e.block, []):
@@ -476,7 +483,7 @@ def _run_controllers(sc: Scenario, progress: bool) -> list:
                 except ExpressionError as e:
                     raise ScenarioError(f"{sc.key(_formula_key(sc, e.text))}: {e}") from None
                 except BlockFailure as e:
-                    raise _block_failure(sc, name, e) from None
+                    raise _block_failure(sc, name, e, c) from None
                 except loop.ControllerFailure as e:
                     raise ScenarioError(f"{sc.key(f'the run with {name}')}: {e}") from None
                 try:

@@ -29,6 +29,7 @@ import numbers
 from .block import (RESERVED_NAMES, TIME, Block, ModelError, Namespace, When, _shown, check_model_name, check_name,
                     check_text, symbol)
 from .equations import NotAnExpression, as_expression, problem
+from .errors import describe
 from .flat import Clock, Event, FlatModel, Variable
 from .sampled import COUNTER, OFFSET, PERIOD, SampledBlock
 from .units import parse_unit
@@ -127,10 +128,10 @@ class _Compiler:
             deriv = blk.deriv(*ns) or {}
             out = blk.output(*ns) or {}
             events = blk.events(*ns) or []
-        except ModelError:
+        except (ModelError, KeyboardInterrupt):
             raise
-        except Exception as e:  # a bug in the block's equations: say which block
-            raise ModelError(f"{self.where}: {own}: equations raised {type(e).__name__}: {e}") from e
+        except BaseException as e:  # noqa: BLE001 - a bug in the block's equations (SystemExit too): say which block
+            raise ModelError(f"{self.where}: {own}: equations raised {describe(e)}") from None
         deriv = self._exprs(own, "deriv()", deriv, set(blk.states), allowed)
         out = self._exprs(own, "output()", out, set(blk.outputs), allowed)
         whens, names = [], set()
@@ -164,10 +165,10 @@ class _Compiler:
         k = symbol(f"{bname}.{COUNTER}")
         try:
             upd = blk.update(k, *ns[1:])
-        except ModelError:
+        except (ModelError, KeyboardInterrupt):
             raise
-        except Exception as e:
-            raise ModelError(f"{self.where}: {own}: update() raised {type(e).__name__}: {e}") from e
+        except BaseException as e:  # noqa: BLE001 - user code, SystemExit too
+            raise ModelError(f"{self.where}: {own}: update() raised {describe(e)}") from None
         upd = {} if upd is None else upd
         if not isinstance(upd, dict):
             self.fail(f"{own}: update() must return a dict, got {type(upd).__name__}")

@@ -235,6 +235,12 @@ HOSTILE_CASES = [
     ("step-none-value", {"step": "        return {'V_sma2': None}"}, "step", "t = 0.15 s", "None (NoneType)"),
     ("step-bool-value", {"step": "        return {'V_sma2': True}"}, "step", "t = 0.15 s", "True (bool)"),
     ("step-huge-int", {"step": "        return {'V_sma2': 10**400}"}, "step", "t = 0.15 s", "(int)"),
+    ("step-array-value", {"top": "import numpy as np", "step": "        return {'V_sma2': np.array([1.0, 2.0])}"},
+     "step", "t = 0.15 s", "(ndarray)"),
+    ("step-0d-complex-array", {"top": "import numpy as np", "step": "        return {'V_sma2': np.array(1j)}"},
+     "step", "t = 0.15 s", "(ndarray)"),
+    ("step-numpy-nan", {"top": "import numpy as np", "step": "        return {'V_sma2': np.float64('nan')}"},
+     "step", "t = 0.15 s", "(float64)"),
     ("step-bad-mapping", {"top": _BAD_MAP, "step": "        return BadMap()"}, "step", "t = 0.15 s",
      "a value that cannot be read: LookupError"),
     ("step-bad-number", {"top": _BAD_NUM, "step": "        return {'V_sma2': BadNum(1.0)}"}, "step", "t = 0.15 s",
@@ -292,3 +298,58 @@ def test_an_output_declared_as_a_diagnostic_is_recorded(tmp_path):
     check(sc)
     run, = run_scenario(sc, progress=False)
     assert list(run.result["junk"][4:7]) == pytest.approx([0.2, 0.25, 0.3])
+
+
+# A controller that is a block of the block language: its declarations and equations are the user's code too.
+BLOCK_CONTROLLER = '''
+import sys
+import sympy as sp
+from smarobot.models import Memory, Param, Port, SampledBlock
+
+
+class B(SampledBlock):
+    params = {{"period": Param(0.05, "s", "sample period"), "g": Param(1.0, "1", "gain")}}
+    inputs = {{"x_meas": Port("mm", "measured position")}}
+    outputs = {{"V_sma2": Port("V", "command")}}
+    memories = {{"v": Memory(0.0, "V", "command")}}
+{attrs}
+
+    def update(self, k, x, u, p):
+{update}
+        return {{"v": p.g * u.x_meas / 100}}
+
+    def output(self, t, x, u, p):
+{output}
+        return {{"V_sma2": x.v}}
+'''
+
+# (id, parts, fragment); every message names the scenario file and ctrl.py:B
+BLOCK_CASES = [
+    ("update-raises", {"update": "        raise KeyError('upd')"}, "update() raised KeyError: 'upd'"),
+    ("update-exits", {"update": "        sys.exit(2)"}, "update() raised SystemExit (sys.exit(2)"),
+    ("output-raises", {"output": "        raise RuntimeError('out')"}, "equations raised RuntimeError: out"),
+    ("output-string", {"output": "        return {'V_sma2': 'x.v'}"}, "output()['V_sma2'] is a string"),
+    ("output-unknown-function", {"output": "        return {'V_sma2': sp.Function('f')(x.v)}"}, "the function f"),
+    ("output-zoo", {"output": "        return {'V_sma2': x.v / (x.v - x.v)}"}, "zoo, which is not a finite number"),
+    ("output-domain-error-at-run-time", {"output": "        return {'V_sma2': sp.log(x.v - 1)}"},
+     "its equations (update and output) at t = 0 s raised ValueError: math domain error"),
+    ("output-complex-at-run-time", {"output": "        return {'V_sma2': (x.v - 1) ** sp.Float(0.3)}"},
+     "(complex), not a real number"),
+    ("init-raises", {"attrs": "    def __init__(self, *a, **k):\n        raise RuntimeError('blk init')"},
+     "__init__ (making it, before the run, t = 0 s) raised RuntimeError: blk init"),
+    ("bad-unit", {"attrs": "    outputs = {'V_sma2': Port('V999999', 'command')}"}, "exponent 999999 of 'V'"),
+]
+
+
+@pytest.mark.parametrize("case, parts, fragment", BLOCK_CASES, ids=[c[0] for c in BLOCK_CASES])
+def test_a_failing_block_controller_is_one_line_with_status_1(case, parts, fragment, tmp_path, capsys):
+    from smarobot.tools.cli import main
+
+    code = {"attrs": "", "update": "", "output": ""} | parts
+    (tmp_path / "ctrl.py").write_text(BLOCK_CONTROLLER.format(**code))
+    path = tmp_path / "s.toml"
+    path.write_text(HOSTILE_SCENARIO.replace("ctrl.py:C", "ctrl.py:B"))
+    status = main(["run", str(path), "-o", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 1 and len(err.splitlines()) == 1, err
+    assert err.startswith(f"smarobot: error: {path}: ") and "ctrl.py:B" in err and fragment in err, err
