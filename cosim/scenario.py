@@ -388,8 +388,7 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
         seed=_seed(ck, data.get("seed", 1)), controllers=controllers, plant=_plant(ck, data.get("plant", {})),
         reference=reference, stiffness=stiffness,
         controller_parameters=_controller_parameters(ck, data.get("controller", {}), classes),
-        metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness, tuple(REGISTRY) + tuple(
-            n for n in classes if n not in REGISTRY)),
+        metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness, tuple(classes)),   # the run's own
         fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record,
         ablations=_ablations(ck, data.get("ablations", [])), sha256=sha256)
 

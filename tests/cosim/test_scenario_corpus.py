@@ -255,6 +255,8 @@ CASES = [
      "at least one sample"),
     ("metric-paper-unknown-controller", add('[[metrics]]\nkind = "rms_error"\nwindow = [1, 2]\npaper = { lqr = 1 }'),
      "metrics[1].paper.lqr", "unknown key"),
+    ("metric-paper-of-a-controller-not-run", add('[[metrics]]\nkind = "rms_error"\nwindow = [1, 2]\npaper = { pi = 1 }'),
+     "metrics[1].paper.pi", "one of the keys tde (unknown key)"),
     ("metric-paper-not-a-pair", add('[[metrics]]\nkind = "max_min_error"\nwindow = [1, 2]\npaper = { tde = 1 }'),
      "metrics[1].paper.tde", "[max, min]"),
     ("metric-names-twice", add('[[metrics]]\nkind = "rms_error"\nwindow = [5, 20]'), "metrics[1].name",
