@@ -109,7 +109,8 @@ def resolve(spec: str, base: Path | None = None) -> type:
 
 
 def _names(value) -> bool:
-    return isinstance(value, (tuple, list)) and all(isinstance(n, str) and n for n in value)
+    """A tuple or list of signal names (a dict: its keys, as a block declares its ports)."""
+    return isinstance(value, (tuple, list, dict)) and all(isinstance(n, str) and n for n in value)
 
 
 def check_class(cls, spec: str) -> None:
