@@ -83,6 +83,7 @@ from smarobot.models.errors import MAX_INT_DIGITS, SmarobotError, finite
 
 MAX_FILE_BYTES = 1 << 20
 MAX_ROWS = 200                # rows of [reference] and [stiffness] together (segments, pulses)
+MAX_ITEMS = {"controllers": 32, "metrics": 100, "fmus": 16, "record": 1000}   # each costs a run, a metric, an FMU
 MAX_VALUES = 50_000_000
 DIVIDES_RTOL = 1e-9
 PARAMETER_SCALE = 1e6
@@ -369,6 +370,9 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
     path = Path(path)
     ck = _Checker(path)
     ck.table(data, "", TOP_KEYS, required=("duration", "dt", "controllers", "reference"))
+    for key, limit in MAX_ITEMS.items():          # counted before any item is read (a controller file runs)
+        if isinstance(data.get(key), list) and len(data[key]) > limit:
+            ck.fail(key, f"at most {limit} entries, got {len(data[key])}")
     duration, dt = _timing(ck, data["duration"], data["dt"])
     controllers, classes = _controllers(ck, data["controllers"])
     record = _record(ck, data.get("record", []))

@@ -180,6 +180,12 @@ CASES = [
         f'[{i}, {i + 1}, "700 + ' + "+".join("(" + "+".join(f"sin({4 * g + k}*t)" for k in range(1, 5)) + ")"
                                              for g in range(20)) + '"]' for i in range(18)) + "]"),
      "stiffness.segments", "nodes together"),
+    ("controllers-33", edit('["tde"]', "[" + ", ".join(f'"c.py:C{i}"' for i in range(33)) + "]"), "controllers",
+     "at most 32 entries, got 33"),
+    ("metrics-101", GOOD + "".join(f'[[metrics]]\nkind = "rms_error"\nwindow = [5, 20]\nname = "m{i}"\n'
+                                   for i in range(101)), "metrics", "at most 100 entries"),
+    ("fmus-17", GOOD + "".join(f'[[fmus]]\nname = "f{i}"\nfmu = "FirstOrderLag"\n' for i in range(17)), "fmus",
+     "at most 16 entries"),
     ("stiffness-formula-too-long", add('[stiffness]\nkind = "closed_loop"\nsegments = [[1, 5, "700 + ' +
                                        "*".join(f"sin({i}*t)" for i in range(1, 120)) + '"]]'),
      "stiffness.segments[0][2]", "characters long"),
