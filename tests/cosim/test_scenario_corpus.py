@@ -91,6 +91,10 @@ CASES = [
      "plant.fmu", "not a zip archive"),
     ("plant-fmu-zip-not-fmu", lambda d: _with_zip(d, add('[plant]\nfmu = "{f}"')), "plant.fmu",
      "not a valid FMI 2.0 FMU"),
+    ("plant-fmu-10001-entries", lambda d: _with_entries(d, 10001, add('[plant]\nfmu = "{f}"')), "plant.fmu",
+     "entries, above the limit of 10000 for an FMU"),
+    ("fmus-fmu-10001-entries", lambda d: _with_entries(d, 10001, add('[[fmus]]\nname = "f"\nfmu = "{f}"')),
+     "fmus[0].fmu", "entries, above the limit of 10000 for an FMU"),
     ("plant-without-the-sensor", lambda d, lag: add(f'[plant]\nfmu = "{lag}"'), "wiring",
      "reads signal 'V_sensor', which nothing produces"),
     ("plant-without-the-pwm-driver", lambda d, lag: add(f'[plant]\nfmu = "{lag}"').replace('["tde"]', '["pi"]'),
@@ -378,6 +382,16 @@ def _with_zip(d, text):
         z.writestr("readme.txt", "not an FMU")
     p = d / "s.toml"
     p.write_text(text.replace("{f}", str(d / "junk.fmu")))
+    return p
+
+
+def _with_entries(d, n, text):
+    with zipfile.ZipFile(d / "many.fmu", "w") as z:
+        z.writestr("modelDescription.xml", "<fmiModelDescription/>")
+        for k in range(n):
+            z.writestr(f"resources/{k}", b"")
+    p = d / "s.toml"
+    p.write_text(text.replace("{f}", str(d / "many.fmu")))
     return p
 
 
