@@ -83,10 +83,15 @@ def resolve(spec: str | None = None) -> Diagram:
     where, _, attr = target.rpartition(":")
     from .block import Block
 
-    if isinstance(obj, type) and issubclass(obj, Diagram):
-        obj = obj()
-    elif isinstance(obj, Block) or isinstance(obj, type) and issubclass(obj, Block):
-        obj = block_diagram(obj)
+    try:                                      # a file's class: making it runs the user's __init__
+        if isinstance(obj, type) and issubclass(obj, Diagram):
+            obj = obj()
+        elif isinstance(obj, Block) or isinstance(obj, type) and issubclass(obj, Block):
+            obj = block_diagram(obj)
+    except (ModelError, KeyboardInterrupt):
+        raise
+    except BaseException as e:                # noqa: BLE001 - SystemExit too
+        raise ModelError(f"{where}:{attr}: __init__ (making it) raised {_raised(e)}") from None
     if not isinstance(obj, Diagram):
         raise ModelError(f"{where}:{attr} is not a Diagram or a Block (it is {type(obj).__name__})")
     return obj

@@ -380,3 +380,46 @@ def test_integers_and_fractions_are_exact_in_c(factor, k, tmp_path):
 def test_units_outside_the_grammar_are_refused(unit, fragment):
     msg = rejected(diagram(unit=unit))
     assert fragment in msg and "\n" not in msg and "Lag" in msg, msg
+
+
+DIAGRAM_FILE = '''
+import sys
+from smarobot.models import Block, Diagram, State
+
+
+class L(Block):
+    states = {{"x": State(0.0)}}
+
+    def __init__(self, *a, **k):
+{block_init}
+        super().__init__(*a, **k)
+
+    def deriv(self, t, x, u, p):
+{deriv}
+        return {{"x": -x.x}}
+
+
+class D(Diagram):
+    def __init__(self):
+{diagram_init}
+        super().__init__(blocks={{"l": L()}})
+'''
+
+
+@pytest.mark.parametrize("target, parts, fragment", [
+    ("D", {"diagram_init": "        raise ValueError('diag')"}, "d.py:D: __init__ (making it) raised ValueError: diag"),
+    ("D", {"diagram_init": "        sys.exit(0)"}, "d.py:D: __init__ (making it) raised SystemExit (sys.exit(0)"),
+    ("D", {"block_init": "        raise RuntimeError('blk')"}, "__init__ (making it) raised RuntimeError: blk"),
+    ("L", {"block_init": "        sys.exit(3)"}, "d.py:L: __init__ (making it) raised SystemExit (sys.exit(3)"),
+    ("D", {"deriv": "        sys.exit(0)"}, "block 'l' (L): equations raised SystemExit"),
+    ("D", {"deriv": "        return {'x': 'x - 1'}"}, "deriv()['x'] is a string"),
+])
+def test_a_diagram_file_that_fails_is_one_line_with_status_1(target, parts, fragment, tmp_path, capsys):
+    from smarobot.tools.cli import main
+
+    code = {"block_init": "", "deriv": "", "diagram_init": ""} | parts
+    (tmp_path / "d.py").write_text(DIAGRAM_FILE.format(**code))
+    status = main(["export", f"{tmp_path / 'd.py'}:{target}", "-o", str(tmp_path / "x.fmu")])
+    err = capsys.readouterr().err
+    assert status == 1 and len(err.splitlines()) == 1 and fragment in err, err
+    assert not (tmp_path / "x.fmu").exists()
