@@ -117,6 +117,25 @@ def remove_stale_folders() -> list:
     return remove_stale(Path(tempfile.gettempdir()), UNZIP_PREFIX)
 
 
+def unpack(path: Path) -> str:
+    """The archive unpacked into a new folder of the temporary folder named by this process (pid), so a
+    folder a killed process leaves is removed at the next start (remove_stale_folders); one-line errors."""
+    path = Path(path)
+    folder = tempfile.mkdtemp(prefix=f"{UNZIP_PREFIX}{os.getpid()}-")
+    try:
+        extract(str(path), unzipdir=folder)
+    except OSError as e:                  # a full disk, a file that cannot be written
+        shutil.rmtree(folder, ignore_errors=True)
+        raise FmuError(f"{path.name}: cannot unpack the archive into {tempfile.gettempdir()} "
+                       f"({e.strerror or one_line(e)})") from None
+    except BaseException as e:            # fmpy's own refusals (illegal paths), zipfile's errors, Ctrl-C
+        shutil.rmtree(folder, ignore_errors=True)
+        if isinstance(e, KeyboardInterrupt):
+            raise
+        raise FmuError(f"{path.name}: cannot unpack the archive ({one_line(e)})") from None
+    return folder
+
+
 def model_description(path: str | Path):
     """fmpy's model description of an .fmu archive; FmuError (one line) if it is not one."""
     path = Path(path)
@@ -145,16 +164,9 @@ class FmuPlant:
         self.messages: list[str] = []
         self._reported = 0              # messages before this index belong to errors already raised
         remove_stale_folders()
-        self.unzipped = tempfile.mkdtemp(prefix=f"{UNZIP_PREFIX}{os.getpid()}-")
+        self.unzipped = unpack(self.path)
         self.fmu = None
         try:
-            try:
-                extract(str(self.path), unzipdir=self.unzipped)
-            except OSError as e:          # a full disk, a file that cannot be written
-                raise FmuError(f"{self.path.name}: cannot unpack the archive into {tempfile.gettempdir()} "
-                               f"({e.strerror or one_line(e)})") from None
-            except Exception as e:        # noqa: BLE001 - fmpy's own refusals (illegal paths), zipfile's errors
-                raise FmuError(f"{self.path.name}: cannot unpack the archive ({one_line(e)})") from None
             self._callbacks = callbacks(self._log)
             try:
                 self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipped,

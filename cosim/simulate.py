@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import math
+import shutil
 
 from fmpy import simulate_fmu
 
@@ -47,12 +48,18 @@ def run(fmu: str | Path, interface: str = "cs", stop_time: float | None = None, 
     outputs = [v.name for v in md.modelVariables if v.causality == "output"] or \
         [v.name for v in md.modelVariables if v.causality == "local" and not v.name.startswith("der(")]
     log = []
+    from .plant import remove_stale_folders, unpack
+
+    remove_stale_folders()
+    unzipped = unpack(fmu)            # named by this process: removed below, or at the next start if killed
     try:
-        result = simulate_fmu(str(fmu), fmi_type=fmi_type, stop_time=float(stop_time), output_interval=float(step),
+        result = simulate_fmu(unzipped, fmi_type=fmi_type, stop_time=float(stop_time), output_interval=float(step),
                               start_values=dict(start_values or {}), output=outputs, relative_tolerance=rtol,
                               record_events=False,
                               logger=lambda *a: log.append(a[-1].decode(errors="replace") if isinstance(a[-1], bytes) else str(a[-1])))
     except Exception as e:
         detail = "; ".join(log[-3:]) if log else str(e)
         raise SimulationFailed(f"{fmu.name}: {one_line(detail)}") from None
+    finally:
+        shutil.rmtree(unzipped, ignore_errors=True)
     return result, md
