@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from smarobot.models.errors import SmarobotError, finite
+from smarobot.models.errors import SmarobotError, finite, shown
 
 
 class ControllerError(SmarobotError, ValueError):
@@ -58,16 +58,16 @@ class Controller:
             default = getattr(self, name)
             if isinstance(default, bool):
                 if not isinstance(value, bool):
-                    raise ControllerError(f"{kind}.{name}: expected true or false, got {value!r}")
+                    raise ControllerError(f"{kind}.{name}: expected true or false, got {shown(value)}")
             elif isinstance(default, (int, float)):
                 if not isinstance(value, (int, float)) or isinstance(value, bool) or (
                         not finite(value) and not (isinstance(value, float) and math.isinf(value)
                                                    and not finite(default))):
-                    raise ControllerError(f"{kind}.{name}: expected a finite number, got {value!r}")
+                    raise ControllerError(f"{kind}.{name}: expected a finite number, got {shown(value)}")
             elif isinstance(default, tuple) and not isinstance(value, (list, tuple)):
-                raise ControllerError(f"{kind}.{name}: expected a list, got {value!r}")
+                raise ControllerError(f"{kind}.{name}: expected a list, got {shown(value)}")
             elif isinstance(default, str) and not isinstance(value, str):
-                raise ControllerError(f"{kind}.{name}: expected a string, got {value!r}")
+                raise ControllerError(f"{kind}.{name}: expected a string, got {shown(value)}")
         fields = {k: (tuple(map(_tuple, v)) if isinstance(v, list) else v) for k, v in values.items()}
         try:
             return dataclasses.replace(self, **fields)

@@ -35,7 +35,7 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from smarobot.models.block import TIME, Block, symbol
 from smarobot.models.diagram import Diagram, _Compiler
-from smarobot.models.errors import ModelError, SmarobotError, finite
+from smarobot.models.errors import ModelError, SmarobotError, finite, shown
 from smarobot.models.functions import CUSTOM_FUNCTIONS
 from smarobot.models.sampled import COUNTER, OFFSET, PERIOD
 
@@ -262,7 +262,7 @@ def with_params(block, values: dict):
             while f"{name}_{size}" in cls.params:
                 size += 1
             if len(value) != size:
-                raise BlockError(f"{kind}.{name}: expected a list of {size} numbers, got {value!r}")
+                raise BlockError(f"{kind}.{name}: expected a list of {size} numbers, got {shown(value)}")
             for i, v in enumerate(value):
                 merged[f"{name}_{i}"] = _number(kind, f"{name}[{i}]", v, cls.params[f"{name}_{i}"])
             continue
@@ -281,10 +281,10 @@ def _number(kind, name, value, decl) -> float:
     if isinstance(value, bool):
         if flag:
             return float(value)
-        raise BlockError(f"{kind}.{name}: expected a finite number, got {value!r}")
+        raise BlockError(f"{kind}.{name}: expected a finite number, got {shown(value)}")
     if not isinstance(value, (int, float)) or not finite(value):
         expected = "true, false, 0 or 1" if flag else "a finite number"
-        raise BlockError(f"{kind}.{name}: expected {expected}, got {value!r}")
+        raise BlockError(f"{kind}.{name}: expected {expected}, got {shown(value)}")
     return float(value)
 
 

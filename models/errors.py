@@ -56,3 +56,18 @@ def finite(value) -> bool:
         return math.isfinite(value) and not isinstance(value, complex)
     except (TypeError, ValueError, OverflowError):
         return False
+
+
+def shown(value, limit: int = 60) -> str:
+    """repr(value) for a message: one line, at most `limit` characters, an integer too long to print as
+    its number of digits, never raising."""
+    if isinstance(value, int) and not isinstance(value, bool) and not finite(value):
+        try:
+            return f"an integer of {len(str(abs(value)))} digits"
+        except ValueError:
+            return "an integer of more than 4300 digits"
+    try:
+        text = " ".join(repr(value).split())
+    except Exception:                          # noqa: BLE001 - a repr that raises, a nested huge integer
+        text = f"a {type(value).__name__}"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
