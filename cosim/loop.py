@@ -90,6 +90,9 @@ def resolve(spec: str, base: Path | None = None) -> type:
     where = spec.rpartition(":")[0]
     if not where.endswith(".py"):
         raise LoopError(f"controller {spec!r}: expected 'path/to/file.py:Class' (a .py file, then ':' and the class)")
+    key = _file_key(spec, base)
+    if key is not None and key in _LOADED:       # the file ran once for this content: the same class
+        return _LOADED[key]
     try:
         cls = load_object(spec, "controller", base)
     except ModelError as e:
@@ -97,7 +100,7 @@ def resolve(spec: str, base: Path | None = None) -> type:
     if isinstance(cls, type):
         try:
             _ORIGIN[cls] = spec
-        except TypeError:                    # pragma: no cover - a class that cannot be weakly referenced
+        except Exception:                    # noqa: BLE001 - a class that cannot be weakly referenced or hashed
             pass
     try:
         check_class(cls, spec)
@@ -105,7 +108,24 @@ def resolve(spec: str, base: Path | None = None) -> type:
         raise
     except BaseException as e:               # noqa: BLE001 - a declaration whose reading runs user code
         raise LoopError(f"controller {spec!r}: reading its declarations raised {describe(e)}") from None
+    if key is not None:
+        _LOADED[key] = cls
     return cls
+
+
+_LOADED: dict = {}       # (file, its mtime and size, class name) -> class: a controller file runs once
+
+
+def _file_key(spec: str, base) -> tuple | None:
+    where, _, attr = spec.rpartition(":")
+    path = Path(where)
+    if base is not None and not path.is_absolute():
+        path = Path(base) / path
+    try:
+        info = path.resolve().stat()
+    except (OSError, RuntimeError, ValueError):
+        return None
+    return (str(path.resolve()), info.st_mtime_ns, info.st_size, info.st_ino, attr)
 
 
 def _names(value) -> bool:
