@@ -528,8 +528,9 @@ def rows(result: SweepResult) -> tuple:
     return header, out
 
 
-def write_sweep(result: SweepResult, out_dir: Path, stem: str) -> list:
-    """<stem>.csv (one row per configuration and controller) and <stem>.json (strict)."""
+def write_sweep(result: SweepResult, out_dir: Path, stem: str, batch=None) -> list:
+    """<stem>.csv (one row per configuration and controller) and <stem>.json (strict); with a batch
+    (cosim.results.Batch) they appear when it commits, together with its other files."""
     from smarobot.cosim.results import atomic_write, versions, write_json
 
     header, table = rows(result)
@@ -539,7 +540,7 @@ def write_sweep(result: SweepResult, out_dir: Path, stem: str) -> list:
     for row in table:
         w.writerow([f"{v:.12g}" if isinstance(v, float) else v for v in row])
     text = buf.getvalue().encode()
-    csv_path = atomic_write(out_dir / f"{stem}.csv", lambda f: f.write(text))
+    csv_path = atomic_write(out_dir / f"{stem}.csv", lambda f: f.write(text), batch)
     meta = {
         "scenario": result.scenario,
         "params": [{"name": p.name, **({"values": p.values} if p.values is not None else {"lo": p.lo, "hi": p.hi})}
@@ -549,4 +550,4 @@ def write_sweep(result: SweepResult, out_dir: Path, stem: str) -> list:
                            enumerate(zip(result.configs, result.results))],
         "versions": versions(),
     }
-    return [csv_path, write_json(out_dir / f"{stem}.json", meta)]
+    return [csv_path, write_json(out_dir / f"{stem}.json", meta, batch)]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 def cmd_sweep(args) -> int:
     from smarobot.analysis.claims import summarise
-    from smarobot.cosim.results import prepare_folder
+    from smarobot.cosim.results import Batch, prepare_folder
     from smarobot.cosim.sweep import SweepError, configurations, parse_param, read_data, sweep, write_sweep
 
     if not args.param:
@@ -23,8 +23,9 @@ def cmd_sweep(args) -> int:
     result = sweep(args.scenario, params, samples=args.samples, seed=args.seed, summarise=summarise,
                    scheduler=args.scheduler, workers=args.workers, progress=not args.quiet, budget=budget)
     stem = f"{Path(args.scenario).stem}_sweep"
-    paths = write_sweep(result, out, stem)
-    paths.append(plot_sweep(result, out / f"{stem}.png"))
+    with Batch() as batch:                          # CSV, JSON and PNG appear together or not at all
+        paths = write_sweep(result, out, stem, batch)
+        paths.append(plot_sweep(result, out / f"{stem}.png", batch))
     errors = sum("error" in r for r in result.results)
     print(f"{Path(args.scenario).name}: {len(result.configs)} configurations of "
           f"{', '.join(p.name for p in params)}" + (f", {errors} raised" if errors else ""))
@@ -57,7 +58,7 @@ def _health_counts(result) -> dict:
     return counts
 
 
-def plot_sweep(result, path: Path) -> Path:
+def plot_sweep(result, path: Path, batch=None) -> Path:
     """Each metric against each swept parameter, one colour per controller; unhealthy runs hollow."""
     from smarobot.cosim.results import pyplot, save_figure
     from smarobot.cosim.sweep import rows
@@ -99,7 +100,7 @@ def plot_sweep(result, path: Path) -> Path:
     fig.suptitle(f"{Path(result.scenario).name}: {len(result.configs)} configurations (hollow: unhealthy run)",
                  fontsize=9)
     fig.tight_layout()
-    out = save_figure(fig, path)
+    out = save_figure(fig, path, batch=batch)
     plt.close(fig)
     return out
 
