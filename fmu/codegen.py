@@ -309,7 +309,23 @@ def _prepare(expr: sp.Expr) -> sp.Expr:
 
 
 def c_statements(printer: _CPrinter, targets: list, exprs: list, indent: str = "    ") -> str:
-    """`target = expr;` lines, sharing common subexpressions as local constants."""
+    """`target = expr;` lines, sharing common subexpressions as local constants. What cannot be printed
+    (models/equations.py refuses it in a declaration; a derivative taken for the Jacobian may still hold
+    it) is a one-line ModelError naming the targets."""
+    try:
+        return _c_statements(printer, targets, exprs, indent)
+    except ModelError as e:
+        raise ModelError(f"{_targets(targets)}: {e}") from None
+    except Exception as e:                 # noqa: BLE001 - SymPy's printer errors (PrintMethodNotImplementedError)
+        raise ModelError(f"{_targets(targets)}: cannot be printed as C ({' '.join(str(e).split())[:200]})") from None
+
+
+def _targets(targets) -> str:
+    shown = ", ".join(targets[:3]) + (f", ... ({len(targets)})" if len(targets) > 3 else "")
+    return f"the C of {shown}"
+
+
+def _c_statements(printer: _CPrinter, targets: list, exprs: list, indent: str = "    ") -> str:
     if not exprs:
         return ""
     subs, reduced = sp.cse([_prepare(e) for e in exprs], symbols=sp.numbered_symbols("s"), order="none")

@@ -36,11 +36,11 @@ EXACT_INTEGER = 2 ** 53           # every integer up to this is a double; beyond
 
 _FUNCTIONS = (sp.exp, sp.log, sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan, sp.atan2, sp.sinh, sp.cosh,
               sp.tanh, sp.asinh, sp.acosh, sp.atanh, sp.Abs, sp.sign, sp.floor, sp.ceiling, sp.erf, sp.erfc,
-              sp.Min, sp.Max, sp.Heaviside, sp.gamma, sp.loggamma)
+              sp.Min, sp.Max, sp.Heaviside)
 ALLOWED = (sp.Symbol, sp.Add, sp.Mul, sp.Pow, sp.Piecewise, ExprCondPair, Relational, And, Or, Not, Xor, sp.ITE,
            BooleanTrue, BooleanFalse, *_FUNCTIONS, *(f for f in CUSTOM_FUNCTIONS.values() if isinstance(f, type)))
 ALLOWED_NAMES = ("+ - * / **, exp, log, sin, cos, tan, asin, acos, atan, atan2, sinh, cosh, tanh, asinh, acosh, "
-                 "atanh, Abs, sign, floor, ceiling, erf, erfc, Min, Max, Heaviside, gamma, loggamma, Piecewise with "
+                 "atanh, Abs, sign, floor, ceiling, erf, erfc, Min, Max, Heaviside, Piecewise with "
                  "a default (True) branch, pi, E and " + ", ".join(CUSTOM_FUNCTIONS))
 
 
