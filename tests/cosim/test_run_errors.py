@@ -6,6 +6,7 @@ import shutil
 import zipfile
 
 import pytest
+from pathlib import Path
 
 from smarobot.cosim.plant import FmuError, FmuPlant
 from smarobot.cosim.runner import run_scenario
@@ -238,3 +239,23 @@ def test_a_build_leaves_no_folder_and_keeps_the_compiler_temporaries_inside_it(t
     assert sorted(p.name for p in out.iterdir()) == ["Lag.fmu", "Lag.fmu.lock"]      # the lock stays, by design
     used = log.read_text().split()
     assert used and all(u.startswith(str(out / ".smarobot-build-")) for u in used), used
+
+
+def test_a_run_killed_with_sigkill_leaves_a_folder_the_next_start_removes(fmu_path, tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    from smarobot.fmu.build import remove_stale
+
+    child = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom smarobot.cosim.plant import FmuPlant\n"
+                              f"p = FmuPlant({str(fmu_path('Thermostat'))!r})\nprint(p.unzipped, flush=True)\n"
+                              "time.sleep(120)\n"], stdout=subprocess.PIPE, text=True,
+                             env={**os.environ, "TMPDIR": str(tmp_path)})
+    unzipped = child.stdout.readline().strip()
+    assert unzipped.startswith(str(tmp_path / f"smarobot-fmu-{child.pid}-"))
+    child.send_signal(signal.SIGKILL)
+    child.wait()
+    assert os.path.isdir(unzipped)                      # SIGKILL: the process could not remove it
+    assert remove_stale(tmp_path, "smarobot-fmu-") == [Path(unzipped)]
+    assert not os.path.exists(unzipped)
