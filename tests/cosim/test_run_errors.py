@@ -4,9 +4,9 @@ FMI call and the FMU's own log message, on every call path (the fast ones includ
 import os
 import shutil
 import zipfile
+from pathlib import Path
 
 import pytest
-from pathlib import Path
 
 from smarobot.cosim.plant import FmuError, FmuPlant
 from smarobot.cosim.runner import run_scenario
