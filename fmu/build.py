@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import glob
 import os
 import secrets
 import threading
@@ -185,22 +186,29 @@ def build_fmu(model: FlatModel | Diagram, path: str | os.PathLike | None = None,
 BUILD_PREFIX = ".smarobot-build-"     # + pid + "-" + random: a build's sources, objects and compiler temporaries
 
 
-def remove_stale(folder: Path, prefix: str) -> list:
-    """Remove the folders `prefix<pid>-*` in `folder` whose process is gone (killed with SIGKILL, it
-    could not remove them itself); those of living processes, and other users', are left alone."""
+def remove_stale(folder: Path, prefix: str, sep: str = "-") -> list:
+    """Remove the folders `prefix<pid><sep>*` in `folder` (with sep ".", the files: replace_atomically's
+    temporaries) whose process is gone (killed with SIGKILL, it could not remove them itself); those of
+    living processes, and other users', are left alone."""
     removed = []
     try:
-        entries = list(Path(folder).glob(f"{prefix}*-*"))
+        entries = list(Path(folder).glob(f"{glob.escape(prefix)}*{sep}*"))
     except OSError:
         return removed
     for entry in entries:
-        pid = entry.name[len(prefix):].partition("-")[0]
+        pid = entry.name[len(prefix):].partition(sep)[0]
         if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
             continue
         try:
-            if entry.is_dir() and not entry.is_symlink() and entry.stat().st_uid == os.getuid():
+            if entry.is_symlink() or entry.lstat().st_uid != os.getuid():
+                continue
+            if sep == "-" and entry.is_dir():
                 shutil.rmtree(entry, ignore_errors=True)
-                removed.append(entry)
+            elif sep == "." and entry.is_file() and entry.name.endswith(".tmp"):
+                entry.unlink()
+            else:
+                continue
+            removed.append(entry)
         except OSError:
             pass
     return removed
@@ -219,6 +227,7 @@ def _alive(pid: int) -> bool:
 def _build(model: FlatModel, path: Path, folder: str, suffix: str, extra_flags) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale(path.parent, BUILD_PREFIX)
+    remove_stale(path.parent, f".{path.name}.", sep=".")      # a killed build's half-written archive
     # the build folder sits beside the FMU (build/), and the compiler's own temporaries inside it
     # (TMPDIR): a build killed with SIGKILL leaves one hidden folder there, removed at the next build
     with locked(path), tempfile.TemporaryDirectory(prefix=f"{BUILD_PREFIX}{os.getpid()}-", dir=path.parent) as tmp:
