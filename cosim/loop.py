@@ -33,6 +33,7 @@ from __future__ import annotations
 import inspect
 import math
 import numbers
+import warnings
 import weakref
 from collections.abc import Mapping
 from pathlib import Path
@@ -240,7 +241,10 @@ def make(cls, dt: float, values: dict, where: str):
             timing = {"period": dt} if "period" in cls.params else {}
             return NativeBlock(with_params(cls, {**timing, **values}), dt)
         if issubclass(cls, Controller):
-            return Guarded(cls(dt=dt).with_params(**values), origin(cls))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                made = cls(dt=dt).with_params(**values)
+            return Guarded(made, origin(cls))
         kwargs = dict(values)
         try:
             takes_dt = "dt" in inspect.signature(cls).parameters
@@ -249,7 +253,10 @@ def make(cls, dt: float, values: dict, where: str):
         if takes_dt:
             kwargs.setdefault("dt", dt)
         try:
-            return Guarded(cls(**kwargs), origin(cls))
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                made = cls(**kwargs)
+            return Guarded(made, origin(cls))
         except TypeError as e:               # a plain class that does not take these parameters
             raise LoopError(f"{where}: {cls.__name__}(...) rejected the parameters {sorted(values)}: "
                             f"{describe(e)}") from None
@@ -289,7 +296,9 @@ class Guarded:
 
     def reset(self):
         try:
-            self._reset()
+            with warnings.catch_warnings():      # a warning printed by user code would break the one line
+                warnings.simplefilter("ignore")
+                self._reset()
         except KeyboardInterrupt:
             raise
         except BaseException as e:           # noqa: BLE001 - user code
@@ -298,7 +307,9 @@ class Guarded:
 
     def step(self, t, u):
         try:
-            y = self._step(t, u)
+            with warnings.catch_warnings():      # an overflow warning: the non-finite value is refused below
+                warnings.simplefilter("ignore")
+                y = self._step(t, u)
         except KeyboardInterrupt:
             raise
         except BaseException as e:           # noqa: BLE001 - user code

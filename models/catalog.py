@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import warnings
 from pathlib import Path
 
 from .block import ModelError
@@ -115,7 +116,9 @@ def load_object(target: str, what: str, base: Path | None = None):
         mod_spec = importlib.util.spec_from_file_location(path.stem, path)
         module = importlib.util.module_from_spec(mod_spec)
         try:
-            mod_spec.loader.exec_module(module)
+            with warnings.catch_warnings():      # the file's own warnings: not lines of smarobot's output
+                warnings.simplefilter("ignore")
+                mod_spec.loader.exec_module(module)
         except KeyboardInterrupt:
             raise
         except BaseException as e:          # noqa: BLE001 - the file's own code: SystemExit too
