@@ -25,6 +25,7 @@ from sympy.logic.boolalg import BooleanAtom, BooleanFunction
 
 import math
 import numbers
+import warnings
 
 from .block import (RESERVED_NAMES, TIME, Block, ModelError, Namespace, When, _shown, check_model_name, check_name,
                     check_text, symbol)
@@ -125,9 +126,11 @@ class _Compiler:
         ns = (TIME, Namespace(own, "state", x), Namespace(own, "input", u), Namespace(own, "parameter", p))
         allowed = {TIME, *p.values(), *x.values(), *u.values()}
         try:
-            deriv = blk.deriv(*ns) or {}
-            out = blk.output(*ns) or {}
-            events = blk.events(*ns) or []
+            with warnings.catch_warnings():     # a warning the block's code prints is not a line of ours
+                warnings.simplefilter("ignore")
+                deriv = blk.deriv(*ns) or {}
+                out = blk.output(*ns) or {}
+                events = blk.events(*ns) or []
         except (ModelError, KeyboardInterrupt):
             raise
         except BaseException as e:  # noqa: BLE001 - a bug in the block's equations (SystemExit too): say which block
@@ -164,7 +167,9 @@ class _Compiler:
         """A sampled block's update(k, x, u, p), checked like an event update."""
         k = symbol(f"{bname}.{COUNTER}")
         try:
-            upd = blk.update(k, *ns[1:])
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                upd = blk.update(k, *ns[1:])
         except (ModelError, KeyboardInterrupt):
             raise
         except BaseException as e:  # noqa: BLE001 - user code, SystemExit too
