@@ -83,6 +83,15 @@ def check_archive(path: Path) -> None:
     MAX_FMU_ENTRIES entries and MAX_FMU_MB MiB uncompressed (zipfile stops each entry at its declared
     size, so the sum is what extraction can write), modelDescription.xml at most MAX_DESCRIPTION_MB."""
     entries, megabytes = _limit("SMAROBOT_FMU_MAX_ENTRIES", MAX_FMU_ENTRIES), _limit("SMAROBOT_FMU_MAX_MB", MAX_FMU_MB)
+    try:                          # the count from the end record first: a directory of millions of entries is
+        with open(path, "rb") as f:   # refused before zipfile parses it into memory
+            end = zipfile._EndRecData(f)
+        declared = end[zipfile._ECD_ENTRIES_TOTAL] if end else 0
+    except (OSError, AttributeError, IndexError, TypeError, ValueError):
+        declared = 0
+    if declared > entries:
+        raise FmuError(f"{path}: the archive has {declared} entries, above the limit of {entries} for an FMU "
+                       f"(SMAROBOT_FMU_MAX_ENTRIES raises it)")
     try:
         with zipfile.ZipFile(path) as z:
             infos = z.infolist()
