@@ -282,6 +282,7 @@ class Guarded:
         try:
             inputs, outputs = getattr(inner, "inputs"), getattr(inner, "outputs")
             units = getattr(inner, "units", {})
+            self._reset, self._step = inner.reset, inner.step
         except KeyboardInterrupt:
             raise
         except BaseException as e:           # noqa: BLE001
@@ -292,7 +293,6 @@ class Guarded:
         self.inputs, self.outputs = tuple(inputs), tuple(outputs)
         self.units = {k: v for k, v in units.items() if isinstance(k, str) and isinstance(v, str)} \
             if isinstance(units, dict) else {}
-        self._reset, self._step = inner.reset, inner.step
 
     def reset(self):
         try:
