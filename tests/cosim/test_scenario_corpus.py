@@ -444,3 +444,60 @@ def test_usage_errors_are_one_line_with_status_2(args, fragment, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and fragment in err, err
+
+
+# Every number of a scenario that uses every table, replaced by each hostile value: the run either is valid
+# or ends with status 1 and one line; never a traceback (31 positions x 12 values).
+FULL = '''title = "t"
+duration = 20.0
+dt = 0.05
+seed = 1
+controllers = ["estimated_force"]
+[plant]
+parameters = { "flex.adc_bits" = 12 }
+[reference]
+kind = "sine"
+segments = [[1, 10, 30, 5, 0.1]]
+initial = 30.0
+[stiffness]
+kind = "open_loop"
+pulses = [[2, 4, 1.0]]
+[controller.estimated_force]
+V_max = 6.0
+D_e = [-5.0, -2.5, -1.0, -0.5, 0.0, 0.5, 1.0, 2.5, 5.0]
+[controller.reader]
+V_min = 2.66
+[controller.estimator]
+mismatch = 1.0
+[[metrics]]
+kind = "max_min_error"
+window = [5, 20]
+paper = { estimated_force = [1.0, -1.0] }
+tolerance = 1.0
+[[fmus]]
+name = "f"
+fmu = "FirstOrderLag"
+parameters = { "lag.T" = 1.0 }
+'''
+HOSTILE_VALUES = [BIG, "-" + BIG, "1e400", "nan", "true", '"x"', "[]", "{}", "1979-05-27", f"[{BIG}]", "-0.0", "1e-400"]
+
+
+@pytest.mark.parametrize("value", HOSTILE_VALUES, ids=["big", "-big", "1e400", "nan", "bool", "string", "list", "table",
+                                                       "date", "list-of-big", "-0.0", "1e-400"])
+def test_every_number_replaced_by_a_hostile_value_is_one_line_or_runs(value, tmp_path, capsys):
+    import re
+
+    positions = [(m.start(), m.end()) for m in re.finditer(r"(?<![\w.\"])-?\d+(\.\d+)?(?![\w.\"])", FULL)]
+    assert len(positions) == 31
+    path, out = tmp_path / "s.toml", tmp_path / "out"
+    for a, b in positions:
+        path.write_text(FULL[:a] + value + FULL[b:])
+        try:
+            code = main(["run", str(path), "-o", str(out), "--quiet"])
+        except BaseException as e:                       # noqa: BLE001 - the point of the test
+            pytest.fail(f"{FULL[max(0, a - 30):a]!r} <- {value[:12]}: raised {type(e).__name__}: {e}")
+        err = capsys.readouterr().err
+        assert code in (0, 1) and len(err.splitlines()) <= 1 and (code == 0) == (err == ""), \
+            (FULL[max(0, a - 30):a], value[:12], code, err)
+        if code == 1:
+            assert err.startswith(f"smarobot: error: {path}: "), err
