@@ -73,15 +73,17 @@ else:  # pragma: no cover
 
 from smarobot.controllers import (REGISTRY, Controller, ControllerError, FlexSensorReader, SelfSensingStiffness,
                                   StiffnessSmcRbf)
-from smarobot.controllers.expressions import ExpressionError, parse
+from smarobot.controllers.expressions import MAX_NODES, ExpressionError, tree_size, with_derivatives
 from smarobot.controllers.references import POSITION_OUTPUTS
 from smarobot.cosim import loop
 from smarobot.cosim.blocks import BlockError, with_params
 from smarobot.models.block import Block
 from smarobot.models.catalog import DEFAULT
-from smarobot.models.errors import SmarobotError
+from smarobot.models.errors import MAX_INT_DIGITS, SmarobotError, finite
 
 MAX_FILE_BYTES = 1 << 20
+MAX_ROWS = 200                # rows of [reference] and [stiffness] together (segments, pulses)
+MAX_ITEMS = {"controllers": 32, "metrics": 100, "fmus": 16, "record": 1000}   # each costs a run, a metric, an FMU
 MAX_VALUES = 50_000_000
 DIVIDES_RTOL = 1e-9
 PARAMETER_SCALE = 1e6
@@ -213,8 +215,11 @@ def join(key: str, part) -> str:
 
 
 def _repr(value, limit=60) -> str:
+    if isinstance(value, int) and not isinstance(value, bool) and not finite(value):
+        return f"an integer of {len(str(abs(value)))} digits"
     text = repr(value)
     return text if len(text) <= limit else text[:limit - 3] + "..."
+
 
 
 class _Checker:
@@ -239,8 +244,10 @@ class _Checker:
         return data
 
     def number(self, value, key, positive=False, minimum=None):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            self.fail(key, "a finite number", value)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not finite(value):
+            self.fail(key, "a finite number" + (f" (an integer of at most {MAX_INT_DIGITS} digits)"
+                                                if isinstance(value, int) and not isinstance(value, bool) else ""),
+                      value)
         if positive and not value > 0:
             self.fail(key, "a positive number", value)
         if minimum is not None and value < minimum:
@@ -282,6 +289,9 @@ class _Checker:
         kinds = kinds or {}
         if not isinstance(value, list) or not value:
             self.fail(key, f"a non-empty list of [{', '.join(columns)}] rows", value)
+        if len(value) > MAX_ROWS:                # counted before any row is read
+            self.fail(key, f"at most {MAX_ROWS} rows (each is a branch the loop's blocks compile and evaluate at "
+                           f"every step), got {len(value)} rows")
         out = []
         for i, row in enumerate(value):
             if not (isinstance(row, list) and len(row) == len(columns)):
@@ -293,11 +303,13 @@ class _Checker:
             out.append(cells)
         return tuple(out)
 
-    def expression(self, value, key):
+    def expression(self, value, key, derivatives=0):
+        """A formula in t, parsed and, for a reference, differentiated as the runner will (the node
+        budget of controllers/expressions.py checked here, before any work)."""
         if not isinstance(value, str):
             self.fail(key, "a formula in t (a string)", value)
         try:
-            parse(value)
+            with_derivatives(value, derivatives)
         except ExpressionError as e:
             self.fail(key, f"a formula in t ({e})")
         return value
@@ -340,6 +352,9 @@ def read(path: Path) -> tuple:
         raise ScenarioError(f"{where}: not valid TOML: {' '.join(str(e).split())}") from None
     except RecursionError:
         raise ScenarioError(f"{where}: not valid TOML: arrays or tables nested too deeply") from None
+    except ValueError as e:             # an integer beyond Python's int-from-text limit (4300 digits)
+        raise ScenarioError(f"{where}: not valid TOML here: {' '.join(str(e).split())[:120]} (numbers in a "
+                            f"scenario are finite: integers of at most {MAX_INT_DIGITS} digits)") from None
 
 
 def load(path: str | Path) -> Scenario:
@@ -355,6 +370,9 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
     path = Path(path)
     ck = _Checker(path)
     ck.table(data, "", TOP_KEYS, required=("duration", "dt", "controllers", "reference"))
+    for key, limit in MAX_ITEMS.items():          # counted before any item is read (a controller file runs)
+        if isinstance(data.get(key), list) and len(data[key]) > limit:
+            ck.fail(key, f"at most {limit} entries, got {len(data[key])}")
     duration, dt = _timing(ck, data["duration"], data["dt"])
     controllers, classes = _controllers(ck, data["controllers"])
     record = _record(ck, data.get("record", []))
@@ -362,14 +380,19 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
     _budget(ck, duration, dt, len(controllers), len(POSITION_OUTPUTS) + len(FlexSensorReader.outputs)
             + len(record))
     stiffness = _stiffness(ck, data.get("stiffness", {"kind": "none"}))
+    reference = _reference(ck, data["reference"], duration, dt)
+    rows = len(reference.segments) + len(stiffness.pulses) + len(stiffness.segments)
+    if rows > MAX_ROWS:
+        part = "stiffness.pulses" if stiffness.pulses else "stiffness.segments"
+        ck.fail(part, f"at most {MAX_ROWS} rows in [reference] and [stiffness] together, got "
+                      f"{len(reference.segments)} + {rows - len(reference.segments)} = {rows}")
     return Scenario(
         path=path, title=ck.string(data.get("title", path.stem), "title", line=True),
         figure=ck.string(data.get("figure", ""), "figure", line=True), duration=duration, dt=dt,
         seed=_seed(ck, data.get("seed", 1)), controllers=controllers, plant=_plant(ck, data.get("plant", {})),
-        reference=_reference(ck, data["reference"], duration, dt), stiffness=stiffness,
+        reference=reference, stiffness=stiffness,
         controller_parameters=_controller_parameters(ck, data.get("controller", {}), classes, dt),
-        metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness, tuple(REGISTRY) + tuple(
-            n for n in classes if n not in REGISTRY)),
+        metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness, tuple(classes)),   # the run's own
         fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record,
         ablations=_ablations(ck, data.get("ablations", [])), sha256=sha256)
 
@@ -398,8 +421,8 @@ def _budget(ck, duration, dt, controllers, signals):
 
 
 def _seed(ck, seed) -> int:
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        ck.fail("seed", "a non-negative integer", seed)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2 ** 53:
+        ck.fail("seed", "a non-negative integer below 2^53 (a double holds it exactly)", seed)
     return seed
 
 
@@ -444,7 +467,7 @@ def _reference(ck, ref, duration, dt) -> Reference:
             if not 0 <= row[4] <= 0.5 / dt:
                 ck.fail(f"reference.segments[{i}][4]", f"a frequency in [0, {0.5 / dt:g}] Hz (the Nyquist "
                                                        f"frequency of dt = {dt:g} s)", row[4])
-    expr = ck.expression(ref.get("expr"), "reference.expr") if kind == "expr" else None
+    expr = ck.expression(ref.get("expr"), "reference.expr", derivatives=2) if kind == "expr" else None
     return Reference(kind=kind, segments=segments, expr=expr, **values)
 
 
@@ -456,6 +479,11 @@ def _stiffness(ck, st) -> Stiffness:
     if kind in STIFFNESS_ROWS:
         part = STIFFNESS_KEYS[kind][0]
         rows = ck.rows(st.get(part), f"stiffness.{part}", STIFFNESS_ROWS[kind], {"expr": "expr"})
+    if kind == "closed_loop":                 # the S_d formulas compile into one block: their nodes together
+        nodes = sum(tree_size(with_derivatives(row[2])[0]) for row in rows)
+        if nodes > MAX_NODES:
+            ck.fail("stiffness.segments", f"formulas of at most {MAX_NODES} nodes together (they compile into one "
+                                          f"block), got {nodes}")
     initial = ck.number(st["initial"], "stiffness.initial", positive=True) if "initial" in st else None
     return Stiffness(kind, pulses=rows if kind == "open_loop" else (),
                      segments=rows if kind == "closed_loop" else (), initial=initial)
@@ -532,11 +560,11 @@ def _parameter_scale(ck, key, value, default):
     if isinstance(default, bool) or not isinstance(default, (int, float, tuple)):
         return
     defaults = [d for d in _flat(default) if isinstance(d, (int, float)) and not isinstance(d, bool)]
-    if not defaults or any(not math.isfinite(d) for d in defaults):
+    if not defaults or any(not finite(d) for d in defaults):
         return                                   # an unbounded default (a limit of inf): any number
     bound = PARAMETER_SCALE * max(1.0, *(abs(d) for d in defaults))
     for v in _flat(value):
-        if isinstance(v, (int, float)) and not isinstance(v, bool) and not (math.isfinite(v) and abs(v) <= bound):
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and not (finite(v) and abs(v) <= bound):
             ck.fail(key, f"a finite number with magnitude at most {bound:g} ({PARAMETER_SCALE:g} times the "
                          f"default {_repr(default, 30)})", v)
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import warnings
 from pathlib import Path
 
 from .block import ModelError
@@ -83,10 +84,15 @@ def resolve(spec: str | None = None) -> Diagram:
     where, _, attr = target.rpartition(":")
     from .block import Block
 
-    if isinstance(obj, type) and issubclass(obj, Diagram):
-        obj = obj()
-    elif isinstance(obj, Block) or isinstance(obj, type) and issubclass(obj, Block):
-        obj = block_diagram(obj)
+    try:                                      # a file's class: making it runs the user's __init__
+        if isinstance(obj, type) and issubclass(obj, Diagram):
+            obj = obj()
+        elif isinstance(obj, Block) or isinstance(obj, type) and issubclass(obj, Block):
+            obj = block_diagram(obj)
+    except (ModelError, KeyboardInterrupt):
+        raise
+    except BaseException as e:                # noqa: BLE001 - SystemExit too
+        raise ModelError(f"{where}:{attr}: __init__ (making it) raised {_raised(e)}") from None
     if not isinstance(obj, Diagram):
         raise ModelError(f"{where}:{attr} is not a Diagram or a Block (it is {type(obj).__name__})")
     return obj
@@ -110,15 +116,33 @@ def load_object(target: str, what: str, base: Path | None = None):
         mod_spec = importlib.util.spec_from_file_location(path.stem, path)
         module = importlib.util.module_from_spec(mod_spec)
         try:
-            mod_spec.loader.exec_module(module)
-        except Exception as e:
-            raise ModelError(f"{where}: cannot load: {type(e).__name__}: {e}") from None
+            with warnings.catch_warnings():      # the file's own warnings: not lines of smarobot's output
+                warnings.simplefilter("ignore")
+                mod_spec.loader.exec_module(module)
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:          # noqa: BLE001 - the file's own code: SystemExit too
+            raise ModelError(f"{where}: cannot load: importing the file (which runs its code, for {what} "
+                             f"{attr}) raised {_raised(e)}") from None
     else:
         try:
             module = importlib.import_module(where)
-        except ImportError as e:
-            raise ModelError(f"cannot import module {where!r} for {what} {target!r}: {e}") from None
-    obj = getattr(module, attr, None)
+        except KeyboardInterrupt:
+            raise
+        except BaseException as e:          # noqa: BLE001
+            raise ModelError(f"cannot import module {where!r} for {what} {target!r}: {_raised(e)}") from None
+    try:
+        obj = getattr(module, attr, None)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as e:              # noqa: BLE001 - a module __getattr__
+        raise ModelError(f"{where}: reading {attr} raised {_raised(e)}") from None
     if obj is None:
         raise ModelError(f"{where} has no {what} {attr!r}")
     return obj
+
+
+def _raised(e: BaseException) -> str:
+    from .errors import describe
+
+    return describe(e)

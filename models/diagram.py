@@ -25,9 +25,12 @@ from sympy.logic.boolalg import BooleanAtom, BooleanFunction
 
 import math
 import numbers
+import warnings
 
 from .block import (RESERVED_NAMES, TIME, Block, ModelError, Namespace, When, _shown, check_model_name, check_name,
                     check_text, symbol)
+from .equations import NotAnExpression, as_expression, problem
+from .errors import describe
 from .flat import Clock, Event, FlatModel, Variable
 from .sampled import COUNTER, OFFSET, PERIOD, SampledBlock
 from .units import parse_unit
@@ -123,13 +126,15 @@ class _Compiler:
         ns = (TIME, Namespace(own, "state", x), Namespace(own, "input", u), Namespace(own, "parameter", p))
         allowed = {TIME, *p.values(), *x.values(), *u.values()}
         try:
-            deriv = blk.deriv(*ns) or {}
-            out = blk.output(*ns) or {}
-            events = blk.events(*ns) or []
-        except ModelError:
+            with warnings.catch_warnings():     # a warning the block's code prints is not a line of ours
+                warnings.simplefilter("ignore")
+                deriv = blk.deriv(*ns) or {}
+                out = blk.output(*ns) or {}
+                events = blk.events(*ns) or []
+        except (ModelError, KeyboardInterrupt):
             raise
-        except Exception as e:  # a bug in the block's equations: say which block
-            raise ModelError(f"{self.where}: {own}: equations raised {type(e).__name__}: {e}") from e
+        except BaseException as e:  # noqa: BLE001 - a bug in the block's equations (SystemExit too): say which block
+            raise ModelError(f"{self.where}: {own}: equations raised {describe(e)}") from None
         deriv = self._exprs(own, "deriv()", deriv, set(blk.states), allowed)
         out = self._exprs(own, "output()", out, set(blk.outputs), allowed)
         whens, names = [], set()
@@ -162,11 +167,13 @@ class _Compiler:
         """A sampled block's update(k, x, u, p), checked like an event update."""
         k = symbol(f"{bname}.{COUNTER}")
         try:
-            upd = blk.update(k, *ns[1:])
-        except ModelError:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                upd = blk.update(k, *ns[1:])
+        except (ModelError, KeyboardInterrupt):
             raise
-        except Exception as e:
-            raise ModelError(f"{self.where}: {own}: update() raised {type(e).__name__}: {e}") from e
+        except BaseException as e:  # noqa: BLE001 - user code, SystemExit too
+            raise ModelError(f"{self.where}: {own}: update() raised {describe(e)}") from None
         upd = {} if upd is None else upd
         if not isinstance(upd, dict):
             self.fail(f"{own}: update() must return a dict, got {type(upd).__name__}")
@@ -188,11 +195,15 @@ class _Compiler:
         result = {}
         for k, e in given.items():
             try:
-                e = sp.sympify(e)
-            except (sp.SympifyError, TypeError) as err:
-                self.fail(f"{own}: {what}[{k!r}] is not an expression: {err}")
+                e = as_expression(e)            # never sympify: a string would be evaluated
+            except NotAnExpression as err:
+                self.fail(f"{own}: {what}[{k!r}] {err}")
             if isinstance(e, (Relational, BooleanFunction, BooleanAtom)):
-                self.fail(f"{own}: {what}[{k!r}] is a condition ({e}); give a real-valued expression")
+                self.fail(f"{own}: {what}[{k!r}] is a condition ({' '.join(str(e).split())[:60]}); give a real-valued "
+                          f"expression")
+            why = problem(e)
+            if why:
+                self.fail(f"{own}: {what}[{k!r}] {why}")
             foreign = e.free_symbols - allowed
             if foreign:
                 self.fail(f"{own}: {what}[{k!r}] uses symbols that are not the block's own: "

@@ -91,6 +91,10 @@ CASES = [
      "plant.fmu", "not a zip archive"),
     ("plant-fmu-zip-not-fmu", lambda d: _with_zip(d, add('[plant]\nfmu = "{f}"')), "plant.fmu",
      "not a valid FMI 2.0 FMU"),
+    ("plant-fmu-10001-entries", lambda d: _with_entries(d, 10001, add('[plant]\nfmu = "{f}"')), "plant.fmu",
+     "entries, above the limit of 10000 for an FMU"),
+    ("fmus-fmu-10001-entries", lambda d: _with_entries(d, 10001, add('[[fmus]]\nname = "f"\nfmu = "{f}"')),
+     "fmus[0].fmu", "entries, above the limit of 10000 for an FMU"),
     ("plant-without-the-sensor", lambda d, lag: add(f'[plant]\nfmu = "{lag}"'), "wiring",
      "reads signal 'V_sensor', which nothing produces"),
     ("plant-without-the-pwm-driver", lambda d, lag: add(f'[plant]\nfmu = "{lag}"').replace('["tde"]', '["pi"]'),
@@ -145,6 +149,50 @@ CASES = [
     ("expr-too-deep", ref('kind = "expr"\nexpr = "' + "sin(" * 40 + "t" + ")" * 40 + '"'), "reference.expr",
      "nested too deeply"),
     ("expr-huge-constant", ref('kind = "expr"\nexpr = "1e300*t"'), "reference.expr", "too large"),
+    # the cost of a formula: its size, its two derivatives' (estimated before SymPy takes them), the grid
+    ("expr-max-of-30", ref('kind = "expr"\nexpr = "20 + max(' + ", ".join(f"sin({i}*t)" for i in range(30)) + ')"'),
+     "reference.expr", "gives min and max 30 arguments in all (at most 8)"),
+    ("expr-min-of-30", ref('kind = "expr"\nexpr = "40 + min(' + ", ".join(f"cos({i}*t)" for i in range(30)) + ')"'),
+     "reference.expr", "30 arguments in all"),
+    ("expr-nested-max", ref('kind = "expr"\nexpr = "' + "20 + " + "max(" * 29 + "sin(t)" + "".join(f", sin({i}*t))" for i in range(2, 31))
+                            + '"'), "reference.expr", "arguments in all"),
+    ("expr-product-of-30", ref('kind = "expr"\nexpr = "30 + ' + "*".join(f"sin({i}*t)" for i in range(1, 31)) + '"'),
+     "reference.expr", "second derivative"),
+    ("expr-product-of-sums", ref('kind = "expr"\nexpr = "30 + ' + "*".join(f"(1+sin({i}*t))" for i in range(1, 25))
+                                 + '"'), "reference.expr", "at most 5000"),
+    ("expr-on-a-long-grid", edit("duration = 20.0", "duration = 400000.0", ref(
+        'kind = "expr"\nexpr = "20 + max(sin(t), sin(2*t), sin(3*t), sin(4*t), sin(5*t), sin(6*t))"')),
+     "reference.expr", "node evaluations (at most 2e+09)"),
+    # the cost of the tables: rows counted before any is read, formulas' nodes together
+    ("square-20000-segments", ref('kind = "square"\nsegments = [' + ", ".join(
+        f"[{i * 0.001:.3f}, {(i + 1) * 0.001:.3f}, {20 + i % 2 * 10}]" for i in range(20000)) + "]"),
+     "reference.segments", "at most 200 rows"),
+    ("sine-201-segments", ref('kind = "sine"\nsegments = [' + ", ".join(
+        f"[{i * 0.05:.2f}, {(i + 1) * 0.05:.2f}, 30, 1, 0.1]" for i in range(201)) + "]"),
+     "reference.segments", "got 201 rows"),
+    ("pulses-201", add('[stiffness]\nkind = "open_loop"\npulses = [' + ", ".join(
+        f"[{i * 0.05:.2f}, {(i + 1) * 0.05:.2f}, 1.0]" for i in range(201)) + "]"), "stiffness.pulses", "got 201 rows"),
+    ("stiffness-segments-201", add('[stiffness]\nkind = "closed_loop"\nsegments = [' + ", ".join(
+        f'[{i * 0.05:.2f}, {(i + 1) * 0.05:.2f}, "700"]' for i in range(201)) + "]"), "stiffness.segments",
+     "got 201 rows"),
+    ("rows-together", ref('kind = "square"\nsegments = [' + ", ".join(
+        f"[{i * 0.05:.2f}, {(i + 1) * 0.05:.2f}, 30]" for i in range(150)) + "]") +
+     '[stiffness]\nkind = "open_loop"\npulses = [' + ", ".join(
+        f"[{i * 0.05:.2f}, {(i + 1) * 0.05:.2f}, 1.0]" for i in range(100)) + "]\n", "stiffness.pulses",
+     "150 + 100 = 250"),
+    ("stiffness-formulas-together", add('[stiffness]\nkind = "closed_loop"\nsegments = [' + ", ".join(
+        f'[{i}, {i + 1}, "700 + ' + "+".join("(" + "+".join(f"sin({4 * g + k}*t)" for k in range(1, 5)) + ")"
+                                             for g in range(20)) + '"]' for i in range(18)) + "]"),
+     "stiffness.segments", "nodes together"),
+    ("controllers-33", edit('["tde"]', "[" + ", ".join(f'"c.py:C{i}"' for i in range(33)) + "]"), "controllers",
+     "at most 32 entries, got 33"),
+    ("metrics-101", GOOD + "".join(f'[[metrics]]\nkind = "rms_error"\nwindow = [5, 20]\nname = "m{i}"\n'
+                                   for i in range(101)), "metrics", "at most 100 entries"),
+    ("fmus-17", GOOD + "".join(f'[[fmus]]\nname = "f{i}"\nfmu = "FirstOrderLag"\n' for i in range(17)), "fmus",
+     "at most 16 entries"),
+    ("stiffness-formula-too-long", add('[stiffness]\nkind = "closed_loop"\nsegments = [[1, 5, "700 + ' +
+                                       "*".join(f"sin({i}*t)" for i in range(1, 120)) + '"]]'),
+     "stiffness.segments[0][2]", "characters long"),
     # [stiffness]
     ("stiffness-kind-unknown", add('[stiffness]\nkind = "warm"'), "stiffness.kind", "one of none"),
     ("stiffness-not-a-table", top('stiffness = "none"'), "stiffness", "a table"),
@@ -176,6 +224,36 @@ CASES = [
      "expected a variable of StiffnessModel.fmu"),
     ("estimator-out-of-range", ef('[controller.estimator]\n"stiffness_heat.drive" = 7.0'),
      "controller.estimator.stiffness_heat.drive", "[0, 1]"),
+    # configuration that does nothing, and bounds that contradict each other or the physics
+    ("estimator-table-without-estimator", add('[controller.estimator]\n"nope.a1" = 1.0'), "controller.estimator",
+     "this loop has no estimator"),
+    ("estimator-mismatch-without-estimator", add("[controller.estimator]\nmismatch = 0.5"), "controller.estimator",
+     "the table would change nothing"),
+    ("estimator-table-in-closed-loop", ef('[stiffness]\nkind = "closed_loop"\nsegments = [[1, 5, "700"]]\n'
+                                          '[controller.estimator]\nmismatch = 0.5'), "controller.estimator",
+     "no estimator"),
+    ("stiffness-table-in-open-loop", add("[controller.stiffness]\nV_max = 4.0"), "controller.stiffness",
+     "this loop has no stiffness block"),
+    ("self-sensing-table-without-stiffness", add("[controller.self_sensing]\ntau = 2.0"), "controller.self_sensing",
+     "no self_sensing block"),
+    ("fmus-input-reads-nothing", lambda d, lag: add(f'[[fmus]]\nname = "f"\nfmu = "{lag}"\ninputs = {{ u = "nope" }}'),
+     "fmus[0].inputs.u", "expected a signal the loop produces (with tde), got 'nope'"),
+    ("controller-output-drives-nothing", add('[wiring]\n"controller.V_sma2" = "V_nowhere"'), "controllers[0]",
+     "tde's output 'V_sma2' (signal 'V_nowhere') drives nothing"),
+    ("controller-output-renamed-for-pi", add('[wiring]\n"controller.PWM_sma2" = "pwm"').replace('["tde"]', '["pi"]'),
+     "controllers[0]", "drives nothing"),
+    ("V_max-negative", add("[controller.tde]\nV_max = -100"), "controller.tde", "below its declared minimum 0"),
+    ("V_min-negative", ef("[controller.estimated_force]\nV_min = -1.0"), "controller.estimated_force",
+     "V_min': value -1 is below its declared minimum 0"),
+    ("V_max-below-V_min", add("[controller.tde]\nV_min = 3.0\nV_max = 2.0"), "controller.tde",
+     "V_max = 2 is below V_min = 3 (the bounds contradict each other"),
+    ("V_max-below-V_min-ef", ef("[controller.estimated_force]\nV_min = 5.5\nV_max = 1.0"),
+     "controller.estimated_force", "V_max = 1 is below V_min = 5.5"),
+    ("stiffness-V_max-negative", add('[stiffness]\nkind = "closed_loop"\nsegments = [[1, 5, "700"]]\n'
+                                     '[controller.stiffness]\nV_max = -1.0'), "controller.stiffness",
+     "below its declared minimum 0"),
+    ("pwm-max-zero", add("[controller.pi]\npwm_max = 0").replace('["tde"]', '["pi"]'), "controller.pi",
+     "below its declared minimum 1"),
     # [[metrics]]
     ("metrics-a-table", edit("[[metrics]]", "[metrics]"), "metrics", "a list"),
     ("metric-kind-unknown", edit('kind = "rms_error"', 'kind = "mean_error"'), "metrics[0].kind", "one of rms_error"),
@@ -187,6 +265,8 @@ CASES = [
      "at least one sample"),
     ("metric-paper-unknown-controller", add('[[metrics]]\nkind = "rms_error"\nwindow = [1, 2]\npaper = { lqr = 1 }'),
      "metrics[1].paper.lqr", "unknown key"),
+    ("metric-paper-of-a-controller-not-run", add('[[metrics]]\nkind = "rms_error"\nwindow = [1, 2]\npaper = { pi = 1 }'),
+     "metrics[1].paper.pi", "one of the keys tde (unknown key)"),
     ("metric-paper-not-a-pair", add('[[metrics]]\nkind = "max_min_error"\nwindow = [1, 2]\npaper = { tde = 1 }'),
      "metrics[1].paper.tde", "[max, min]"),
     ("metric-names-twice", add('[[metrics]]\nkind = "rms_error"\nwindow = [5, 20]'), "metrics[1].name",
@@ -227,7 +307,45 @@ CASES = [
     ("record-an-input", top('record = ["V_sma2"]'), "record[0]", "input"),
     ("record-twice", top('record = ["T2", "T2"]'), "record[1]", "each variable once"),
     ("record-number", top("record = [1]"), "record[0]", "a string"),
+    ("integer-of-5001-digits", edit("duration = 20.0", "duration = 1" + "0" * 5000), None, "at most 300 digits"),
 ]
+
+# A 401-digit TOML integer in every numeric key (math.isfinite raises OverflowError on it): one line naming the key.
+BIG = "1" + "0" * 400
+BIG_KEYS = [
+    ("duration", edit("duration = 20.0", f"duration = {BIG}"), "duration"),
+    ("dt", edit("dt = 0.05", f"dt = {BIG}"), "dt"),
+    ("dt-negative", edit("dt = 0.05", f"dt = -{BIG}"), "dt"),
+    ("seed", top(f"seed = {BIG}"), "seed"),
+    ("reference-value", ref(f'kind = "step"\nvalue = {BIG}'), "reference.value"),
+    ("reference-at", ref(f'kind = "step"\nat = {BIG}'), "reference.at"),
+    ("reference-initial", ref(f'kind = "step"\ninitial = {BIG}'), "reference.initial"),
+    ("reference-start", ref(f'kind = "expr"\nexpr = "20"\nstart = {BIG}'), "reference.start"),
+    ("square-level", ref(f'kind = "square"\nsegments = [[1, 2, {BIG}]]'), "reference.segments[0][2]"),
+    ("sine-frequency", ref(f'kind = "sine"\nsegments = [[1, 2, 30, 1, {BIG}]]'), "reference.segments[0][4]"),
+    ("metric-window", edit("window = [5, 20]", f"window = [5, {BIG}]"), "metrics[0].window[1]"),
+    ("metric-paper", edit("window = [5, 20]", f"window = [5, 20]\npaper = {{ tde = {BIG} }}"), "metrics[0].paper.tde"),
+    ("metric-tolerance", edit("window = [5, 20]", f"window = [5, 20]\ntolerance = {BIG}"), "metrics[0].tolerance"),
+    ("plant-parameter", add(f'[plant]\nparameters = {{ "flex.adc_bits" = {BIG} }}'), "plant.parameters.flex.adc_bits"),
+    ("controller-parameter", add(f"[controller.tde]\nB = {BIG}"), "controller.tde.B"),
+    ("controller-parameter-negative", add(f"[controller.tde]\nB = -{BIG}"), "controller.tde.B"),
+    ("reader-parameter", add(f"[controller.reader]\nV_max = {BIG}"), "controller.reader.V_max"),
+    ("controller-vector", ef(f"[controller.estimated_force]\nD_e = [{BIG}, 1, 1, 1, 1, 1, 1, 1, 1]"),
+     "controller.estimated_force.D_e"),
+    ("estimator-variable", ef(f'[controller.estimator]\n"stiffness_heat.drive" = {BIG}'),
+     "controller.estimator.stiffness_heat.drive"),
+    ("estimator-mismatch", ef(f"[controller.estimator]\nmismatch = {BIG}"), "controller.estimator.mismatch"),
+    ("stiffness-initial", add(f'[stiffness]\nkind = "closed_loop"\ninitial = {BIG}\nsegments = [[1, 5, "700"]]'),
+     "stiffness.initial"),
+    ("stiffness-pulse", add(f'[stiffness]\nkind = "open_loop"\npulses = [[1, 2, {BIG}]]'), "stiffness.pulses[0][2]"),
+    ("stiffness-segment-start", add(f'[stiffness]\nkind = "closed_loop"\nsegments = [[{BIG}, 5, "700"]]'),
+     "stiffness.segments[0][0]"),
+    ("self-sensing-parameter", add(f'[stiffness]\nkind = "closed_loop"\nsegments = [[1, 5, "700"]]\n'
+                                   f'[controller.self_sensing]\ntau = {BIG}'), "controller.self_sensing.tau"),
+    ("fmus-parameter", add(f'[[fmus]]\nname = "f"\nfmu = "FirstOrderLag"\nparameters = {{ "lag.T" = {BIG} }}'),
+     "fmus[0].parameters.lag.T"),
+]
+CASES += [(f"integer-401-digits-{k}", text, key, "401 digits") for k, text, key in BIG_KEYS]
 
 
 def _mkdir(p):
@@ -264,6 +382,16 @@ def _with_zip(d, text):
         z.writestr("readme.txt", "not an FMU")
     p = d / "s.toml"
     p.write_text(text.replace("{f}", str(d / "junk.fmu")))
+    return p
+
+
+def _with_entries(d, n, text):
+    with zipfile.ZipFile(d / "many.fmu", "w") as z:
+        z.writestr("modelDescription.xml", "<fmiModelDescription/>")
+        for k in range(n):
+            z.writestr(f"resources/{k}", b"")
+    p = d / "s.toml"
+    p.write_text(text.replace("{f}", str(d / "many.fmu")))
     return p
 
 
@@ -316,3 +444,60 @@ def test_usage_errors_are_one_line_with_status_2(args, fragment, capsys):
     assert main(args) == 2
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and fragment in err, err
+
+
+# Every number of a scenario that uses every table, replaced by each hostile value: the run either is valid
+# or ends with status 1 and one line; never a traceback (31 positions x 12 values).
+FULL = '''title = "t"
+duration = 20.0
+dt = 0.05
+seed = 1
+controllers = ["estimated_force"]
+[plant]
+parameters = { "flex.adc_bits" = 12 }
+[reference]
+kind = "sine"
+segments = [[1, 10, 30, 5, 0.1]]
+initial = 30.0
+[stiffness]
+kind = "open_loop"
+pulses = [[2, 4, 1.0]]
+[controller.estimated_force]
+V_max = 6.0
+D_e = [-5.0, -2.5, -1.0, -0.5, 0.0, 0.5, 1.0, 2.5, 5.0]
+[controller.reader]
+V_min = 2.66
+[controller.estimator]
+mismatch = 1.0
+[[metrics]]
+kind = "max_min_error"
+window = [5, 20]
+paper = { estimated_force = [1.0, -1.0] }
+tolerance = 1.0
+[[fmus]]
+name = "f"
+fmu = "FirstOrderLag"
+parameters = { "lag.T" = 1.0 }
+'''
+HOSTILE_VALUES = [BIG, "-" + BIG, "1e400", "nan", "true", '"x"', "[]", "{}", "1979-05-27", f"[{BIG}]", "-0.0", "1e-400"]
+
+
+@pytest.mark.parametrize("value", HOSTILE_VALUES, ids=["big", "-big", "1e400", "nan", "bool", "string", "list", "table",
+                                                       "date", "list-of-big", "-0.0", "1e-400"])
+def test_every_number_replaced_by_a_hostile_value_is_one_line_or_runs(value, tmp_path, capsys):
+    import re
+
+    positions = [(m.start(), m.end()) for m in re.finditer(r"(?<![\w.\"])-?\d+(\.\d+)?(?![\w.\"])", FULL)]
+    assert len(positions) == 31
+    path, out = tmp_path / "s.toml", tmp_path / "out"
+    for a, b in positions:
+        path.write_text(FULL[:a] + value + FULL[b:])
+        try:
+            code = main(["run", str(path), "-o", str(out), "--quiet"])
+        except BaseException as e:                       # noqa: BLE001 - the point of the test
+            pytest.fail(f"{FULL[max(0, a - 30):a]!r} <- {value[:12]}: raised {type(e).__name__}: {e}")
+        err = capsys.readouterr().err
+        assert code in (0, 1) and len(err.splitlines()) <= 1 and (code == 0) == (err == ""), \
+            (FULL[max(0, a - 30):a], value[:12], code, err)
+        if code == 1:
+            assert err.startswith(f"smarobot: error: {path}: "), err
