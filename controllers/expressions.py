@@ -25,7 +25,8 @@ MAX_LENGTH = 1000            # characters
 MAX_DEPTH = 32               # nested operations and calls
 MAX_NODES = 5_000           # nodes of the formula and of each derivative the runner takes, written out
 MAX_WORK = 2_000_000_000     # nodes x time-grid points of a formula evaluated on a run's grid (a few seconds)
-MAX_MINMAX_ARGS = 8          # arguments of all min and max calls of a formula together
+MAX_MINMAX_ARGS = 8          # arguments of one min or max call (SymPy compares every pair of them)
+MAX_MINMAX_TOTAL = 24        # arguments of all min and max calls of a formula together
 CHUNK = 1 << 16              # time points evaluated at once
 _FUNCS = {"sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt,
           "abs": sp.Abs, "min": sp.Min, "max": sp.Max, "atan": sp.atan, "tanh": sp.tanh}
@@ -56,11 +57,16 @@ def parse(text: str) -> sp.Expr:
         raise ExpressionError(f"cannot parse {text!r}: {getattr(e, 'msg', None) or e}", text) from None
     except (RecursionError, MemoryError):
         raise ExpressionError(f"{text[:40]!r}... is nested too deeply (at most {MAX_DEPTH} levels)", text) from None
-    minmax = sum(len(n.args) for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)
-                 and n.func.id in ("min", "max"))
-    if minmax > MAX_MINMAX_ARGS:         # SymPy compares every pair of them symbolically: seconds, then minutes
-        raise ExpressionError(f"{_clip(text)} gives min and max {minmax} arguments in all (at most "
-                              f"{MAX_MINMAX_ARGS})", text)
+    calls = [len(n.args) for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)
+             and n.func.id in ("min", "max")]
+    # SymPy compares every pair of a call's arguments symbolically (a 30-argument max: minutes); many small
+    # calls are cheap (ten two-argument ramps check in 0.3 s), so each call and their sum are bounded apart
+    if calls and max(calls) > MAX_MINMAX_ARGS:
+        raise ExpressionError(f"{_clip(text)} has a min or max of {max(calls)} arguments (at most "
+                              f"{MAX_MINMAX_ARGS} in one call)", text)
+    if sum(calls) > MAX_MINMAX_TOTAL:
+        raise ExpressionError(f"{_clip(text)} gives min and max {sum(calls)} arguments in all (at most "
+                              f"{MAX_MINMAX_TOTAL})", text)
     return _convert(tree.body, text, 0)
 
 

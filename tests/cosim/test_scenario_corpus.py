@@ -151,9 +151,11 @@ CASES = [
     ("expr-huge-constant", ref('kind = "expr"\nexpr = "1e300*t"'), "reference.expr", "too large"),
     # the cost of a formula: its size, its two derivatives' (estimated before SymPy takes them), the grid
     ("expr-max-of-30", ref('kind = "expr"\nexpr = "20 + max(' + ", ".join(f"sin({i}*t)" for i in range(30)) + ')"'),
-     "reference.expr", "gives min and max 30 arguments in all (at most 8)"),
+     "reference.expr", "has a min or max of 30 arguments (at most 8 in one call)"),
     ("expr-min-of-30", ref('kind = "expr"\nexpr = "40 + min(' + ", ".join(f"cos({i}*t)" for i in range(30)) + ')"'),
-     "reference.expr", "30 arguments in all"),
+     "reference.expr", "min or max of 30 arguments"),
+    ("expr-13-ramps", ref('kind = "expr"\nexpr = "20 + ' + " + ".join(f"min(max(t - {i}, 0), 1)" for i in range(13))
+                          + '"'), "reference.expr", "gives min and max 52 arguments in all (at most 24)"),
     ("expr-nested-max", ref('kind = "expr"\nexpr = "' + "20 + " + "max(" * 29 + "sin(t)" + "".join(f", sin({i}*t))" for i in range(2, 31))
                             + '"'), "reference.expr", "arguments in all"),
     ("expr-product-of-30", ref('kind = "expr"\nexpr = "30 + ' + "*".join(f"sin({i}*t)" for i in range(1, 31)) + '"'),
