@@ -710,7 +710,7 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_margins(st: ClaimsStudy, summ: dict, path: Path) -> Path:
+def plot_margins(st: ClaimsStudy, summ: dict, path: Path, batch=None) -> Path:
     """One histogram per claim: its margin where counted (holds right of 0, fails left)."""
     from smarobot.cosim.results import pyplot, save_figure
 
@@ -742,19 +742,18 @@ def plot_margins(st: ClaimsStudy, summ: dict, path: Path) -> Path:
     fig.suptitle(f"Claim margins over {st.samples} configurations (counted where all compared runs are healthy)",
                  fontsize=10)
     fig.tight_layout()
-    out = save_figure(fig, path)
+    out = save_figure(fig, path, batch=batch)
     plt.close(fig)
     return out
 
 
 def write_report(st: ClaimsStudy, out_dir: Path) -> list:
-    """claims.md, claims.png and claims.json (strict) in out_dir; returns the paths."""
-    from smarobot.cosim.results import atomic_write, versions, write_json
+    """claims.md, claims.png and claims.json (strict) in out_dir, together or not at all (one
+    cosim.results.Batch); returns the paths."""
+    from smarobot.cosim.results import Batch, atomic_write, versions, write_json
 
     summ = summary(st)
     md = report_markdown(st, summ)
-    paths = [atomic_write(out_dir / "claims.md", lambda f: f.write(md.encode())),
-             plot_margins(st, summ, out_dir / "claims.png")]
     doc = {
         "samples": st.samples, "seed": st.seed, "wall_time_s": st.wall_time, "workers": st.workers, "gains": st.gains,
         "unknowns": [dataclasses.asdict(u) for u in st.unknowns],
@@ -765,5 +764,7 @@ def write_report(st: ClaimsStudy, out_dir: Path) -> list:
         "configurations": [{"unknowns": c, "studies": r} for c, r in zip(st.configs, st.results)],
         "nominal": st.nominal, "versions": versions(),
     }
-    paths.append(write_json(out_dir / "claims.json", doc))
-    return paths
+    with Batch() as batch:
+        return [atomic_write(out_dir / "claims.md", lambda f: f.write(md.encode()), batch),
+                plot_margins(st, summ, out_dir / "claims.png", batch),
+                write_json(out_dir / "claims.json", doc, batch)]
