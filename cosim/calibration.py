@@ -2,8 +2,8 @@
 
 quasi_static_loop: a slow 0 -> V_max -> 0 voltage triangle; the V-F_d hysteresis of Fig. 5.
 fit_eq14: V = n1 + n2 (F - n3)^3 on one branch (Eq 14), fitted on the transformation
-(2-98 % of the largest force), so n1 is the voltage of the steepest change; eq14_every_sample
-fits every sample with F > 0 instead, and fit_offset only n3 with Table 3's n1, n2.
+(2-98 % of the largest force), so n1 is the voltage of the steepest change, or on every sample
+with F > 0 (plateaus = True); fit_offset fits only n3 with Table 3's n1, n2.
 """
 
 from __future__ import annotations
@@ -35,31 +35,29 @@ def quasi_static_loop(plant: FmuPlant, v_max: float = 6.0, ramp_time: float = 60
     return {"V": rec[:, 0], "F_d": rec[:, 1], "x": rec[:, 2], "T2": rec[:, 3], "rising": rising}
 
 
-def fit_eq14(V, F) -> tuple:
-    """(n1, n2, n3) of Eq 14 on one branch of the loop."""
-    V, F = np.asarray(V), np.asarray(F)
+def _samples(F, plateaus: bool):
+    """The samples an Eq 14 fit uses: the transformation (2-98 % of the largest force), or every
+    sample with F > 2 % of it, plateaus included."""
     top = F.max()
     if top <= 0:
         raise ValueError("the tendon never pulled: no force to fit Eq 14 to")
-    on = (F > 0.02 * top) & (F < 0.98 * top)
-    popt, _ = curve_fit(eq14, F[on], V[on], p0=(float(np.median(V[on])), 1.0, 0.5 * top))
-    return tuple(float(p) for p in popt)
+    return (F > 0.02 * top) & ((F < 0.98 * top) | plateaus)
 
 
-def fit_eq14_every_sample(V, F) -> tuple:
-    """(n1, n2, n3) of Eq 14 fitted on every sample with F > 0, plateaus included (as the paper's
-    Fig. 5 data likely were)."""
+def fit_eq14(V, F, plateaus: bool = False) -> tuple:
+    """(n1, n2, n3) of Eq 14 on one branch of the loop, fitted on the transformation or, with
+    `plateaus`, on every sample (as the paper's Fig. 5 data likely were)."""
     V, F = np.asarray(V), np.asarray(F)
-    on = F > 0.02 * F.max()
+    on = _samples(F, plateaus)
     popt, _ = curve_fit(eq14, F[on], V[on], p0=(float(np.median(V[on])), 1.0, 0.5 * F.max()), maxfev=20000)
     return tuple(float(p) for p in popt)
 
 
-def eq14_every_sample(loop: dict) -> dict:
-    """The Eq 14 constants of both branches of a quasi_static_loop, fitted on every sample."""
+def eq14_constants(loop: dict, plateaus: bool = False) -> dict:
+    """n1..m3 of both branches of a quasi_static_loop (fit_eq14)."""
     up, down = loop["rising"], ~loop["rising"]
-    n1, n2, n3 = fit_eq14_every_sample(loop["V"][up], loop["F_d"][up])
-    m1, m2, m3 = fit_eq14_every_sample(loop["V"][down], loop["F_d"][down])
+    n1, n2, n3 = fit_eq14(loop["V"][up], loop["F_d"][up], plateaus)
+    m1, m2, m3 = fit_eq14(loop["V"][down], loop["F_d"][down], plateaus)
     return {"n1": n1, "n2": n2, "n3": n3, "m1": m1, "m2": m2, "m3": m3}
 
 
@@ -67,7 +65,7 @@ def fit_offset(V, F, a, b) -> float:
     """n3 of Eq 14 with n1 = a and n2 = b fixed (Table 3's), fitted on the transformation: the curve the
     paper's printed constants give on this plant."""
     V, F = np.asarray(V), np.asarray(F)
-    on = (F > 0.02 * F.max()) & (F < 0.98 * F.max())
+    on = _samples(F, plateaus=False)
     popt, _ = curve_fit(lambda f, c: eq14(f, a, b, c), F[on], V[on], p0=(0.5 * F.max(),))
     return float(popt[0])
 
@@ -75,10 +73,7 @@ def fit_offset(V, F, a, b) -> float:
 def calibrate_actuator(plant: FmuPlant, **loop_args) -> dict:
     """The Eq 14 constants of both branches and the largest tip position."""
     loop = quasi_static_loop(plant, **loop_args)
-    up, down = loop["rising"], ~loop["rising"]
-    n1, n2, n3 = fit_eq14(loop["V"][up], loop["F_d"][up])
-    m1, m2, m3 = fit_eq14(loop["V"][down], loop["F_d"][down])
-    return {"n1": n1, "n2": n2, "n3": n3, "m1": m1, "m2": m2, "m3": m3, "x_max": float(loop["x"].max()),
+    return {**eq14_constants(loop), "x_max": float(loop["x"].max()),
             "F_max": float(loop["F_d"].max()), "loop": loop}
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from smarobot.cosim.plant import FmuPlant
 
 from smarobot.controllers import EstimatedForceController, FlexSensorReader
-from smarobot.cosim.calibration import calibrate_actuator, eq14, eq14_every_sample, fit_offset
+from smarobot.cosim.calibration import calibrate_actuator, eq14, eq14_constants, fit_offset
 from smarobot.cosim.metrics import stiffness_bounds
 from smarobot.cosim.results import prepare_folder, pyplot, save_figure
 from smarobot.models.sensors import PWM_FULL_SCALE, PwmDriver
@@ -101,7 +101,7 @@ def actuator(plant: FmuPlant, out_dir: Path) -> list[str]:
     c = calibrate_actuator(plant)
     loop = c["loop"]
     up = loop["rising"]
-    every = eq14_every_sample(loop)
+    every = eq14_constants(loop, plateaus=True)
     table3 = {k: EstimatedForceController.params[k].value for k in ("n1", "n2", "m1", "m2")}   # Table 3's Eq 14
     table3["n3"] = fit_offset(loop["V"][up], loop["F_d"][up], table3["n1"], table3["n2"])
     table3["m3"] = fit_offset(loop["V"][~up], loop["F_d"][~up], table3["m1"], table3["m2"])

@@ -13,8 +13,8 @@ import pytest
 from smarobot.fmu.build import build_fmu
 from smarobot.cosim.plant import FmuPlant
 from smarobot.models.soft_robot import SoftRobot
-from smarobot.cosim.calibration import calibrate_actuator, eq14_every_sample
-from smarobot.tools.figures import CURRENTS, bending_force, on_off_heating
+from smarobot.cosim.calibration import calibrate_actuator, eq14_constants
+from smarobot.tools.figures import CURRENTS, bending_force, heating_span, on_off_heating
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,7 @@ def test_tip_reaches_the_working_space(actuator):
 def test_eq14_matches_table_3(actuator, fit):
     """All four printed constants of Eq 14 (Table 3: n1 = 4.4, m1 = 3.7 V, n2 = m2 = 5 V/N^3), on either
     fit of the plant's triangle (docs/model.md, "SMA-2: calibrated to Eq 14")."""
-    c = actuator if fit == "transformation" else eq14_every_sample(actuator["loop"])
+    c = actuator if fit == "transformation" else eq14_constants(actuator["loop"], plateaus=True)
     assert c["n1"] == pytest.approx(4.4, abs=0.2)
     assert c["m1"] == pytest.approx(3.7, abs=0.2)
     assert 5.0 / 1.5 <= c["n2"] <= 5.0 * 1.5
@@ -97,15 +97,9 @@ def test_eq14_matches_table_3(actuator, fit):
 def test_one_pwm_count_moves_the_tip_by_under_a_millimetre(actuator):
     """The heating branch crosses the working range, 10 -> 60 mm, over the voltage span of Table 3's
     Eq 14 (1.5-2.5 V for n3 in 0.78-0.96 N), so one 8-bit count (6 V/255) is under 1 mm of x on average."""
-    v10, v60 = (heating_voltage(actuator["loop"], level) for level in (10.0, 60.0))
+    (v10, _), (v60, _) = heating_span(actuator["loop"])
     assert 1.5 <= v60 - v10 <= 2.5
     assert 50.0 / (v60 - v10) * 6.0 / 255 < 1.0
-
-
-def heating_voltage(loop, level):
-    """The voltage at which the tip first reaches `level` mm on the heating branch."""
-    up = loop["rising"]
-    return loop["V"][up][np.argmax(loop["x"][up] >= level)]
 
 
 def test_hysteresis_heating_above_cooling(actuator):
@@ -117,16 +111,18 @@ def test_hysteresis_heating_above_cooling(actuator):
         assert v_up - v_down > 0.4
 
 
-def held_voltage_run(plant, segments, start=None, dt=0.05):
-    """x after each (duration, inputs) segment, from rest; returns the x trace."""
+def held_voltage_run(plant, segments, start=None, dt=0.05, names=("x",)):
+    """Each (duration, inputs) segment held in turn, from rest; the trace of `names` (of x alone by
+    default) after every step."""
     plant.reset(start)
-    xs = []
+    rows = []
     for duration, inputs in segments:
         for _ in range(int(round(duration / dt))):
             plant.set(inputs)
             plant.step(dt)
-            xs.append(plant.get(["x"])[0])
-    return np.array(xs)
+            rows.append(plant.get(list(names)))
+    rows = np.array(rows)
+    return rows[:, 0] if len(names) == 1 else rows.T
 
 
 def wire_and_backbone_stiffness(plant):
@@ -166,14 +162,9 @@ def test_stiffer_backbone_lowers_the_tip_on_a_heating_path(plant, k_sma3):
 def pulse_response(plant, current, start=None, volts=4.4, dt=0.05):
     """x - x(150 s) during a 20 s SMA-3 pulse after 150 s at a held voltage and in the 100 s after it,
     x(150 s), and the largest S_b of the pulse."""
-    plant.reset(start)
-    rows = []
-    for duration, i in ((150.0, 0.0), (20.0, current), (100.0, 0.0)):
-        for _ in range(int(round(duration / dt))):
-            plant.set({"V_sma2": volts, "i_sma3": i})
-            plant.step(dt)
-            rows.append(plant.get(["x", "S_b"]))
-    x, s_b = np.array(rows).T
+    x, s_b = held_voltage_run(plant, [(seconds, {"V_sma2": volts, "i_sma3": i})
+                                      for seconds, i in ((150.0, 0.0), (20.0, current), (100.0, 0.0))],
+                              start, dt, names=("x", "S_b"))
     k0, k1 = int(150.0 / dt) - 1, int(170.0 / dt)
     return x[k0 + 1:k1] - x[k0], x[k1:] - x[k0], x[k0], s_b.max()
 
@@ -190,19 +181,10 @@ def test_a_stiffness_pulse_at_a_held_voltage_is_a_reversal(plant, current):
     held_during, _, _, _ = pulse_response(plant, current, {"tendon_phase.hold_branch": 1.0})
     d2, L2, E_M, E_A, n_legs, d, L = plant.get(["tendon_heat.d", "tendon_heat.L", "tendon_phase.E_M",
                                                 "tendon_phase.E_A", "tendon.n_legs", "tendon.d", "bend.L"])
-    plant.reset()
-    xi = pulse_xi(plant)
+    xi = held_voltage_run(plant, [(150.0, {"V_sma2": 4.4, "i_sma3": 0.0})], names=("xi2",))[-1]   # where the pulse finds it
     k_wire = n_legs * (xi * E_M + (1 - xi) * E_A) * np.pi * d2**2 / 4 / (L2 / n_legs)
     k_b, dk_b = 662.7e-6 / (L * d**2), (s_peak - 662.7e-6) / (L * d**2)
     elastic = x0 * dk_b / (k_wire + k_b)
     assert -during.min() == pytest.approx(elastic, rel=0.35)
     assert held_during.min() < 4 * during.min()
     assert abs(after[-1]) < 0.1
-
-
-def pulse_xi(plant, volts=4.4, dt=0.05):
-    """xi2 after 150 s at the held voltage: where the pulse finds the wire."""
-    for _ in range(int(150.0 / dt)):
-        plant.set({"V_sma2": volts, "i_sma3": 0.0})
-        plant.step(dt)
-    return plant.get(["xi2"])[0]
