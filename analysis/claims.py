@@ -491,20 +491,21 @@ def with_gains(data: dict, gains: str) -> dict:
     sample time, cosim/gains.py)."""
     from smarobot.cosim.gains import SETS, free_gains
     from smarobot.cosim.loop import LoopError, resolve
+    from smarobot.cosim.sweep import apply_overrides
 
     if gains not in SETS:
         raise ClaimsError(f"--gains {gains!r}: expected one of {', '.join(SETS)}")
     if gains == "default":
         return data
-    tables = {k: dict(v) for k, v in data.get("controller", {}).items()}
+    tuned = {}
     for name in data.get("controllers", []):
         try:
             cls = resolve(name)
         except LoopError:
             continue                     # the scenario check names it when the study runs
         if free_gains(cls):
-            tables.setdefault(name, {})["gains"] = gains
-    return dict(data, controller=tables)
+            tuned[f"controller.{name}.gains"] = gains
+    return apply_overrides(data, tuned, "the study")
 
 
 def run_claims(samples: int = DEFAULT_SAMPLES, seed: int = 0, scenarios_dir: str | Path = "scenarios",

@@ -375,3 +375,18 @@ def test_claims_count_only_configurations_with_healthy_baselines(claims_run):
                 assert all(baselines) and e["marginal"] and all(runs[k]["health"]["marginal"] for k in e["marginal"])
             if e["outcome"] == "holds":
                 assert e["margin"] > 0
+
+
+def test_with_gains_selects_a_set_for_every_position_controller():
+    """`smarobot claims --gains SET`: each controller with free gains runs SET; 'default' leaves the
+    study as written; an unknown set is one ClaimsError."""
+    from smarobot.analysis.claims import ClaimsError, with_gains
+    from smarobot.cosim.sweep import read_data
+
+    data = read_data(Path(__file__).resolve().parents[2] / "scenarios" / "fig09_step_stiffness.toml")
+    tuned = with_gains(data, "tuned")
+    assert {n: t.get("gains") for n, t in tuned["controller"].items()} == {"estimated_force": "tuned", "tde": "tuned"}
+    assert "gains" not in str(data.get("controller", {}))           # the study's own data is not touched
+    assert with_gains(data, "default") is data
+    with pytest.raises(ClaimsError, match="--gains 'best': expected one of default, printed, tuned"):
+        with_gains(data, "best")
