@@ -17,8 +17,7 @@ import sympy as sp
 
 from .block import RISING, Block, Memory, Param, Port, State, When
 from .functions import maximum, minimum, unit_step
-from .sma import (branch_gain, clip, cooling_inverse, cooling_shape, cooling_slope, heating_inverse, heating_shape,
-                  heating_slope)
+from .sma import branch_gain, clip, cooling_shape, cooling_slope, heating_shape, heating_slope, shape_inverse
 
 
 class TendonHeat(Block):
@@ -298,7 +297,7 @@ class TendonPhase(Block):
     def engagement(heating, theta_x, xi, theta_t, p):
         """theta_o of a branch of kind `heating` reversed at (theta_x, xi) that aims at theta_t (an
         empty slot's +-THETA_NONE engages at the major branch or half-way, either beyond any theta)."""
-        major = heating * heating_inverse(xi, p.A_s, p.A_f) + (1 - heating) * cooling_inverse(xi, p.M_s, p.M_f)
+        major = heating * shape_inverse(xi, p.A_s, p.A_f) + (1 - heating) * shape_inverse(xi, p.M_f, p.M_s)
         sign = 2 * heating - 1
         gap = minimum(p.minor_gap * maximum(sign * (major - theta_x), 0), maximum(sign * (theta_t - theta_x), 0) / 2)
         return theta_x + sign * gap

@@ -108,7 +108,7 @@ class PwmDriver(Block):
     of V_supply/pwm_levels (pwm_levels = 0: an ideal driver, no rounding).
 
     V is the mean voltage across the wire, the paper's V_SMA-2 (Eqs 14, 33). What heats the
-    wire is its mean square, V2 (docs/model.md, "The SMA-2 driver"): a switched PWM stage
+    wire is its mean square, V2 (docs/model.md, "SMA-2: calibrated to Eq 14"): a switched PWM stage
     (switched = 1, a transistor between the supply and the wire, the way a microcontroller
     drives an SMA wire) applies V_supply for the duty cycle D = V/V_supply, so the mean power
     is D V_supply^2/R = V V_supply/R, linear in V; a linear (DC) stage (switched = 0) gives V^2/R.

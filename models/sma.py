@@ -96,14 +96,10 @@ def cooling_slope(theta, M_s, M_f):
     return dxi_cooling(theta, 0, M_s, M_f)
 
 
-def heating_inverse(xi, A_s, A_f):
-    """theta at which the major heating branch H has fraction xi (A_s at xi = 1, A_f at xi = 0)."""
-    return A_s + (A_f - A_s) * sp.acos(clip(2 * xi - 1, -1, 1)) / sp.pi
-
-
-def cooling_inverse(xi, M_s, M_f):
-    """theta at which the major cooling branch K has fraction xi (M_s at xi = 0, M_f at xi = 1)."""
-    return M_f + (M_s - M_f) * sp.acos(clip(2 * xi - 1, -1, 1)) / sp.pi
+def shape_inverse(xi, theta_1, theta_0):
+    """theta at which a major branch has fraction xi, from theta_1 (xi = 1) to theta_0 (xi = 0): the
+    inverse of the cosine shape of either kind, heating (A_s, A_f) or cooling (M_f, M_s)."""
+    return theta_1 + (theta_0 - theta_1) * sp.acos(clip(2 * xi - 1, -1, 1)) / sp.pi
 
 
 def branch_gain(xi_o, shape_o, xi_t, shape_t):
