@@ -489,8 +489,8 @@ def with_gains(data: dict, gains: str) -> dict:
     """A study's scenario data with every position controller that declares free gains running the
     gain set `gains` ("default" leaves the scenario as written; "tuned" follows each configuration's
     sample time, cosim/gains.py)."""
+    from smarobot.controllers import REGISTRY
     from smarobot.cosim.gains import SETS, free_gains
-    from smarobot.cosim.loop import LoopError, resolve
     from smarobot.cosim.sweep import apply_overrides
 
     if gains not in SETS:
@@ -499,11 +499,8 @@ def with_gains(data: dict, gains: str) -> dict:
         return data
     tuned = {}
     for name in data.get("controllers", []):
-        try:
-            cls = resolve(name)
-        except LoopError:
-            continue                     # the scenario check names it when the study runs
-        if free_gains(cls):
+        cls = REGISTRY.get(name) if isinstance(name, str) else None    # a study's controllers are the registry's
+        if cls is not None and free_gains(cls):
             tuned[f"controller.{name}.gains"] = gains
     return apply_overrides(data, tuned, "the study")
 

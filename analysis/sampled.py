@@ -37,6 +37,7 @@ import sympy as sp
 from sympy.logic.boolalg import BooleanAtom
 
 from smarobot.models.block import Block
+from smarobot.models.diagram import block_equations
 from smarobot.models.errors import SmarobotError
 from smarobot.models.functions import maximum, minimum
 from smarobot.models.sampled import COUNTER, SampledBlock
@@ -58,13 +59,11 @@ def equations(cls) -> dict:
     made once per class: {"p", "x", "u": name -> symbol, "sample": memory -> update, "out": output -> expr}."""
     raw = _EQUATIONS.get(cls)
     if raw is None:
-        from smarobot.models.diagram import Diagram, _Compiler
-
         if not (isinstance(cls, type) and issubclass(cls, SampledBlock)):
             raise LinearisationError(f"{getattr(cls, '__name__', cls)!r} is not a sampled block (a SampledBlock "
                                      f"of smarobot.models): only a sampled block has a discrete linearisation")
         blk = cls()
-        raw = dict(_Compiler(Diagram(name="LinearisedBlock", blocks={_NODE: blk}))._block_equations(_NODE, blk))
+        raw = dict(block_equations(blk, _NODE, "LinearisedBlock"))
         if blk.states or raw["events"]:
             raise LinearisationError(f"{cls.__name__}: a sampled block with continuous states or state events "
                                      f"has no discrete-time linearisation of its own")

@@ -9,7 +9,6 @@ Targets: the master (controller included) at most 3x the bare loop per step; `sm
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import subprocess
 import sys
 import tempfile
@@ -17,7 +16,7 @@ import time
 from pathlib import Path
 
 from smarobot.cosim.plant import FmuPlant
-from smarobot.cosim import cache, runner
+from smarobot.cosim import assembly, cache
 from smarobot.cosim.master import fmu_node
 from smarobot.cosim.scenario import load
 
@@ -28,14 +27,14 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-all", action="store_true", help="do not time `smarobot run --all`")
     args = ap.parse_args(argv)
-    sc = dataclasses.replace(load(ROOT / "scenarios" / "fig09_step_stiffness.toml"), controllers=("estimated_force",))
+    sc = load(ROOT / "scenarios" / "fig09_step_stiffness.toml").replace(controllers=("estimated_force",))
     plant_path = cache.fmu_for(sc.plant.fmu, "bench")
     model_path = cache.fmu_for("StiffnessModel", "bench")
     with FmuPlant(plant_path) as plant, FmuPlant(model_path, instance_name="estimator") as model:
-        start = runner.plant_start_values(sc, "estimated_force", plant)
+        start = assembly.plant_start_values(sc, sc.loops[0], plant)
         cal = cache.calibration(plant, start, False)
         estimator = fmu_node("estimator", model, {"i_sma3": "i_sma3"}, {"S_b": "S_b_est"})
-        cosim = runner.assemble(sc, "estimated_force", plant, start, cal, [estimator])
+        cosim = assembly.assemble(sc.loops[0], sc, plant, start, cal, [estimator])
         cosim.run(10.0, progress=False)                     # warm-up
         t0 = time.perf_counter()
         result = cosim.run(sc.duration, progress=False)

@@ -60,5 +60,5 @@ def variant(sc, controller: str, ablation: Ablation):
     if ablation.estimator:
         params["estimator"] = {**params.get("estimator", {}), **ablation.estimator}
     plant = dataclasses.replace(sc.plant, parameters={**sc.plant.parameters, **ablation.plant})
-    return dataclasses.replace(sc, controllers=(controller,), plant=plant, controller_parameters=params,
-                               wiring=wiring, ablations=())
+    return sc.replace(controllers=(controller,), plant=plant, controller_parameters=params, wiring=wiring,
+                      ablations=())

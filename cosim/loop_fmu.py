@@ -38,23 +38,23 @@ differences at the integrator's tolerance.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import functools
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import sympy as sp
-from sympy.core.relational import Relational
-from sympy.functions.elementary.piecewise import ExprCondPair
 
 from smarobot.models.block import Block, Memory, ModelError, Param, Port
 from smarobot.models.catalog import CATALOG, resolve
-from smarobot.models.diagram import Diagram, _Compiler
+from smarobot.models.diagram import Diagram
+from smarobot.models.equations import replace_literally
 from smarobot.models.errors import SmarobotError
 from smarobot.models.sampled import SampledBlock
 
+from .assembly import open_loops
 from .blocks import NativeBlock
+from .loop import name_of
 
 NEXT = "_next"               # suffix of a sampled block's output as it is just after a sample taken now
 TAKEN = "k_taken"            # the memory counting the samples a `_next` wrapper has taken
@@ -133,62 +133,15 @@ def with_next(cls) -> type:
             now = cls.output(self, t, x, u, p)
             new = cls.update(self, getattr(x, TAKEN), x, u, p)
             subs = {getattr(x, n): sp.sympify(e) for n, e in new.items()}
-            return {**now, **{f"{o}{NEXT}": _replaced(sp.sympify(e), subs) for o, e in now.items()}}
+            return {**now, **{f"{o}{NEXT}": replace_literally(sp.sympify(e), subs) for o, e in now.items()}}
 
     Next.__name__ = Next.__qualname__ = cls.__name__
     Next.__doc__ = cls.__doc__
     return Next
 
 
-# --- compiling the loop: substitution without re-simplification ----------------------------------
-class _LoopCompiler(_Compiler):
-    """Diagram.compile for the loop: the same checks and flat model, but an input substituted into
-    a sampled block's update is substituted as is. SymPy folds a Piecewise that lands inside a
-    Piecewise condition (every ExprCondPair does; a step reference or an estimated stiffness
-    inside the estimated-force controller's branch conditions): 50 s for the estimated-force loop,
-    for an expression that means the same. The substituted tree is printed to C unchanged."""
-
-    def _substitute(self, bname, expr):
-        raw = self.raw[bname]
-        subs = {sym: self._input_expr(f"{bname}.{i}") for i, sym in raw["u"].items() if sym in expr.free_symbols}
-        return _replaced(expr, subs) if subs else expr
-
-
 class _Loop(Diagram):
-    def compile(self):
-        return _LoopCompiler(self).run()
-
-
-_RAW = (ExprCondPair, sp.Piecewise)
-
-
-def _replaced(expr, subs: dict):
-    """expr with symbols replaced (xreplace), Piecewise and their (expr, cond) pairs rebuilt without
-    folding or collapsing, relations without canonicalisation; shared subtrees done once."""
-    memo = {}
-
-    def walk(node):
-        if node in subs:
-            return subs[node]
-        if not node.args:
-            return node
-        key = id(node)
-        hit = memo.get(key)
-        if hit is not None:
-            return hit[1]
-        args = tuple(walk(a) for a in node.args)
-        if args == node.args:
-            new = node
-        elif isinstance(node, _RAW):
-            new = sp.Basic.__new__(type(node), *args)
-        elif isinstance(node, Relational):
-            new = node.func(*args, evaluate=False)
-        else:
-            new = node.func(*args)
-        memo[key] = (node, new)          # node kept alive: its id stays unique
-        return new
-
-    return walk(expr)
+    literal_substitution = True       # models/diagram.py: the loop's Piecewise trees printed to C unchanged
 
 
 def _copy(blk: Block, cls: type | None = None, params: dict | None = None, start: dict | None = None) -> Block:
@@ -201,8 +154,6 @@ def _copy(blk: Block, cls: type | None = None, params: dict | None = None, start
 
 # --- the translation -----------------------------------------------------------------------------
 def model_name(sc, controller: str) -> str:
-    from .loop import name_of
-
     name = re.sub(r"\W", "_", f"{sc.name}_{name_of(controller)}")
     return name if name[:1].isalpha() else f"loop_{name}"
 
@@ -217,22 +168,15 @@ def loop_diagram(sc, controller: str | None = None) -> LoopDiagram:
 
 @contextlib.contextmanager
 def assembled(sc, controller: str):
-    """The master's loop of `controller` as `smarobot run` assembles it (cosim/runner.py: plant start
+    """The master's loop of `controller` as `smarobot run` assembles it (cosim/assembly.py: plant start
     values, calibration, estimator), not run; its FMUs closed afterwards."""
-    from .runner import _calibration, _close, _loop, _open, _open_extras
-
     if sc.fmus:
         raise LoopFmuError(f"{sc.key('fmus')}: the loop FMU compiles the plant's diagram; an [[fmus]] node "
                            f"({sc.fmus[0].fmu}) is an FMU, not a diagram")
-    if controller not in sc.controllers:          # a controller the scenario does not list: its loop alone
-        sc = dataclasses.replace(sc, controllers=(controller,))
-    with _open(sc, "plant.fmu", sc.plant.fmu, "plant") as plant:
-        cal = _calibration(sc, plant)
-        extras = _open_extras(sc, check=False)
-        try:
-            yield _loop(sc, controller, plant, cal, extras)
-        finally:
-            _close(extras)
+    known = {ls.name: ls.controller for ls in sc.loops}
+    sc = sc.replace(controllers=(known.get(controller, controller),))      # its loop alone
+    with open_loops(sc) as loops:
+        yield loops.ready(controller)
 
 
 def translate(sc, controller: str, cosim) -> LoopDiagram:

@@ -57,6 +57,7 @@ Every error names the file, the key path and what was expected, in one line.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -71,12 +72,12 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from smarobot.controllers import (REGISTRY, Controller, ControllerError, FlexSensorReader, SelfSensingStiffness,
-                                  StiffnessSmcRbf)
+from smarobot.controllers import REGISTRY, Controller, ControllerError, FlexSensorReader
 from smarobot.controllers.expressions import MAX_NODES, ExpressionError, tree_size, with_derivatives
 from smarobot.controllers.references import POSITION_OUTPUTS
 from smarobot.cosim import loop
 from smarobot.cosim.blocks import BlockError, with_params
+from smarobot.cosim.spec import NODES, SECTIONS, LoopSpec, loop_spec
 from smarobot.models.block import Block
 from smarobot.models.catalog import DEFAULT
 from smarobot.models.errors import MAX_INT_DIGITS, SmarobotError, finite
@@ -96,12 +97,6 @@ STIFFNESS_KEYS = {"none": (), "open_loop": ("pulses",), "closed_loop": ("segment
 STIFFNESS_ROWS = {"open_loop": ("start", "stop", "current"), "closed_loop": ("start", "stop", "expr")}
 METRIC_KINDS = ("rms_error", "max_min_error", "settling_time", "stiffness_error")
 REFERENCE_KINDS, STIFFNESS_KINDS = tuple(REFERENCE_KEYS), tuple(STIFFNESS_KEYS)
-# [controller.NAME] sections besides the position controllers' own (by registry or class name): the
-# block whose parameters they override (None: FMU start values).
-LOOP_SECTIONS = {"stiffness": StiffnessSmcRbf, "reader": FlexSensorReader, "self_sensing": SelfSensingStiffness,
-                 "estimator": None}
-BLOCKS = ("reference", "reader", "estimator", "controller", "schedule", "stiffness_reference",
-          "self_sensing", "stiffness_controller")
 TOP_KEYS = ("title", "figure", "duration", "dt", "seed", "controllers", "plant", "reference", "stiffness",
             "controller", "metrics", "fmus", "wiring", "record", "ablations")
 
@@ -180,6 +175,7 @@ class Scenario:
     record: tuple = ()
     ablations: tuple = ()                                       # names in cosim.ablations.ABLATIONS
     sha256: str = ""                                            # of the file's bytes as loaded
+    loops: tuple = ()                                           # LoopSpec per controller (cosim/spec.py)
 
     @property
     def name(self) -> str:
@@ -197,6 +193,26 @@ class Scenario:
     def key(self, key: str) -> str:
         """The prefix of an error message about `key`: the file and the key path."""
         return f"{_show(self.path)}: {key}"
+
+    def loop(self, controller: str) -> LoopSpec:
+        """The loop of a controller, by the scenario's spelling of it or by its name."""
+        for ls in self.loops:
+            if controller in (ls.controller, ls.name):
+                return ls
+        raise KeyError(controller)
+
+    def replace(self, **changes) -> "Scenario":
+        """This scenario with some fields changed and its loops made again from them (a variant:
+        an ablation, one controller's loop); a changed controllers tuple names classes it resolved."""
+        sc = dataclasses.replace(self, **changes)
+        classes = {ls.controller: ls.cls for ls in self.loops}
+        for i, c in enumerate(sc.controllers):
+            if c not in classes:              # a controller the file does not list (export --controller)
+                try:
+                    classes[c] = loop.resolve(c, self.path.parent)
+                except loop.LoopError as e:
+                    raise ScenarioError(f"{self.key(f'controllers[{i}]')}: {e}") from None
+        return dataclasses.replace(sc, loops=_loops(sc, {c: classes[c] for c in sc.controllers}))
 
 
 def _show(path) -> str:
@@ -386,7 +402,7 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
         part = "stiffness.pulses" if stiffness.pulses else "stiffness.segments"
         ck.fail(part, f"at most {MAX_ROWS} rows in [reference] and [stiffness] together, got "
                       f"{len(reference.segments)} + {rows - len(reference.segments)} = {rows}")
-    return Scenario(
+    sc = Scenario(
         path=path, title=ck.string(data.get("title", path.stem), "title", line=True),
         figure=ck.string(data.get("figure", ""), "figure", line=True), duration=duration, dt=dt,
         seed=_seed(ck, data.get("seed", 1)), controllers=controllers, plant=_plant(ck, data.get("plant", {})),
@@ -395,6 +411,17 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
         metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness, tuple(classes)),   # the run's own
         fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record,
         ablations=_ablations(ck, data.get("ablations", [])), sha256=sha256)
+    return dataclasses.replace(sc, loops=_loops(sc, {c: classes[loop.name_of(c)] for c in controllers}))
+
+
+def _loops(sc: Scenario, classes: dict) -> tuple:
+    """The LoopSpec of each controller (its class resolved once, by the loader)."""
+    try:
+        return tuple(loop_spec(c, classes[c], sc.reference.parameters(), sc.stiffness, sc.wiring,
+                               sc.controller_parameters) for c in sc.controllers)
+    except SmarobotError as e:             # a reference or schedule the blocks refuse
+        key = "stiffness" if "stiffness" in str(e).lower() else "reference"
+        raise ScenarioError(f"{sc.key(key)}: {e}") from None
 
 
 def _timing(ck, duration, dt) -> tuple:
@@ -438,7 +465,7 @@ def _controllers(ck, controllers) -> tuple:
         except loop.LoopError as e:
             raise ScenarioError(f"{_show(ck.path)}: controllers[{i}]: {e}") from None
         name = loop.name_of(c)
-        if name in classes or name in LOOP_SECTIONS:
+        if name in classes or name in SECTIONS:
             ck.fail(f"controllers[{i}]", "each controller once, by a name no other controller or [controller] "
                                          "section has (its results would overwrite each other)", c)
         classes[name] = cls
@@ -508,7 +535,7 @@ def _gain_set(ck, key, cls, values: dict, dt: float) -> dict:
 
 
 def _controller_parameters(ck, sections, classes: dict, dt: float) -> dict:
-    known = {**classes, **LOOP_SECTIONS}
+    known = {**classes, **SECTIONS}
     ck.table(sections, "controller", tuple(known))
     out = {}
     for name, values in sections.items():
@@ -617,8 +644,8 @@ def _wiring(ck, wiring) -> dict:
     out = {}
     for k, sig in ck.table(wiring, "wiring").items():
         block, _, port = k.partition(".")
-        if block not in BLOCKS or not port:
-            ck.fail(join("wiring", k), f"a key 'block.port' with block one of {', '.join(BLOCKS)}")
+        if block not in NODES or not port:
+            ck.fail(join("wiring", k), f"a key 'block.port' with block one of {', '.join(NODES)}")
         out.setdefault(block, {})[port] = ck.string(sig, join("wiring", k), line=True)
     return out
 

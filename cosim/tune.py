@@ -105,14 +105,14 @@ def cost(result, signal: str, limits: tuple) -> Evaluation:
 
 def _variant(data: dict, spec: str, name: str, dt: float, table: dict) -> dict:
     """The scenario data with only controller `spec`, at dt, with its table `table`, no metrics."""
-    from .scenario import LOOP_SECTIONS
+    from .spec import SECTIONS
 
     out = copy.deepcopy(data)
     out["dt"] = dt
     out["controllers"] = [spec]
     out["metrics"] = []
     out["ablations"] = []
-    sections = {k: v for k, v in out.get("controller", {}).items() if k in LOOP_SECTIONS}
+    sections = {k: v for k, v in out.get("controller", {}).items() if k in SECTIONS}
     out["controller"] = {**sections, name: dict(table)}
     return out
 
@@ -121,8 +121,8 @@ def setup(path: str | Path, controller: str, dt: float | None = None) -> tuple:
     """(scenario data, controller spec, its name, its class, dt, the resolved table of its
     parameters) for tuning `controller` on the scenario file `path`; every check of the file and of
     the FMUs is done here, once, so that only the candidates' own runs can fail later."""
-    from .loop import controller_class, name_of
-    from .runner import check
+    from .checks import check
+    from .loop import name_of
     from .scenario import from_data, read
 
     path = Path(path)
@@ -135,7 +135,7 @@ def setup(path: str | Path, controller: str, dt: float | None = None) -> tuple:
     spec = specs.get(controller, controller)
     name = name_of(spec)
     dt = base.dt if dt is None else float(dt)
-    cls = controller_class(base, spec)
+    cls = base.loop(spec).cls
     if not gainsets.free_gains(cls):
         raise TuneError(f"{cls.__name__} declares no free gains to tune (a class attribute gains = (...))")
     raw = data.get("controller", {}).get(name, {})

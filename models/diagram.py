@@ -29,7 +29,7 @@ import warnings
 
 from .block import (RESERVED_NAMES, TIME, Block, ModelError, Namespace, When, _shown, check_model_name, check_name,
                     check_text, symbol)
-from .equations import NotAnExpression, as_expression, problem
+from .equations import NotAnExpression, as_expression, problem, replace_literally
 from .errors import describe
 from .flat import Clock, Event, FlatModel, Variable
 from .sampled import COUNTER, OFFSET, PERIOD, SampledBlock
@@ -60,8 +60,20 @@ class Diagram:
         doc = type(self).__doc__ if type(self) is not Diagram else ""
         self.description = description if description is not None else (self.description or _first_line(doc))
 
+    # True: a block input is substituted into the block's equations as is, without SymPy's
+    # re-simplification (the whole-loop diagram's: folding a Piecewise that lands in a Piecewise
+    # condition costs tens of seconds for an expression that means the same)
+    literal_substitution: bool = False
+
     def compile(self) -> FlatModel:
         return _Compiler(self).run()
+
+
+def block_equations(blk: Block, node: str = "block", diagram: str = "Block") -> dict:
+    """One block's own equations in its own symbols, checked as Diagram.compile checks them (no
+    flattening): {"p", "x", "u": name -> symbol, "deriv", "out", "sample", "events", ...}. What
+    the master's Python blocks and the analysis of a sampled block compile from."""
+    return _Compiler(Diagram(name=diagram, blocks={node: blk}))._block_equations(node, blk)
 
 
 def _first_line(doc: str | None) -> str:
@@ -343,7 +355,9 @@ class _Compiler:
     def _substitute(self, bname, expr):
         raw = self.raw[bname]
         subs = {sym: self._input_expr(f"{bname}.{i}") for i, sym in raw["u"].items() if sym in expr.free_symbols}
-        return expr.xreplace(subs) if subs else expr
+        if not subs:
+            return expr
+        return replace_literally(expr, subs) if self.d.literal_substitution else expr.xreplace(subs)
 
     def _flatten(self) -> FlatModel:
         m = FlatModel(name=self.d.name, description=self.d.description, experiment=dict(self.d.experiment))

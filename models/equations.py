@@ -148,3 +148,35 @@ def problem(expr) -> str | None:
             return f"uses {kind} ({_short(e, 60)}), which cannot be compiled to C (allowed: {ALLOWED_NAMES})"
         todo.extend(e.args)
     return None
+
+
+_LITERAL = (ExprCondPair, sp.Piecewise)
+
+
+def replace_literally(expr, subs: dict):
+    """expr with symbols replaced (xreplace), Piecewise and their (expr, cond) pairs rebuilt without
+    folding or collapsing, relations without canonicalisation; shared subtrees done once."""
+    memo = {}
+
+    def walk(node):
+        if node in subs:
+            return subs[node]
+        if not node.args:
+            return node
+        key = id(node)
+        hit = memo.get(key)
+        if hit is not None:
+            return hit[1]
+        args = tuple(walk(a) for a in node.args)
+        if args == node.args:
+            new = node
+        elif isinstance(node, _LITERAL):
+            new = sp.Basic.__new__(type(node), *args)
+        elif isinstance(node, Relational):
+            new = node.func(*args, evaluate=False)
+        else:
+            new = node.func(*args)
+        memo[key] = (node, new)          # node kept alive: its id stays unique
+        return new
+
+    return walk(expr)

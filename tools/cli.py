@@ -19,6 +19,7 @@ Every error is one line on stderr and a non-zero exit status; never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from importlib.metadata import version
@@ -88,18 +89,19 @@ def cmd_export(args) -> int:
 
 def _export_loop(args) -> int:
     """smarobot export SCENARIO.toml [--controller NAME] [-o FILE.fmu]: the scenario's whole loop as one FMU."""
+    from smarobot.cosim.checks import check
     from smarobot.cosim.loop_fmu import export_loop
-    from smarobot.cosim.runner import check
-    from smarobot.cosim.scenario import load
+    from smarobot.cosim.scenario import ScenarioError, load
 
     sc = load(args.diagram)
     if args.controller:
-        from smarobot.cosim.loop import LoopError, resolve
-
         try:
-            resolve(args.controller, Path(sc.path).parent)
-        except LoopError as e:
-            raise _CliError(f"smarobot export --controller: {e}", 2) from None
+            sc.replace(controllers=(args.controller,))       # a name the scenario lists, or a file it does not
+        except ScenarioError as e:
+            known = {ls.name for ls in sc.loops} | set(sc.controllers)
+            if args.controller not in known:
+                raise _CliError(f"smarobot export --controller: {str(e).rpartition(': ')[2]}", 2) from None
+            raise
     check(sc)
     path, loop, model = export_loop(sc, args.controller, args.output)
     print(f"compiled {model.name}: the loop of {sc.name} with {args.controller or sc.controllers[0]}: "
@@ -144,8 +146,10 @@ def cmd_figure(args) -> int:
 
 
 def cmd_run(args) -> int:
+    from smarobot.cosim.assembly import open_loops
+    from smarobot.cosim.checks import check, check_data
     from smarobot.cosim.results import Batch, output_names, prepare_folder, write_runs
-    from smarobot.cosim.runner import check, run_scenario
+    from smarobot.cosim.runner import run_scenario
     from smarobot.cosim.scenario import load
     from smarobot.tools.plots import plot_runs
     from smarobot.tools.tables import format_table
@@ -158,15 +162,19 @@ def cmd_run(args) -> int:
     scenarios = [load(p) for p in paths]          # check every file before anything runs
     output_names(scenarios)
     for sc in scenarios:
-        check(sc)
-    out = prepare_folder(args.output)
-    for sc in scenarios:
-        runs = run_scenario(sc, progress=not args.quiet)
-        with Batch() as batch:                  # a scenario's CSVs, JSONs and PNG appear together
-            write_runs(sc, runs, out, batch)
-            plot_runs(sc, runs, out / f"{sc.name}.png", batch)
-        print("\n".join(format_table(sc, runs)))
-        print()
+        check_data(sc)
+    with contextlib.ExitStack() as stack:         # each scenario's FMUs opened once, for its check and run
+        loops = [stack.enter_context(open_loops(sc)) for sc in scenarios]
+        for sc, opened in zip(scenarios, loops):
+            check(sc, opened)
+        out = prepare_folder(args.output)
+        for sc, opened in zip(scenarios, loops):
+            runs = run_scenario(sc, progress=not args.quiet, loops=opened)
+            with Batch() as batch:              # a scenario's CSVs, JSONs and PNG appear together
+                write_runs(sc, runs, out, batch)
+                plot_runs(sc, runs, out / f"{sc.name}.png", batch)
+            print("\n".join(format_table(sc, runs)))
+            print()
     print(f"results in {args.output}")
     return 0
 
