@@ -13,7 +13,9 @@ import os
 import time
 from pathlib import Path
 
-from smarobot.cosim.sweep import Task, configurations, dask_client, parse_param, read_data, run_task, run_tasks
+from smarobot.study.engine import Task, dask_client, run_task, run_tasks
+from smarobot.study.overrides import read_data
+from smarobot.study.sweep import configurations, parse_param
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,7 +25,7 @@ def load() -> str:
 
 
 def _imports():
-    import smarobot.analysis.claims  # noqa: F401
+    import smarobot.study.claims_study  # noqa: F401
     import smarobot.cosim.runner  # noqa: F401
 
 
@@ -78,7 +80,7 @@ def main(argv=None):
 
     if args.skip_claims:
         return 0
-    from smarobot.analysis.claims import DEFAULT_SAMPLES, run_claims
+    from smarobot.study.claims_study import DEFAULT_SAMPLES, run_claims
     k = args.claims_samples
     run_claims(samples=1, seed=12345, workers=2, progress=False)     # the FMUs and the nominal calibrations
     t0 = time.perf_counter()

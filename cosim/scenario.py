@@ -58,6 +58,7 @@ Every error names the file, the key path and what was expected, in one line.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -175,7 +176,7 @@ class Scenario:
     record: tuple = ()
     ablations: tuple = ()                                       # names in cosim.ablations.ABLATIONS
     sha256: str = ""                                            # of the file's bytes as loaded
-    loops: tuple = ()                                           # LoopSpec per controller (cosim/spec.py)
+    classes: dict = field(default_factory=dict, repr=False, compare=False)  # controller -> class, resolved once
 
     @property
     def name(self) -> str:
@@ -194,6 +195,22 @@ class Scenario:
         """The prefix of an error message about `key`: the file and the key path."""
         return f"{_show(self.path)}: {key}"
 
+    @functools.cached_property
+    def loops(self) -> tuple:
+        """The LoopSpec of each controller (cosim/spec.py), made from this scenario's fields (so a
+        dataclasses.replace of any of them makes them again) and the classes resolved at load."""
+        return _loops(self, {c: self._class(c) for c in self.controllers})
+
+    def _class(self, controller: str) -> type:
+        cls = self.classes.get(controller)
+        if cls is None:                   # a controller the file does not list (export --controller)
+            try:
+                cls = loop.resolve(controller, self.path.parent)
+            except loop.LoopError as e:
+                raise ScenarioError(f"{self.key('controllers')}: {e}") from None
+            self.classes[controller] = cls
+        return cls
+
     def loop(self, controller: str) -> LoopSpec:
         """The loop of a controller, by the scenario's spelling of it or by its name."""
         for ls in self.loops:
@@ -202,17 +219,11 @@ class Scenario:
         raise KeyError(controller)
 
     def replace(self, **changes) -> "Scenario":
-        """This scenario with some fields changed and its loops made again from them (a variant:
-        an ablation, one controller's loop); a changed controllers tuple names classes it resolved."""
+        """This scenario with some fields changed (its loops are made again from them); a new
+        controller is resolved here, once, and its class kept with the others."""
         sc = dataclasses.replace(self, **changes)
-        classes = {ls.controller: ls.cls for ls in self.loops}
-        for i, c in enumerate(sc.controllers):
-            if c not in classes:              # a controller the file does not list (export --controller)
-                try:
-                    classes[c] = loop.resolve(c, self.path.parent)
-                except loop.LoopError as e:
-                    raise ScenarioError(f"{self.key(f'controllers[{i}]')}: {e}") from None
-        return dataclasses.replace(sc, loops=_loops(sc, {c: classes[c] for c in sc.controllers}))
+        sc.loops                              # noqa: B018 - made now: a controller that cannot be found fails here
+        return sc
 
 
 def _show(path) -> str:
@@ -411,7 +422,9 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
         metrics=_metrics(ck, data.get("metrics", []), duration, dt, stiffness, tuple(classes)),   # the run's own
         fmus=_fmus(ck, data.get("fmus", [])), wiring=_wiring(ck, data.get("wiring", {})), record=record,
         ablations=_ablations(ck, data.get("ablations", [])), sha256=sha256)
-    return dataclasses.replace(sc, loops=_loops(sc, {c: classes[loop.name_of(c)] for c in controllers}))
+    sc.classes.update({c: classes[loop.name_of(c)] for c in controllers})
+    sc.loops                                  # noqa: B018 - made now: a reference the blocks refuse fails at load
+    return sc
 
 
 def _loops(sc: Scenario, classes: dict) -> tuple:

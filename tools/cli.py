@@ -91,17 +91,16 @@ def _export_loop(args) -> int:
     """smarobot export SCENARIO.toml [--controller NAME] [-o FILE.fmu]: the scenario's whole loop as one FMU."""
     from smarobot.cosim.checks import check
     from smarobot.cosim.loop_fmu import export_loop
-    from smarobot.cosim.scenario import ScenarioError, load
+    from smarobot.cosim.scenario import load
 
     sc = load(args.diagram)
-    if args.controller:
-        try:
-            sc.replace(controllers=(args.controller,))       # a name the scenario lists, or a file it does not
-        except ScenarioError as e:
-            known = {ls.name for ls in sc.loops} | set(sc.controllers)
-            if args.controller not in known:
-                raise _CliError(f"smarobot export --controller: {str(e).rpartition(': ')[2]}", 2) from None
-            raise
+    if args.controller and args.controller not in {ls.name for ls in sc.loops} | set(sc.controllers):
+        from smarobot.cosim.loop import LoopError, resolve
+
+        try:                                  # a controller the scenario does not list: its loop alone
+            sc.classes[args.controller] = resolve(args.controller, Path(sc.path).parent)
+        except LoopError as e:
+            raise _CliError(f"smarobot export --controller: {e}", 2) from None
     check(sc)
     path, loop, model = export_loop(sc, args.controller, args.output)
     print(f"compiled {model.name}: the loop of {sc.name} with {args.controller or sc.controllers[0]}: "
@@ -214,7 +213,7 @@ def cmd_claims(args) -> int:
 
 
 def cmd_tune(args) -> int:
-    from smarobot.cosim.tune import TuneError, summary_lines, tune, write
+    from smarobot.study.tune import TuneError, summary_lines, tune, write
 
     if args.budget < 1:
         raise _CliError(f"smarobot tune --budget {args.budget}: expected an integer >= 1 (closed-loop runs)", 2)
@@ -261,7 +260,7 @@ def cmd_list(args) -> int:
     return 0
 
 
-MAX_CONFIGURATIONS, MAX_MEMORY_GIB = 10_000, 4.0     # cosim/sweep.py's (kept here: no import at start-up)
+MAX_CONFIGURATIONS, MAX_MEMORY_GIB = 10_000, 4.0     # study/overrides.py's (kept here: no import at start-up)
 
 
 def parser() -> argparse.ArgumentParser:

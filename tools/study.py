@@ -1,5 +1,5 @@
 """`smarobot sweep` and `smarobot claims`: the Dask engine's two commands, their printing and
-the sweep's plot (the engine is cosim/sweep.py, the claims analysis/claims.py)."""
+the sweep's plot (the studies are study/'s)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,10 @@ from pathlib import Path
 
 
 def cmd_sweep(args) -> int:
-    from smarobot.analysis.claims import summarise
+    from smarobot.study.claims import summarise
     from smarobot.cosim.results import Batch, prepare_folder
-    from smarobot.cosim.sweep import SweepError, configurations, parse_param, read_data, sweep, write_sweep
+    from smarobot.study.overrides import SweepError, read_data
+    from smarobot.study.sweep import configurations, parse_param, sweep, write_sweep
 
     if not args.param:
         raise SweepError("smarobot sweep: give at least one --param NAME=LO:HI:N")
@@ -40,7 +41,7 @@ def cmd_sweep(args) -> int:
 
 
 def _budget(args):
-    from smarobot.cosim.sweep import Budget, SweepError
+    from smarobot.study.overrides import Budget, SweepError
 
     if args.max_configurations < 1:
         raise SweepError(f"--max-configurations {args.max_configurations}: expected an integer >= 1")
@@ -63,7 +64,7 @@ def plot_sweep(result, path: Path, batch=None) -> Path:
     each swept parameter, one colour per controller; unhealthy runs hollow."""
     from smarobot.cosim.metrics import MEAS
     from smarobot.cosim.results import pyplot, save_figure
-    from smarobot.cosim.sweep import rows
+    from smarobot.study.sweep import rows
 
     plt = pyplot()
     header, table = rows(result)
@@ -108,7 +109,9 @@ def plot_sweep(result, path: Path, batch=None) -> Path:
 
 
 def cmd_claims(args) -> int:
-    from smarobot.analysis.claims import ClaimsError, run_claims, summary, write_report
+    from smarobot.study.claims import ClaimsError
+    from smarobot.study.claims_study import run_claims
+    from smarobot.study.report import summary, write_report
     from smarobot.cosim.results import prepare_folder
 
     if args.samples < 1:

@@ -1,7 +1,7 @@
 """The paper's claims about its controllers, tested honestly on the co-simulations of its scenarios.
 
 Every ordering test first asserts that each controller it compares is healthy (stable, settles, no
-limit cycle, not pinned at a voltage limit: analysis.claims.assert_healthy) and fails loudly if
+limit cycle, not pinned at a voltage limit: study.health.assert_healthy) and fails loudly if
 not; only then does it assert the ordering we measure. Where our simulation disagrees with the
 paper, the test asserts what we find and says so; docs/reading.md ("Where the simulation
 disagrees with the paper") gives the reasons.
@@ -14,7 +14,7 @@ the defects they are. Each claim is tested on the rig's instruments (the scenari
 the answer differs, with the instruments made ideal (models.soft_robot.IDEAL_INSTRUMENTS). Every
 metric is on the plant's true position x (the reading's are "<name> (x_meas)"); the rig's 12-bit ADC
 still limits what a controller can resolve to about one step (0.4-1 mm), so where the claims engine
-judges a comparison inside that band a tie (analysis.claims.evaluate), the test asserts the tie.
+judges a comparison inside that band a tie (study.claims.evaluate), the test asserts the tie.
 """
 
 import dataclasses
@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smarobot.analysis import claims as C
-from smarobot.analysis.claims import assert_healthy, health
+from smarobot.study import claims as C
+from smarobot.study.health import assert_healthy, health
 from smarobot.cosim.runner import run_scenario
 from smarobot.cosim.scenario import load
 from smarobot.models.soft_robot import IDEAL_INSTRUMENTS

@@ -39,9 +39,13 @@ from pathlib import Path
 
 import numpy as np
 
+from smarobot.cosim import gains as gainsets
+from smarobot.cosim.checks import check
+from smarobot.cosim.loop import name_of, plots
+from smarobot.cosim.runner import run_scenario
+from smarobot.cosim.scenario import from_data, read
+from smarobot.cosim.spec import SECTIONS
 from smarobot.models.errors import SmarobotError
-
-from . import gains as gainsets
 
 BUDGET = 40              # closed-loop runs per tuning, the start included
 BOX = 2.0                # decades either side of the start: holds the printed and the default gains
@@ -105,8 +109,6 @@ def cost(result, signal: str, limits: tuple) -> Evaluation:
 
 def _variant(data: dict, spec: str, name: str, dt: float, table: dict) -> dict:
     """The scenario data with only controller `spec`, at dt, with its table `table`, no metrics."""
-    from .spec import SECTIONS
-
     out = copy.deepcopy(data)
     out["dt"] = dt
     out["controllers"] = [spec]
@@ -121,10 +123,6 @@ def setup(path: str | Path, controller: str, dt: float | None = None) -> tuple:
     """(scenario data, controller spec, its name, its class, dt, the resolved table of its
     parameters) for tuning `controller` on the scenario file `path`; every check of the file and of
     the FMUs is done here, once, so that only the candidates' own runs can fail later."""
-    from .checks import check
-    from .loop import name_of
-    from .scenario import from_data, read
-
     path = Path(path)
     data, digest = read(path)
     base = from_data(data, path, digest)          # the file as written: errors name its keys
@@ -154,10 +152,6 @@ def start_gains(cls, dt: float, table: dict, raw: dict) -> dict:
 
 def evaluate(data, digest, path, spec, name, cls, dt, table, gains: dict) -> Evaluation:
     """One closed-loop run with `gains`; a run that fails scores FAIL_COST."""
-    from .loop import plots
-    from .runner import run_scenario
-    from .scenario import from_data
-
     values = {k: v for k, v in table.items() if k != "gains"} | gains
     try:
         sc = from_data(_variant(data, spec, name, dt, values), path, digest)

@@ -11,7 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smarobot.analysis import claims as C
+from smarobot.study import claims as C
+from smarobot.study import health as H
+from smarobot.study import unknowns as U
 from smarobot.cosim.master import Result
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -41,13 +43,13 @@ def settled(t):
 
 
 def test_a_settled_step_is_healthy():
-    h = C.health(run(settled))
+    h = H.health(run(settled))
     assert h["healthy"], h["reasons"]
     assert [w["window"] for w in h["windows"]] == [[10.0, 200.0]]    # the rest before the step is not judged
 
 
 def test_a_limit_cycle_is_caught():
-    h = C.health(run(lambda t: settled(t) + 5.0 * np.sin(2 * np.pi * t / 8.0) * (t > 10)))
+    h = H.health(run(lambda t: settled(t) + 5.0 * np.sin(2 * np.pi * t / 8.0) * (t > 10)))
     assert not h["healthy"]
     assert not h["checks"]["no_limit_cycle"] and not h["checks"]["settles"] and h["checks"]["bounded"]
     # a sine's score is its peak-to-peak, here 10 mm plus what the 10 s mean of an 8 s period leaves
@@ -55,22 +57,22 @@ def test_a_limit_cycle_is_caught():
 
 
 def test_a_steady_offset_does_not_settle_but_is_no_limit_cycle():
-    h = C.health(run(lambda t: settled(t) + 3.0 * (t > 10)))
+    h = H.health(run(lambda t: settled(t) + 3.0 * (t > 10)))
     assert h["checks"] == {"finite": True, "bounded": True, "settles": False, "no_limit_cycle": True,
                            "no_lag": True, "not_pinned": True}
 
 
 def test_a_command_pinned_at_its_limit():
-    h = C.health(run(settled, u_of_t=lambda t: np.where(t > 150, 6.0, 3.0)))
+    h = H.health(run(settled, u_of_t=lambda t: np.where(t > 150, 6.0, 3.0)))
     assert not h["checks"]["not_pinned"] and h["checks"]["settles"]
     assert "V_sma2 at a limit (0 or 6) 100% of the tail" in h["reasons"][0]
     # PWM commands are judged against 0-255: 6 counts is not a limit
-    assert C.health(run(settled, u_of_t=lambda t: np.where(t > 150, 6.0, 3.0), command="PWM_sma2"))["healthy"]
-    assert not C.health(run(settled, u_of_t=lambda t: np.where(t > 150, 255.0, 3.0), command="PWM_sma2"))["healthy"]
+    assert H.health(run(settled, u_of_t=lambda t: np.where(t > 150, 6.0, 3.0), command="PWM_sma2"))["healthy"]
+    assert not H.health(run(settled, u_of_t=lambda t: np.where(t > 150, 255.0, 3.0), command="PWM_sma2"))["healthy"]
 
 
 def test_a_run_that_is_not_finite():
-    h = C.health(run(lambda t: np.where(t > 100, np.nan, 0.0)))
+    h = H.health(run(lambda t: np.where(t > 100, np.nan, 0.0)))
     assert not h["healthy"] and not h["checks"]["finite"]
 
 
@@ -79,19 +81,19 @@ def test_a_fall_after_a_stiffness_change_is_unbounded_even_if_it_recovers():
     def e(t):
         return settled(t) + np.where((t > 105) & (t < 125), -38.0, 0.0)
     pulse = lambda t: np.where((t >= 100) & (t < 120), 1.2, 0.0)          # noqa: E731
-    h = C.health(run(e, i_sma3=pulse, duration=220.0))
+    h = H.health(run(e, i_sma3=pulse, duration=220.0))
     assert not h["checks"]["bounded"]
     assert any("after the stiffness change" in r for r in h["reasons"])
-    assert C.health(run(settled, i_sma3=pulse, duration=220.0))["healthy"]
+    assert H.health(run(settled, i_sma3=pulse, duration=220.0))["healthy"]
 
 
 def test_tracking_a_sine_with_a_lagging_error_is_healthy_but_a_fast_oscillation_is_not():
     ref = lambda t: 45 + 15 * np.sin(2 * np.pi * t / 120)                 # noqa: E731
     lag = lambda t: -3.0 * np.cos(2 * np.pi * t / 120)                    # noqa: E731
-    good = C.health(run(lag, ref_of_t=ref, duration=300.0))
+    good = H.health(run(lag, ref_of_t=ref, duration=300.0))
     assert good["healthy"], good["reasons"]
     assert good["windows"][0]["kind"] == "track"
-    bad = C.health(run(lambda t: lag(t) + 3.0 * np.sin(2 * np.pi * t / 6), ref_of_t=ref, duration=300.0))
+    bad = H.health(run(lambda t: lag(t) + 3.0 * np.sin(2 * np.pi * t / 6), ref_of_t=ref, duration=300.0))
     assert not bad["checks"]["no_limit_cycle"] and bad["checks"]["bounded"]
 
 
@@ -100,7 +102,7 @@ def test_hunting_has_no_knife_edge_at_4_mm():
     (2 sqrt 2 RMS about the 10 s mean: a sine's peak-to-peak) puts the limit at 2 mm, between the
     healthy runs' scores (at most about 1 mm) and hunting ones (4 mm and more)."""
     def hunt(pp, period=5.0):                   # two periods in the 10 s mean: it removes nothing of them
-        return C.health(run(lambda t: settled(t) + 0.5 * pp * np.sin(2 * np.pi * t / period) * (t > 10)))
+        return H.health(run(lambda t: settled(t) + 0.5 * pp * np.sin(2 * np.pi * t / period) * (t > 10)))
     caught = hunt(3.97)
     assert not caught["checks"]["no_limit_cycle"] and caught["checks"]["settles"]      # within +-2 mm, yet hunting
     assert caught["windows"][0]["hunting_score"] == pytest.approx(3.97, rel=0.02)
@@ -111,7 +113,7 @@ def test_hunting_has_no_knife_edge_at_4_mm():
     close = hunt(1.8)
     assert close["healthy"] and close["marginal"] and close["marginal"][0].startswith("no_limit_cycle: 10-200 s")
     # the crossings' hysteresis scales with the score: a slow drift of the same size is no hunt
-    drift = C.health(run(lambda t: settled(t) + 1.9 * np.clip((t - 150) / 50, 0, 1)))
+    drift = H.health(run(lambda t: settled(t) + 1.9 * np.clip((t - 150) / 50, 0, 1)))
     assert drift["checks"]["no_limit_cycle"], drift["reasons"]
 
 
@@ -130,22 +132,22 @@ def test_a_sustained_lag_at_each_reversal_fails_health():
             since = np.mod(t - 10, 80.0)                    # time since the last reversal
             return np.where((t > 10) & (since < 40), -size * np.clip(np.sin(np.pi * since / 40), 0, 1) ** 0.3, 0.0)
         return e
-    bad = C.health(run(lagging(16.0), ref_of_t=triangle, duration=490.0))
+    bad = H.health(run(lagging(16.0), ref_of_t=triangle, duration=490.0))
     assert not bad["healthy"] and not bad["checks"]["no_lag"], bad["reasons"]
     assert bad["windows"][0]["lag"] == pytest.approx(15.4, abs=0.5)
     assert any("averages 15" in r and "while x_d moves (limit 12)" in r for r in bad["reasons"]), bad["reasons"]
-    low = C.health(run(lagging(14.0), ref_of_t=triangle, duration=490.0))       # the issue's lower end
+    low = H.health(run(lagging(14.0), ref_of_t=triangle, duration=490.0))       # the issue's lower end
     assert not low["checks"]["no_lag"] and low["windows"][0]["lag"] == pytest.approx(13.5, abs=0.5)
-    good = C.health(run(lagging(3.0), ref_of_t=triangle, duration=490.0))
+    good = H.health(run(lagging(3.0), ref_of_t=triangle, duration=490.0))
     assert good["checks"]["no_lag"] and good["windows"][0]["lag"] < 3.0, good["reasons"]
-    close = C.health(run(lagging(11.0), ref_of_t=triangle, duration=490.0))       # 10.6 mm: 10-12 is marginal
+    close = H.health(run(lagging(11.0), ref_of_t=triangle, duration=490.0))       # 10.6 mm: 10-12 is marginal
     assert close["healthy"] and [m.split(":")[0] for m in close["marginal"]] == ["no_lag"], close
 
 
 def test_assert_healthy_fails_loudly_naming_the_controller():
     with pytest.raises(AssertionError, match=r"tde is not healthy: settles: 10-200 s"):
-        C.assert_healthy(run(lambda t: settled(t) + 3.0 * (t > 10), controller="tde"))
-    assert C.assert_healthy(run(settled))["healthy"]
+        H.assert_healthy(run(lambda t: settled(t) + 3.0 * (t > 10), controller="tde"))
+    assert H.assert_healthy(run(settled))["healthy"]
 
 
 # -- claims: outcomes and margins -------------------------------------------------------------------
@@ -280,7 +282,7 @@ def test_every_study_is_cut_at_an_event_so_no_judged_window_is_cut_short():
     """Issue 15: fig07 cut at 320 s left 30 s after the step at 290 s, and a PI's 27 s settling was
     judged unhealthy there. Each study ends at the scenario's end or at a change of its reference
     or stiffness, so its last window is as long as the scenario's own."""
-    from smarobot.cosim.sweep import read_data
+    from smarobot.study.overrides import read_data
     for s in C.STUDIES.values():
         data = read_data(ROOT / "scenarios" / f"{s.scenario}.toml")
         assert s.duration == data["duration"] or s.duration in _events(data), (s.name, s.duration)
@@ -292,15 +294,15 @@ def test_every_study_is_cut_at_an_event_so_no_judged_window_is_cut_short():
 # -- the unknowns ---------------------------------------------------------------------------------
 
 def test_draws_are_reproducible_and_a_prefix_of_larger_samples():
-    assert C.draw(5, 3) == C.draw(5, 3) and C.draw(2, 3) == C.draw(5, 3)[:2] and C.draw(5, 3) != C.draw(5, 4)
-    for config in C.draw(50, 0):
+    assert U.draw(5, 3) == U.draw(5, 3) and U.draw(2, 3) == U.draw(5, 3)[:2] and U.draw(5, 3) != U.draw(5, 4)
+    for config in U.draw(50, 0):
         assert 30 <= config["step height"] <= 60 and config["ADC resolution"] in (10, 11, 12, 13, 14)
         assert 0 <= config["sensor noise"] <= 2e-3 and config["sample time"] in (0.02, 0.025, 0.04, 0.05, 0.08, 0.1)
 
 
 def test_every_sample_time_divides_every_study():
     for s in C.STUDIES.values():
-        for dt in next(u for u in C.UNKNOWNS if u.name == "sample time").choices:
+        for dt in next(u for u in U.UNKNOWNS if u.name == "sample time").choices:
             assert abs(s.duration / dt - round(s.duration / dt)) < 1e-6, (s.name, dt)
 
 
@@ -310,20 +312,20 @@ def test_unknowns_become_overrides_of_each_study():
     nominal = {"plant.parameters.tendon_phase.A_s": 68.0, "controller.estimator.stiffness_heat.a1": 280.0,
                "controller.estimator.stiffness_heat.a3": 250.0, "controller.estimator.stiffness_heat.a4": 260.0}
     square = {"reference": {"kind": "square", "segments": [[10, 80, 60], [80, 150, 30], [150, 220, 60]]}}
-    o = C.overrides(square, config, nominal)
+    o = U.overrides(square, config, nominal)
     assert o["reference.segments[0][2]"] == 55.0 and o["reference.segments[1][2]"] == 28.0
     assert o["reference.segments[2][2]"] == 55.0 and o["dt"] == 0.1
     assert o["plant.parameters.tendon_phase.A_s"] == pytest.approx(69.5)
     assert o["controller.estimator.stiffness_heat.a3"] == pytest.approx(275.0)
     expr = {"reference": {"kind": "expr", "expr": "45 + 15*sin(0.01*pi*(t - 10))"}}
-    assert C.overrides(expr, config, nominal)["reference.expr"] == "42 + 12*sin(0.01*pi*(t - 10))"
-    assert C.overrides({"reference": {"kind": "step"}}, config, nominal)["reference.value"] == 33.0
+    assert U.overrides(expr, config, nominal)["reference.expr"] == "42 + 12*sin(0.01*pi*(t - 10))"
+    assert U.overrides({"reference": {"kind": "step"}}, config, nominal)["reference.value"] == 33.0
 
 
 def test_an_unknown_without_its_variable_is_an_error():
-    u = C.Unknown("bogus", "K", -1, 1, mode="offset", targets=("plant.parameters.no_such.thing",))
+    u = U.Unknown("bogus", "K", -1, 1, mode="offset", targets=("plant.parameters.no_such.thing",))
     with pytest.raises(C.ClaimsError, match="unknown 'bogus': the SoftRobot FMU has no variable 'no_such.thing'"):
-        C.nominal_values((u,))
+        U.nominal_values((u,))
 
 
 # -- end to end -----------------------------------------------------------------------------------
@@ -380,8 +382,9 @@ def test_claims_count_only_configurations_with_healthy_baselines(claims_run):
 def test_with_gains_selects_a_set_for_every_position_controller():
     """`smarobot claims --gains SET`: each controller with free gains runs SET; 'default' leaves the
     study as written; an unknown set is one ClaimsError."""
-    from smarobot.analysis.claims import ClaimsError, with_gains
-    from smarobot.cosim.sweep import read_data
+    from smarobot.study.claims import ClaimsError
+    from smarobot.study.claims_study import with_gains
+    from smarobot.study.overrides import read_data
 
     data = read_data(Path(__file__).resolve().parents[2] / "scenarios" / "fig09_step_stiffness.toml")
     tuned = with_gains(data, "tuned")

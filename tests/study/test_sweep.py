@@ -8,8 +8,9 @@ import sys
 import pytest
 
 from smarobot.cosim.scenario import ScenarioError
-from smarobot.cosim.sweep import (Param, SweepError, Task, apply_overrides, configurations, override_path,
-                                  parse_param, read_data, run_task, sweep)
+from smarobot.study.engine import Task, run_task
+from smarobot.study.overrides import SweepError, apply_overrides, override_path, read_data
+from smarobot.study.sweep import Param, configurations, parse_param, sweep
 
 TINY = """
 title = "tiny step"
@@ -205,7 +206,7 @@ def test_sweep_files(sweeps, tmp_path):
     import csv
     import json
 
-    from smarobot.cosim.sweep import write_sweep
+    from smarobot.study.sweep import write_sweep
 
     one = sweeps[0]
     csv_path, json_path = write_sweep(one, tmp_path, "tiny_sweep")

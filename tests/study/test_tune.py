@@ -9,7 +9,7 @@ import pytest
 
 from smarobot.controllers import REGISTRY, TimeDelayController
 from smarobot.cosim import gains as gainsets
-from smarobot.cosim import tune as tuner
+from smarobot.study import tune as tuner
 from smarobot.cosim.scenario import ScenarioError, load
 from smarobot.tools.cli import main
 
@@ -88,10 +88,9 @@ def test_tune_on_a_tiny_budget_is_no_worse_than_its_start_and_a_scenario_runs_it
 
 
 def test_a_failing_candidate_scores_badly_and_the_search_goes_on(tmp_path, monkeypatch):
-    import smarobot.cosim.runner as runner
     from smarobot.cosim.plant import FmuError
 
-    real, calls = runner.run_scenario, []
+    real, calls = tuner.run_scenario, []
 
     def flaky(sc, progress=True):
         calls.append(sc)
@@ -99,7 +98,7 @@ def test_a_failing_candidate_scores_badly_and_the_search_goes_on(tmp_path, monke
             raise FmuError("fmi2DoStep failed at t = 3 s")
         return real(sc, progress)
 
-    monkeypatch.setattr(runner, "run_scenario", flaky)
+    monkeypatch.setattr(tuner, "run_scenario", flaky)
     t = tuner.tune(write(tmp_path, TINY.replace("duration = 20.0", "duration = 8.0")), "tde", budget=3)
     assert len(t.evaluations) == 3
     assert t.evaluations[1].cost == tuner.FAIL_COST and "fmi2DoStep failed" in t.evaluations[1].failure
@@ -139,7 +138,7 @@ def test_a_scenario_names_a_gain_set_and_its_own_values_win(tmp_path):
 
 def test_a_study_override_selects_the_set_at_the_configuration_dt(tmp_path):
     from smarobot.cosim.scenario import from_data, read
-    from smarobot.cosim.sweep import apply_overrides
+    from smarobot.study.overrides import apply_overrides
 
     path = write(tmp_path, TINY)
     data, _ = read(path)
