@@ -54,12 +54,12 @@ class EstimatedForceController(SampledBlock):
         "m1": Param(3.7, "V", "Eq 14 cooling branch m1 (Table 3; calibrated on the plant)"),
         "m2": Param(5.0, "V/N3", "Eq 14 cooling branch m2 (Table 3; calibrated on the plant)"),
         "m3": Param(0.768, "N", "Eq 14 cooling branch m3 (not in the paper; calibrated on the plant)"),
-        "psi": Param(1.458e-2, "V.s/mm", "compensation gain psi, Eq 23 (Table 3)"),
-        "delta": Param(4.0, "mm/s", "boundary layer delta, Eq 21 (Table 3)", min=1e-12),
-        "q": Param(3.7, "1", "sliding-mode gain q, Eq 21 (Table 3)"),
-        "eps": Param(0.01, "mm/s", "sliding-mode gain epsilon, Eq 21 (Table 3)"),
-        "c": Param(5.0, "1/s", "sliding-surface slope c, Eq 22 (Table 3)"),
-        "alpha": Param(0.01, "1", "RBF learning rate alpha, Eq 24 (Table 3)"),
+        "psi": Param(1.458e-2, "V.s/mm", "compensation gain psi, Eq 23 (Table 3)", tunable=True),
+        "delta": Param(4.0, "mm/s", "boundary layer delta, Eq 21 (Table 3)", min=1e-12, tunable=True),
+        "q": Param(3.7, "1", "sliding-mode gain q, Eq 21 (Table 3)", tunable=True),
+        "eps": Param(0.01, "mm/s", "sliding-mode gain epsilon, Eq 21 (Table 3)", tunable=True),
+        "c": Param(5.0, "1/s", "sliding-surface slope c, Eq 22 (Table 3)", tunable=True),
+        "alpha": Param(0.01, "1", "RBF learning rate alpha, Eq 24 (Table 3)", tunable=True),
         **rbf.rbf_params("mm", "mm/s"),
         # Eq 24 is printed as a rate, dW/dt = alpha s H: integrated by Euler (docs/controllers.md)
         "rbf_continuous": Param(1.0, "1", "Eq 24 learning: 1 the rate dW/dt = alpha s H times the period "

@@ -43,10 +43,10 @@ class IncrementalPI(SampledBlock):
     params = {
         "period": Param(0.05, "s", "sample period (the scenario's dt)", min=1e-6),
         "kp": Param(4.58, "1/mm", "proportional gain k_p in PWM counts per mm, Eq 33: SIMC on the linearised "
-                                  "heating branch (analysis.loops.simc_pi; Table 3: 0.16)"),
+                                  "heating branch (analysis.loops.simc_pi; Table 3: 0.16)", tunable=True),
         "ki": Param(1.09, "1/(mm.s)", "integral gain k_i in PWM counts per mm s, Eq 33: SIMC on the linearised "
-                                       "heating branch (Table 3: 0.01)"),
-        "kd": Param(0.0, "s/mm", "derivative gain k_d, Eq 33 (Table 3)"),
+                                       "heating branch (Table 3: 0.01)", tunable=True),
+        "kd": Param(0.0, "s/mm", "derivative gain k_d, Eq 33 (Table 3)", tunable=True),
         "velocity": Param(1.0, "1", "1: the velocity form of the PI (the increment of k_p e + k_i int e + k_d de/dt); "
                                     "0: Eq 33 as printed", min=0.0, max=1.0),
         "pwm_max": Param(float(PWM_FULL_SCALE), "1", "largest PWM count (the driver's full scale)", min=1.0),

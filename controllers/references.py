@@ -28,11 +28,12 @@ REFERENCE_KINDS = ("step", "square", "sine", "expr")
 S_UNIT = 1e-6           # N m^2: the unit of the paper's S_d formulas (Eqs 37-38)
 
 
-def _segments(n: int, columns) -> dict:
-    """Vector parameters, one per column (name, unit, description) of n segment rows."""
+def _segments(n: int, columns, tunable=()) -> dict:
+    """Vector parameters, one per column (name, unit, description) of n segment rows; the columns named in
+    `tunable` are set-points an importer may change during a run (the segment times are not)."""
     out = {}
     for name, unit, desc in columns:
-        out.update(vector(name, n, Param(0.0, unit, desc)))
+        out.update(vector(name, n, Param(0.0, unit, desc, tunable=name in tunable)))
     return out
 
 
@@ -46,8 +47,9 @@ class StepReference(Block):
     """x_d = initial before `at`, `value` from `at` on; dx_d/dt = d2x_d/dt2 = 0."""
 
     params = {"at": Param(10.0, "s", "time of the step"),
-              "value": Param(50.0, "mm", "x_d after the step (the paper gives none: docs/reading.md)"),
-              "initial": Param(0.0, "mm", "x_d before the step")}
+              "value": Param(50.0, "mm", "x_d after the step (the paper gives none: docs/reading.md)",
+                             tunable=True),
+              "initial": Param(0.0, "mm", "x_d before the step", tunable=True)}
     outputs = POSITION_OUTPUTS
 
     def output(self, t, x, u, p):
@@ -62,7 +64,7 @@ def square_reference_class(n: int) -> type:
     class SquareReference(Block):
         __doc__ = square_reference_class.__doc__.replace("n segments", f"{n} segments")
         params = _segments(n, (("start", "s", "segment start"), ("stop", "s", "segment end"),
-                               ("level", "mm", "x_d on the segment")))
+                               ("level", "mm", "x_d on the segment")), tunable=("level",))
         outputs = POSITION_OUTPUTS
 
         def output(self, t, x, u, p):
@@ -84,8 +86,9 @@ def sine_reference_class(n: int) -> type:
         params = {**_segments(n, (("start", "s", "segment start"), ("stop", "s", "segment end"),
                                   ("offset", "mm", "mean of x_d on the segment"),
                                   ("amplitude", "mm", "amplitude of x_d on the segment"),
-                                  ("frequency", "Hz", "frequency of x_d on the segment"))),
-                  "initial": Param(0.0, "mm", "x_d outside the segments")}
+                                  ("frequency", "Hz", "frequency of x_d on the segment")),
+                               tunable=("offset", "amplitude")),
+                  "initial": Param(0.0, "mm", "x_d outside the segments", tunable=True)}
         outputs = POSITION_OUTPUTS
 
         def output(self, t, x, u, p):
@@ -117,7 +120,7 @@ def expr_reference_class(formula: str) -> type:
     class ExprReference(Block):
         __doc__ = f"x_d = {formula} from `start_time` on, `initial` before; derivatives by SymPy."
         params = {"start_time": Param(0.0, "s", "time from which the formula applies (the scenario's start)"),
-                  "initial": Param(0.0, "mm", "x_d before start")}
+                  "initial": Param(0.0, "mm", "x_d before start", tunable=True)}
         outputs = POSITION_OUTPUTS
 
         def output(self, t, x, u, p):
@@ -182,7 +185,7 @@ def stiffness_reference_class(formulas: tuple) -> type:
                    "1e-6 N m^2 as Eqs 37-38; the end of the last segment included), `initial` outside them.")
         params = {**(_segments(n, (("start", "s", "segment start"), ("stop", "s", "segment end"))) if n else {}),
                   "initial": Param(662.7, "1", "S_d outside the segments, in `unit` (S_b with all SMA-3 "
-                                   "martensite)"),
+                                   "martensite)", tunable=True),
                   "unit": Param(S_UNIT, "N.m2", "the unit of the formulas and of initial (Eqs 37-38)")}
         outputs = {"S_d": Port("N.m2", "desired bending stiffness S_d, Eqs 37-38")}
 

@@ -24,12 +24,12 @@ class StiffnessSmcRbf(SampledBlock):
 
     params = {
         "period": Param(0.05, "s", "sample period (the scenario's dt)", min=1e-6),
-        "c1": Param(0.21, "1/s", "sliding-surface slope c1, Eq 36 (Table 3)"),
-        "q1": Param(0.05, "1", "sliding-mode gain q1, Eq 36 (Table 3)"),
-        "eps1": Param(0.42e-2, "1/s", "sliding-mode gain epsilon1, Eq 36 (Table 3)"),
-        "delta1": Param(4.0, "1/s", "boundary layer delta1, Eq 36 (Table 3)", min=1e-12),
-        "psi1": Param(1.92e-2, "V.s", "compensation gain psi1, Eq 36 (Table 3)"),
-        "alpha1": Param(0.01, "1", "RBF learning rate alpha1, Eq 36 (Table 3)"),
+        "c1": Param(0.21, "1/s", "sliding-surface slope c1, Eq 36 (Table 3)", tunable=True),
+        "q1": Param(0.05, "1", "sliding-mode gain q1, Eq 36 (Table 3)", tunable=True),
+        "eps1": Param(0.42e-2, "1/s", "sliding-mode gain epsilon1, Eq 36 (Table 3)", tunable=True),
+        "delta1": Param(4.0, "1/s", "boundary layer delta1, Eq 36 (Table 3)", min=1e-12, tunable=True),
+        "psi1": Param(1.92e-2, "V.s", "compensation gain psi1, Eq 36 (Table 3)", tunable=True),
+        "alpha1": Param(0.01, "1", "RBF learning rate alpha1, Eq 36 (Table 3)", tunable=True),
         **rbf.rbf_params("1", "1/s"),
         "V_max": Param(5.0, "V", "highest SMA-3 voltage command", min=0.0),
         "unit": Param(1e-6, "N.m2", "the stiffness unit of the gains (1e-6 N m2, Table 3)", min=1e-30),

@@ -37,9 +37,9 @@ class TimeDelayController(SampledBlock):
         "period": Param(0.05, "s", "sample period = the time delay L (the scenario's dt)", min=1e-6),
         "B": Param(0.0273, "V.s2/mm", "TDE input gain B_bar, Eq 32: half the largest stable value of the "
                                       "linearised heating loop with the low-pass at dt = 0.05 s, 0.0545: a 6 dB "
-                                      "gain margin (Table 3: 0.022)"),
-        "lam": Param(0.5, "1/s", "reaching-law gain lambda, Eq 29 (Table 3)"),
-        "zeta": Param(0.2, "1/s", "reaching-law gain zeta, Eq 29 (Table 3)"),
+                                      "gain margin (Table 3: 0.022)", tunable=True),
+        "lam": Param(0.5, "1/s", "reaching-law gain lambda, Eq 29 (Table 3)", tunable=True),
+        "zeta": Param(0.2, "1/s", "reaching-law gain zeta, Eq 29 (Table 3)", tunable=True),
         "tau_f": Param(0.1, "s", "time constant of each stage of the critically damped low-pass on x_meas "
                                  "(and on u(k-1) if filter_u = 1); 0: the literal Eq 32", min=0.0),
         "filter_u": Param(0.0, "1", "1: u(k-1) in the Eq 28 estimate goes through the same low-pass as x_meas; "

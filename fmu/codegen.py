@@ -86,6 +86,11 @@ class FmuVariable:
     expr: sp.Expr | None = None
     derivative_of: int | None = None      # ScalarVariable index of the state (derivatives only)
     symbol: sp.Symbol | None = None
+    tunable: bool = False                 # parameters: settable during the simulation
+
+    @property
+    def derivative_of_vr(self) -> int | None:   # FMI 3 names the state by value reference
+        return None if self.derivative_of is None else self.derivative_of - 1
 
     @property
     def index(self) -> int:               # 1-based ScalarVariable index
@@ -97,7 +102,7 @@ class FmuVariable:
 
     @property
     def variability(self):
-        return _ATTRS[self.kind][1]
+        return "tunable" if self.tunable else _ATTRS[self.kind][1]
 
     @property
     def initial(self):
@@ -158,7 +163,8 @@ class FmuLayout:
         m = self.model
         add = self._add   # no "time" variable: FMI Library rejects an independent variable without start
         for v in m.params:
-            add(v.name, "parameter", v.unit, v.description, v.start, v.min, v.max, symbol=v.symbol)
+            add(v.name, "parameter", v.unit, v.description, v.start, v.min, v.max, symbol=v.symbol,
+                tunable=bool(getattr(v, "tunable", False)))
         for v in SOLVER_PARAMS:
             add(v.name, "parameter", v.unit, v.description, v.start, v.min, v.max, symbol=v.symbol)
         for v in m.inputs:
@@ -195,9 +201,9 @@ class FmuLayout:
                                  f"identifier {v.c_name}; rename one of them")
 
     def _add(self, name, kind, unit, description, start=None, vmin=None, vmax=None, expr=None,
-             derivative_of=None, symbol=None):
+             derivative_of=None, symbol=None, tunable=False):
         v = FmuVariable(name, kind, len(self.variables), unit, description, start, vmin, vmax, expr,
-                        derivative_of, symbol)
+                        derivative_of, symbol, tunable)
         self.variables.append(v)
         return v
 
@@ -403,6 +409,14 @@ def check_equations(model: FlatModel, layout: "FmuLayout") -> None:
     for c in model.clocks:
         items += [(f"sampled block {c.name!r} update of {k!r}", e) for k, e in c.updates.items()]
         items += [(f"sampled block {c.name!r} period", c.period), (f"sampled block {c.name!r} offset", c.offset)]
+    tunable = {v.symbol: v.name for v in layout.params if v.tunable}
+    for c in model.clocks:   # the sample instants are fixed at initialisation (instance.c samples_start)
+        for what, expr in (("period", c.period), ("offset", c.offset)):
+            used = sorted(tunable[s] for s in sp.sympify(expr).free_symbols if s in tunable)
+            if used:
+                raise ModelError(f"{where}: sampled block {c.name!r} {what} depends on the tunable parameter "
+                                 f"{used[0]!r}; the sample instants are fixed at initialisation, so it must "
+                                 f"not be tunable")
     for what, expr in items:
         try:
             expr = as_expression(expr)

@@ -133,13 +133,19 @@ def check_flat_name(name, what: str) -> str:
 
 @dataclass(frozen=True)
 class Param:
-    """A parameter: value, unit, description and optional bounds (checked here and in the FMU)."""
+    """A parameter: value, unit, description and optional bounds (checked here and in the FMU).
+
+    tunable=True: the exported FMU lets an importer change it during the simulation (FMI
+    variability "tunable": in CoSimulation between steps, in ModelExchange in event mode);
+    a fixed parameter is set only before initialisation. Gains, set-points and noise levels
+    are tunable; what fixes the structure (a sample period, a switch of form) is not."""
 
     value: float
     unit: str = "1"
     description: str = ""
     min: float | None = None
     max: float | None = None
+    tunable: bool = False
 
 
 @dataclass(frozen=True)
@@ -292,6 +298,8 @@ class Block:
                 expected = {"params": Param, "inputs": Port, "outputs": Port, "states": State, "memories": Memory}
                 if not isinstance(decl, expected[group]):
                     raise ModelError(f"{where}: expected a {expected[group].__name__}, got {decl!r}")
+                if group == "params" and not isinstance(decl.tunable, bool):
+                    raise ModelError(f"{where}: tunable must be True or False, got {decl.tunable!r}")
                 check_unit_text(decl.unit, f"{where} unit")
                 check_text(decl.description, f"{where} description")
                 try:

@@ -364,7 +364,7 @@ class _Compiler:
             blk = raw["block"]
             for k, decl in blk.params.items():
                 m.params.append(Variable(f"{bname}.{k}", "parameter", decl.unit, decl.description,
-                                         blk.param_value(k), decl.min, decl.max))
+                                         blk.param_value(k), decl.min, decl.max, tunable=decl.tunable))
             for k, decl in blk.states.items():
                 m.states.append(Variable(f"{bname}.{k}", "state", decl.unit, decl.description,
                                          blk.start_value(k), decl.min, decl.max,

@@ -28,6 +28,7 @@ class Variable:
     min: float | None = None
     max: float | None = None
     expr: sp.Expr | None = None      # outputs and locals: the value; states: the derivative
+    tunable: bool = False            # parameters: changeable during the simulation (Param.tunable)
 
     @property
     def symbol(self) -> sp.Symbol:

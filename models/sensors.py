@@ -57,9 +57,11 @@ class FlexSensor(Block):
         "N2": Param(1.55, "1", "Eq 34 coefficient N2 (Table 3)", min=1e-3, max=1e3),
         "x_s": Param(74.0, "mm", "Eq 34 position scale: 70 mm at V_nor = 1", min=1.0, max=1e3),
         "tau": Param(0.5, "s", "time constant of the sensor lag", min=1e-3, max=100.0),
-        "noise_std": Param(0.5e-3, "V", "standard deviation of the white voltage noise", min=0.0, max=1.0),
+        "noise_std": Param(0.5e-3, "V", "standard deviation of the white voltage noise", min=0.0, max=1.0,
+                           tunable=True),
         "noise_rate": Param(1000.0, "Hz", "rate at which a new white-noise sample is drawn", min=1e-3, max=1e6),
-        "drift_std": Param(0.0, "V", "standard deviation of the slow voltage drift", min=0.0, max=1.0),
+        "drift_std": Param(0.0, "V", "standard deviation of the slow voltage drift", min=0.0, max=1.0,
+                           tunable=True),
         "drift_time": Param(60.0, "s", "correlation time of the drift", min=1e-3, max=1e6),
         "seed": Param(1.0, "1", "noise seed (an integer)", **SEED),
         "adc_bits": Param(12.0, "1", "ADC resolution in bits (0: no quantisation)", min=0.0, max=24.0),
@@ -84,7 +86,8 @@ class ResistanceMeter(Block):
     noise of standard deviation noise_std, held over 1/noise_rate."""
 
     params = {
-        "noise_std": Param(4e-3, "Ohm", "standard deviation of the R3 measurement noise", min=0.0, max=1.0),
+        "noise_std": Param(4e-3, "Ohm", "standard deviation of the R3 measurement noise", min=0.0, max=1.0,
+                           tunable=True),
         "noise_rate": Param(1000.0, "Hz", "rate at which a new noise sample is drawn", min=1e-3, max=1e6),
         "seed": Param(2.0, "1", "noise seed (an integer)", **SEED),
     }

@@ -234,6 +234,13 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         case VK_PARAMETER:
         case VK_STATE:
         case VK_MEMORY:
+            if (v->tunable) {   /* CS between steps, ME in event mode (FMI 2.0, 3.2.3 and 4.2.4) */
+                NEED(c->state & (before_init | S_EVENT_MODE | S_STEP_COMPLETE),
+                     "fmi2SetReal: %s is a tunable parameter; it can be set before fmi2ExitInitializationMode, "
+                     "in event mode (ModelExchange) or between steps (CoSimulation), not in state %s", v->name,
+                     state_name(c->state));
+                break;
+            }
             NEED(c->state & before_init,
                  "fmi2SetReal: %s is %s; it can only be set before fmi2ExitInitializationMode (state is %s)",
                  v->name, kind_name(v->kind), state_name(c->state));

@@ -59,6 +59,7 @@ typedef struct {
     double start;
     double min;   /* -HUGE_VAL when unbounded */
     double max;   /* +HUGE_VAL when unbounded */
+    int tunable;  /* parameters: settable after initialisation (CS between steps, ME in event mode) */
 } VarInfo;
 
 SMAROBOT_INTERNAL extern const VarInfo MODEL_VARS[N_REALS];
