@@ -34,7 +34,9 @@ from smarobot.models.equations import EXACT_INTEGER, NotAnExpression, as_express
 from smarobot.models.flat import FlatModel, Variable
 from smarobot.models.units import UnitError, parse_unit
 
-from .runtime import SOURCES
+from .runtime import sources
+
+FMI_VERSIONS = (2, 3)
 
 TEMPLATES = Path(__file__).parent / "templates"
 
@@ -52,6 +54,17 @@ SOLVER_PARAMS = [
     Variable("solver.max_step", "parameter", "s", "largest internal step of the CoSimulation integrator "
              "(0: no limit)", 0.0, 0.0, None),
 ]
+
+# What a user reads differs from the unit a variable is computed in: (type name, FMI quantity, display
+# unit); the display factor follows from models/units.py. Temperatures are already in degC (a K is a
+# temperature difference here, which has no display offset).
+DISPLAY_UNITS = {
+    "rad": ("Angle", "Angle", "deg"),
+    "rad/s": ("AngularVelocity", "AngularVelocity", "deg/s"),
+    "m": ("Length", "Length", "mm"),
+    "N.m2": ("BendingStiffness", "BendingStiffness", "N.mm2"),   # the paper's 1e-6 N m^2 (Eqs 37-38)
+    "Pa": ("Modulus", "Pressure", "GPa"),                        # Young's moduli, as in Table 1
+}
 
 _KIND = {"parameter": "VK_PARAMETER", "input": "VK_INPUT", "state": "VK_STATE",
          "derivative": "VK_DERIVATIVE", "memory": "VK_MEMORY", "output": "VK_OUTPUT", "local": "VK_LOCAL"}
@@ -146,7 +159,7 @@ def check_model(model: FlatModel) -> None:
     for c in model.clocks:
         check_flat_name(c.name, f"{where}: sampled block name")
     for key, value in model.experiment.items():
-        if key not in ("start_time", "stop_time", "step_size"):
+        if key not in ("start_time", "stop_time", "step_size", "tolerance"):
             raise ModelError(f"{where}: experiment: unknown key {key!r}")
         if not (isinstance(value, numbers.Real) and math.isfinite(value)):
             raise ModelError(f"{where}: experiment[{key!r}]: expected a finite number, got {value!r}")
@@ -220,6 +233,29 @@ class FmuLayout:
             if v.unit not in units:
                 units[v.unit] = parse_unit(v.unit).base_unit_attributes()
         return dict(sorted(units.items()))
+
+    def display_units(self) -> dict:
+        """unit -> {type, quantity, name, factor} for the units used that a user reads in another unit
+        (DISPLAY_UNITS): the TypeDefinitions, and the DisplayUnit of each such Unit."""
+        shown = {}
+        for v in self.variables:
+            if v.unit in DISPLAY_UNITS and v.unit not in shown:
+                type_name, quantity, display = DISPLAY_UNITS[v.unit]
+                factor = parse_unit(v.unit).factor / parse_unit(display).factor
+                shown[v.unit] = {"type": type_name, "quantity": quantity, "name": display, "factor": factor}
+        return dict(sorted(shown.items()))
+
+    def event_indicators(self) -> list:
+        """FMI 3 lists the event indicators as Float64 variables: (value reference, name, event), numbered
+        after every variable of r[] (fmi3_api.c computes them on demand)."""
+        out = []
+        for k, ev in enumerate(self.model.events):
+            name = f"{ev.name}.indicator"
+            if name in self.by_name:
+                raise ModelError(f"model {self.model.name!r}: variable {name!r} clashes with the FMI 3 event "
+                                 f"indicator of event {ev.name!r}; rename one of them")
+            out.append((len(self.variables) + k, name, ev))
+        return out
 
 
 def _derivative_unit(unit: str) -> str:
@@ -427,8 +463,17 @@ def check_equations(model: FlatModel, layout: "FmuLayout") -> None:
             raise ModelError(f"{where}: {what} {why}")
 
 
-def generate(model: FlatModel) -> Generated:
-    """Render config.h, model.c, modelDescription.xml and sources/CMakeLists.txt for a flat model."""
+def _by_vr(deps: str) -> str:
+    """FMI 2 dependencies (ScalarVariable indices) as FMI 3's (value references): index = vr + 1."""
+    return " ".join(str(int(i) - 1) for i in deps.split())
+
+
+def generate(model: FlatModel, fmi_version: int = 2) -> Generated:
+    """Render config.h, model.c, modelDescription.xml and sources/CMakeLists.txt for a flat model
+    (FMI 3: also sources/buildDescription.xml). The C of the model is the same for both versions;
+    the instantiationToken of FMI 3 is the FMI 2 guid."""
+    if fmi_version not in FMI_VERSIONS:
+        raise ModelError(f"fmi_version: expected 2 or 3, got {fmi_version!r}")
     check_model(model)
     layout = FmuLayout(model)
     check_equations(model, layout)
@@ -491,8 +536,11 @@ def generate(model: FlatModel) -> Generated:
         "jac_col_vrs": [v.c_name for v in layout.states + layout.inputs],
         "structure": structure,
         "units": layout.units(),
+        "display": layout.display_units(),
         "experiment": model.experiment,
-        "source_files": SOURCES,
+        "tolerance": model.experiment.get("tolerance", SOLVER_PARAMS[0].start),
+        "source_files": sources(2),
+        "fmi": "fmi2", "binaries": "linux64",
     }
     ctx["vr_der0"] = ctx["vr_state0"] + len(layout.states)
     env = _environment()
@@ -501,14 +549,22 @@ def generate(model: FlatModel) -> Generated:
     xml_draft = env.get_template("modelDescription.xml.j2").render(ctx)
     digest = hashlib.sha256((model_c + xml_draft).encode()).hexdigest()
     ctx["guid"] = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "smarobot:" + digest)) + "}"
-    files = {
-        "config.h": env.get_template("config.h.j2").render(ctx),
-        "model.c": model_c,
-        "modelDescription.xml": env.get_template("modelDescription.xml.j2").render(ctx),
-        "CMakeLists.txt": env.get_template("CMakeLists.txt.j2").render(ctx),
-    }
-    try:
-        ET.fromstring(files["modelDescription.xml"].encode("utf-8"))
-    except ET.ParseError as e:   # cannot happen for a checked model: a bug in the exporter
-        raise ModelError(f"model {model.name!r}: the generated modelDescription.xml is not well-formed: {e}") from None
+    files = {"config.h": env.get_template("config.h.j2").render(ctx), "model.c": model_c}
+    if fmi_version == 2:
+        files["modelDescription.xml"] = env.get_template("modelDescription.xml.j2").render(ctx)
+    else:
+        ctx["source_files"], ctx["fmi"], ctx["binaries"] = sources(3), "fmi3", "x86_64-linux"
+        ctx["indicators"] = layout.event_indicators()
+        ctx["vr_time"] = len(layout.variables) + len(ctx["indicators"])   # VR_TIME in fmi3_api.c
+        ctx["structure3"] = {key: [(index - 1, _by_vr(deps)) for index, deps in rows]
+                             for key, rows in structure.items()}
+        files["modelDescription.xml"] = env.get_template("modelDescription3.xml.j2").render(ctx)
+        files["buildDescription.xml"] = env.get_template("buildDescription.xml.j2").render(ctx)
+    files["CMakeLists.txt"] = env.get_template("CMakeLists.txt.j2").render(ctx)
+    for name in ("modelDescription.xml", "buildDescription.xml"):
+        try:
+            if name in files:
+                ET.fromstring(files[name].encode("utf-8"))
+        except ET.ParseError as e:   # cannot happen for a checked model: a bug in the exporter
+            raise ModelError(f"model {model.name!r}: the generated {name} is not well-formed: {e}") from None
     return Generated(files, ctx["guid"], layout)

@@ -68,7 +68,7 @@ def _first_line(doc: str | None) -> str:
     return (doc or "").strip().splitlines()[0].strip() if (doc or "").strip() else ""
 
 
-EXPERIMENT_KEYS = ("start_time", "stop_time", "step_size")
+EXPERIMENT_KEYS = ("start_time", "stop_time", "step_size", "tolerance")
 
 
 class _Compiler:
@@ -90,6 +90,8 @@ class _Compiler:
                 self.fail(f"experiment: unknown key {key!r} (known: {', '.join(EXPERIMENT_KEYS)})")
             if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)):
                 self.fail(f"experiment[{key!r}]: expected a finite number, got {value!r}")
+        if not 0 < exp.get("tolerance", 1e-6) < 1:
+            self.fail(f"experiment['tolerance']: must lie in (0, 1), got {exp['tolerance']}")
         if exp.get("step_size", 1.0) <= 0:
             self.fail(f"experiment['step_size']: must be positive, got {exp['step_size']}")
         if "stop_time" in exp and exp["stop_time"] < exp.get("start_time", 0.0):

@@ -28,36 +28,12 @@
 #define MASK_ME_QUERY (S_INIT_MODE | S_EVENT_MODE | S_CONT_TIME_MODE | S_TERMINATED | S_ERROR)
 #define EVENT_EPSILON 1e-9
 
-static const char *state_name(ModelState s) {
-    switch (s) {
-    case S_START_END: return "StartAndEnd";
-    case S_INSTANTIATED: return "Instantiated";
-    case S_INIT_MODE: return "InitializationMode";
-    case S_EVENT_MODE: return "EventMode";
-    case S_CONT_TIME_MODE: return "ContinuousTimeMode";
-    case S_STEP_COMPLETE: return "StepComplete";
-    case S_STEP_IN_PROGRESS: return "StepInProgress";
-    case S_STEP_FAILED: return "StepFailed";
-    case S_STEP_CANCELED: return "StepCanceled";
-    case S_TERMINATED: return "Terminated";
-    case S_ERROR: return "Error";
-    default: return "Fatal";
-    }
-}
-
-static const char *kind_name(VarKind k) {
-    static const char *const names[] = {"a parameter", "an input",
-                                        "a continuous state", "a state derivative", "a discrete state",
-                                        "an output", "a calculated local variable"};
-    return names[k];
-}
-
 #define ERR(...) (log_message(c, fmi2Error, LOG_ERROR, __VA_ARGS__), fmi2Error)
 
 static int allowed(ModelInstance *c, const char *fn, unsigned mask) {
     if (c->state & mask) return 1;
     log_message(c, fmi2Error, LOG_ERROR, "%s: illegal call sequence: not allowed in state %s", fn,
-                state_name(c->state));
+                instance_state_name(c->state));
     return 0;
 }
 
@@ -220,41 +196,7 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
     BEGIN(fmi2SetReal, MASK_SET_REAL);
-    const unsigned before_init = S_INSTANTIATED | S_INIT_MODE;
-    if (nvr == 0) return fmi2OK;
-    NEED(vr && value, "fmi2SetReal: vr or value is NULL with nvr = %zu", nvr);
-    /* Check everything first: a rejected call changes nothing. */
-    for (size_t i = 0; i < nvr; i++) {
-        NEED(vr[i] < N_REALS, "fmi2SetReal: unknown value reference %u (this FMU has %d Real variables)",
-             vr[i], N_REALS);
-        const VarInfo *v = &MODEL_VARS[vr[i]];
-        switch (v->kind) {
-        case VK_INPUT:
-            break;
-        case VK_PARAMETER:
-        case VK_STATE:
-        case VK_MEMORY:
-            if (v->tunable) {   /* CS between steps, ME in event mode (FMI 2.0, 3.2.3 and 4.2.4) */
-                NEED(c->state & (before_init | S_EVENT_MODE | S_STEP_COMPLETE),
-                     "fmi2SetReal: %s is a tunable parameter; it can be set before fmi2ExitInitializationMode, "
-                     "in event mode (ModelExchange) or between steps (CoSimulation), not in state %s", v->name,
-                     state_name(c->state));
-                break;
-            }
-            NEED(c->state & before_init,
-                 "fmi2SetReal: %s is %s; it can only be set before fmi2ExitInitializationMode (state is %s)",
-                 v->name, kind_name(v->kind), state_name(c->state));
-            break;
-        default:
-            return ERR("fmi2SetReal: %s is %s and cannot be set", v->name, kind_name(v->kind));
-        }
-        NEED(isfinite(value[i]), "fmi2SetReal: value %g for %s is not finite", value[i], v->name);
-        NEED(value[i] >= v->min && value[i] <= v->max, "fmi2SetReal: value %g for %s is outside its range [%g, %g]",
-             value[i], v->name, v->min, v->max);
-    }
-    for (size_t i = 0; i < nvr; i++) c->d.r[vr[i]] = value[i];
-    c->dirty = 1;
-    return fmi2OK;
+    return instance_set_reals(c, "fmi2SetReal", "Real", vr, nvr, value) ? fmi2Error : fmi2OK;
 }
 
 #define NO_VARIABLES(fn, type, mask, ctype)                                                                \

@@ -67,6 +67,71 @@ void log_message(ModelInstance *c, fmi2Status status, unsigned category, const c
 }
 
 /* --- values -------------------------------------------------------------------------- */
+const char *instance_state_name(ModelState s) {
+    switch (s) {
+    case S_START_END: return "StartAndEnd";
+    case S_INSTANTIATED: return "Instantiated";
+    case S_INIT_MODE: return "InitializationMode";
+    case S_EVENT_MODE: return "EventMode";
+    case S_CONT_TIME_MODE: return "ContinuousTimeMode";
+    case S_STEP_COMPLETE: return "StepComplete";
+    case S_STEP_IN_PROGRESS: return "StepInProgress";
+    case S_STEP_FAILED: return "StepFailed";
+    case S_STEP_CANCELED: return "StepCanceled";
+    case S_TERMINATED: return "Terminated";
+    case S_ERROR: return "Error";
+    default: return "Fatal";
+    }
+}
+
+static const char *kind_name(VarKind k) {
+    static const char *const names[] = {"a parameter", "an input",
+                                        "a continuous state", "a state derivative", "a discrete state",
+                                        "an output", "a calculated local variable"};
+    return names[k];
+}
+
+#define REFUSE(...) do { log_message(c, fmi2Error, LOG_ERROR, __VA_ARGS__); return -1; } while (0)
+
+int instance_set_reals(ModelInstance *c, const char *fn, const char *type, const unsigned int *vr, size_t nvr,
+                       const double *value) {
+    const unsigned before_init = S_INSTANTIATED | S_INIT_MODE;
+    if (nvr == 0) return 0;
+    if (!vr || !value) REFUSE("%s: vr or value is NULL with nvr = %zu", fn, nvr);
+    /* Check everything first: a rejected call changes nothing. */
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= N_REALS)
+            REFUSE("%s: unknown value reference %u (this FMU has %d %s variables)", fn, vr[i], N_REALS, type);
+        const VarInfo *v = &MODEL_VARS[vr[i]];
+        switch (v->kind) {
+        case VK_INPUT:
+            break;
+        case VK_PARAMETER:
+        case VK_STATE:
+        case VK_MEMORY:
+            if (v->tunable) {   /* CS between steps, ME in event mode (FMI 2.0 3.2.3 and 4.2.4, FMI 3.0 3.2) */
+                if (!(c->state & (before_init | S_EVENT_MODE | S_STEP_COMPLETE)))
+                    REFUSE("%s: %s is a tunable parameter; it can be set before initialisation ends, in event mode "
+                           "(ModelExchange) or between steps (CoSimulation), not in state %s", fn, v->name,
+                           instance_state_name(c->state));
+                break;
+            }
+            if (!(c->state & before_init))
+                REFUSE("%s: %s is %s; it can only be set before %sExitInitializationMode (state is %s)", fn, v->name,
+                       kind_name(v->kind), c->fmi3 ? "fmi3" : "fmi2", instance_state_name(c->state));
+            break;
+        default:
+            REFUSE("%s: %s is %s and cannot be set", fn, v->name, kind_name(v->kind));
+        }
+        if (!isfinite(value[i])) REFUSE("%s: value %g for %s is not finite", fn, value[i], v->name);
+        if (!(value[i] >= v->min && value[i] <= v->max))
+            REFUSE("%s: value %g for %s is outside its range [%g, %g]", fn, value[i], v->name, v->min, v->max);
+    }
+    for (size_t i = 0; i < nvr; i++) c->d.r[vr[i]] = value[i];
+    c->dirty = 1;
+    return 0;
+}
+
 void ensure_computed(ModelInstance *c) {
     if (!c->dirty) return;
     double *r = c->d.r;

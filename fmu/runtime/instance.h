@@ -46,6 +46,7 @@ typedef struct {
     int stop_time_defined;
     double tolerance;                 /* from fmi2SetupExperiment, else solver.rtol */
     int tolerance_defined;
+    int fmi3;                         /* made by fmi3Instantiate* (messages name the FMI 3 functions) */
 } ModelInstance;
 
 /* Lifecycle. instance_new copies the callbacks and name of the probe; NULL: out of memory. */
@@ -61,6 +62,11 @@ SMAROBOT_INTERNAL void log_message(ModelInstance *c, fmi2Status status, unsigned
     ;
 
 /* Values. */
+SMAROBOT_INTERNAL const char *instance_state_name(ModelState s);
+/* The checks and the assignment of fmi2SetReal / fmi3SetFloat64 (`fn` and `type` name them in messages):
+ * 0, or -1 with a log message and nothing changed. */
+SMAROBOT_INTERNAL int instance_set_reals(ModelInstance *c, const char *fn, const char *type, const unsigned int *vr,
+                                         size_t nvr, const double *value);
 SMAROBOT_INTERNAL void ensure_computed(ModelInstance *c);   /* derivatives, outputs, locals of the current state */
 SMAROBOT_INTERNAL int first_non_finite(ModelInstance *c);   /* first computed variable that is not finite, or -1 */
 

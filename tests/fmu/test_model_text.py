@@ -152,7 +152,7 @@ def test_a_hand_built_flat_model_is_checked_by_the_exporter(tmp_path):
 def test_bad_experiment_is_rejected():
     d = diagram()
     d.experiment = {"stop": 10.0}
-    assert "experiment: unknown key 'stop' (known: start_time, stop_time, step_size)" in rejected(d)
+    assert "experiment: unknown key 'stop' (known: start_time, stop_time, step_size, tolerance)" in rejected(d)
     d.experiment = {"stop_time": float("inf")}
     assert "experiment['stop_time']: expected a finite number, got inf" in rejected(d)
 
