@@ -385,8 +385,9 @@ def _input_dependencies(node) -> dict:
     return {o.variable.name: any(d.name in inputs for d in (o.dependencies or [])) for o in node.plant.md.outputs}
 
 
-def export_loop(sc, controller: str | None = None, path=None):
-    """Build the loop FMU (default path build/<scenario>_<controller>.fmu); returns (path, LoopDiagram)."""
+def export_loop(sc, controller: str | None = None, path=None, fmi_version: int = 2):
+    """Build the loop FMU (default path build/<scenario>_<controller>.fmu; FMI 2.0, or 3.0 with
+    fmi_version=3); returns (path, LoopDiagram)."""
     from smarobot.fmu.build import build_fmu
 
     from .cache import BUILD
@@ -395,7 +396,7 @@ def export_loop(sc, controller: str | None = None, path=None):
         raise LoopFmuError(f"output file {str(path)!r} must end in .fmu")
     loop = loop_diagram(sc, controller)
     model = loop.diagram.compile()
-    out = build_fmu(model, path or BUILD / f"{model.name}.fmu")
+    out = build_fmu(model, path or BUILD / f"{model.name}.fmu", fmi_version=fmi_version)
     return Path(out), loop, model
 
 

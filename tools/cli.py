@@ -1,7 +1,7 @@
 """The `smarobot` command line.
 
-    smarobot export [DIAGRAM] [-o FILE.fmu]     build an FMU; its path is the last line printed
-    smarobot export SCENARIO.toml --controller NAME [-o FILE.fmu]   the scenario's whole loop as one FMU
+    smarobot export [DIAGRAM] [--fmi 3] [-o FILE.fmu]     build an FMU (FMI 2.0, or 3.0); its path is the last line printed
+    smarobot export SCENARIO.toml --controller NAME [--fmi 3] [-o FILE.fmu]   the scenario's whole loop as one FMU
     smarobot simulate FMU [-o DIR] [...]         simulate an FMU with fmpy, write CSV/JSON/PNG
     smarobot figure NAME [-o DIR] [--fmu FILE]   a figure of the plant alone (stiffness: Fig. 3,
                                                  actuator: Fig. 5), with the paper's statements beside
@@ -81,7 +81,7 @@ def cmd_export(args) -> int:
     model = diagram.compile()
     print(f"compiled {model.name}: {len(model.states)} states, {len(model.inputs)} inputs, "
           f"{len(model.outputs)} outputs, {len(model.events)} event indicators, {len(model.params)} parameters")
-    path = build_fmu(model, args.output or Path("build") / f"{model.name}.fmu")
+    path = build_fmu(model, args.output or Path("build") / f"{model.name}.fmu", fmi_version=args.fmi)
     print(path)
     return 0
 
@@ -101,7 +101,7 @@ def _export_loop(args) -> int:
         except LoopError as e:
             raise _CliError(f"smarobot export --controller: {e}", 2) from None
     check(sc)
-    path, loop, model = export_loop(sc, args.controller, args.output)
+    path, loop, model = export_loop(sc, args.controller, args.output, fmi_version=args.fmi)
     print(f"compiled {model.name}: the loop of {sc.name} with {args.controller or sc.controllers[0]}: "
           f"{len(model.states)} states, {len(model.clocks)} sampled blocks, {len(model.outputs)} outputs "
           f"(the recorded signals), {len(model.params)} parameters; communication step {loop.dt:g} s")
@@ -267,6 +267,8 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--controller", help="with SCENARIO.toml: the controller of the loop (default: the "
                                         "scenario's first)")
     e.add_argument("-o", "--output", help="FMU file to write (default: build/<Model>.fmu)")
+    e.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version of the FMU: 2 (FMI 2.0, the default) or 3 (FMI 3.0); ME and CS either way")
     e.set_defaults(func=cmd_export)
     s = sub.add_parser("simulate", help="simulate an FMU with fmpy and write CSV, JSON and a plot")
     s.add_argument("fmu")

@@ -1,0 +1,211 @@
+"""FMI 3.0 from the same declaration: the SoftRobot plant exported as an FMI 3.0 FMU validates in
+fmpy, simulates in ModelExchange and CoSimulation, and equals the FMI 2.0 FMU of the same model
+(same inputs, same parameters) to 1e-9 relative; misuse of the FMI 3 API returns fmi3Error with a
+log message, never a crash.
+
+Agreement metric: for each output, max |fmi3 - fmi2| / max |fmi2| over every recorded point.
+"""
+
+import ctypes
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3Error
+from fmpy.validation import validate_fmu
+
+from smarobot.fmu.build import BuildError, build_fmu
+from smarobot.fmu.codegen import generate
+from smarobot.models import examples
+from smarobot.models.soft_robot import SoftRobot
+
+# Heated into the SMA-2 transformation and cooled back, with an SMA-3 pulse: events on both wires.
+STOP = 30.0
+SWITCHES = {"V_sma2": [(0.0, 3.5), (2.0, 4.3), (20.0, 3.5)], "i_sma3": [(0.0, 0.0), (5.0, 1.0), (15.0, 0.0)]}
+SETTINGS = {"flex.noise_std": 1e-3, "tendon_heat.h": 60.0}    # a non-default parameter on each side
+
+
+def _input_signal() -> np.ndarray:
+    """Piecewise-constant inputs as fmpy input rows, each switch a repeated time."""
+    times = sorted({0.0, STOP} | {t for steps in SWITCHES.values() for t, _ in steps})
+    rows = []
+
+    def value(name, t, before):
+        v = None
+        for ts, x in SWITCHES[name]:
+            if ts < t or (ts == t and not before):
+                v = x
+        return v if v is not None else SWITCHES[name][0][1]
+
+    for t in times:
+        if t > 0.0:
+            rows.append((t, *(value(n, t, True) for n in SWITCHES)))
+        rows.append((t, *(value(n, t, False) for n in SWITCHES)))
+    return np.array(rows, dtype=[("time", np.float64)] + [(n, np.float64) for n in SWITCHES])
+
+
+@pytest.fixture(scope="module")
+def plants(tmp_path_factory):
+    """{2: path, 3: path}: the SoftRobot plant as FMI 2.0 and FMI 3.0 FMUs of one compiled model."""
+    folder = tmp_path_factory.mktemp("fmi3")
+    model = SoftRobot().compile()
+    return {v: build_fmu(model, folder / f"SoftRobot{v}.fmu", fmi_version=v) for v in (2, 3)}
+
+
+def _run(path, kind):
+    return simulate_fmu(str(path), fmi_type=kind, stop_time=STOP, output_interval=0.05, input=_input_signal(),
+                        start_values=SETTINGS, relative_tolerance=1e-8)
+
+
+def test_fmi3_plant_validates(plants):
+    assert validate_fmu(str(plants[3])) == []
+    md = read_model_description(str(plants[3]))
+    assert md.fmiVersion == "3.0"
+    assert md.guid == read_model_description(str(plants[2])).guid      # instantiationToken = the FMI 2 guid
+    assert md.modelExchange is not None and md.coSimulation is not None
+    assert {v.type for v in md.modelVariables} == {"Float64"}
+    assert [v.name for v in md.modelVariables if v.causality == "independent"] == ["time"]
+    assert len(md.eventIndicators) == len(SoftRobot().compile().events) == 9
+    by_vr = {v.valueReference: v for v in md.modelVariables}
+    for der in md.derivatives:                                  # ModelStructure by value reference
+        assert der.variable.name == f"der({der.variable.derivative.name})"
+        assert by_vr[der.variable.valueReference] is der.variable
+    with zipfile.ZipFile(plants[3]) as z:
+        names = set(z.namelist())
+    assert {"sources/buildDescription.xml", "sources/fmi3_api.c", "binaries/x86_64-linux/SoftRobot.so"} <= names
+    assert "sources/fmi2_api.c" not in names
+
+
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_fmi3_equals_fmi2_on_the_plant(plants, kind):
+    r2, r3 = _run(plants[2], kind), _run(plants[3], kind)
+    assert len(r2) == len(r3) and r3["time"][-1] == pytest.approx(STOP)
+    outputs = [n for n in r2.dtype.names if n != "time"]
+    assert "x" in outputs and "T2" in outputs
+    worst = max(np.max(np.abs(r3[n] - r2[n])) / max(np.max(np.abs(r2[n])), 1e-300) for n in outputs)
+    assert worst <= 1e-9
+    assert np.max(r2["x"]) > 5.0          # the run moved the tip: not a comparison of two resting plants
+
+
+def test_fmi3_parameter_reaches_the_run(plants):
+    """A start value set through FMI 3 changes the result as it does through FMI 2 (not both ignored)."""
+    base = simulate_fmu(str(plants[3]), stop_time=5.0, output_interval=0.05, input=_input_signal())
+    hotter = simulate_fmu(str(plants[3]), stop_time=5.0, output_interval=0.05, input=_input_signal(),
+                          start_values={"tendon_heat.h": 30.0})     # less convection: a hotter wire
+    assert hotter["T2"][-1] > base["T2"][-1] + 1.0
+
+
+# --- misuse: fmi3Error with a message, never a crash --------------------------------------------
+class Fmi3:
+    """A low-level FMI 3 instance of a built FMU with its log captured."""
+
+    def __init__(self, path, kind="cs", **instantiate):
+        self.md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.messages = []
+        cls = FMU3Slave if kind == "cs" else FMU3Model
+        ident = (self.md.coSimulation if kind == "cs" else self.md.modelExchange).modelIdentifier
+        self.fmu = cls(guid=self.md.guid, unzipDirectory=extract(str(path)), modelIdentifier=ident,
+                       instanceName="fmi3")
+        self.fmu.instantiate(logMessage=self._log, **instantiate)
+
+    def _log(self, env, status, category, message):
+        self.messages.append((status, message.decode()))
+
+    def rejected(self, call, *args) -> str:
+        before = len(self.messages)
+        with pytest.raises(FMICallException) as e:
+            call(*args)
+        assert e.value.status == fmi3Error
+        errors = [m for s, m in self.messages[before:] if s == fmi3Error]
+        assert len(errors) == 1
+        return errors[0]
+
+
+@pytest.fixture(scope="module")
+def thermostat3(tmp_path_factory):
+    return build_fmu(examples.Thermostat(), tmp_path_factory.mktemp("thermostat3") / "Thermostat.fmu",
+                     fmi_version=3)
+
+
+def test_fmi3_misuse_is_an_error(thermostat3):
+    inst = Fmi3(thermostat3)
+    n = len(inst.md.modelVariables)
+    assert inst.rejected(inst.fmu.doStep, 0.0, 0.1) == \
+        "fmi3DoStep: illegal call sequence: not allowed in state Instantiated"
+    assert inst.rejected(inst.fmu.getFloat64, [0]) == \
+        "fmi3GetFloat64: illegal call sequence: not allowed in state Instantiated"
+    inst.fmu.enterInitializationMode(startTime=0.0)
+    inst.fmu.exitInitializationMode()
+    assert inst.rejected(inst.fmu.getFloat64, [n + 7]) == \
+        f"fmi3GetFloat64: unknown value reference {n + 7} (this FMU has {n} Float64 variables)"
+    param = next(v for v in inst.md.modelVariables if v.causality == "parameter" and v.variability == "fixed")
+    assert inst.rejected(inst.fmu.setFloat64, [param.valueReference], [1.0]).startswith(
+        f"fmi3SetFloat64: {param.name} is a parameter; it can only be set before fmi3ExitInitializationMode")
+    time_vr = inst.vr["time"]
+    assert inst.rejected(inst.fmu.setFloat64, [time_vr], [1.0]) == \
+        f"fmi3SetFloat64: {time_vr} is time, the independent variable, and cannot be set"
+    assert inst.rejected(inst.fmu.doStep, 1.0, 0.1).startswith(
+        "fmi3DoStep: currentCommunicationPoint 1 does not match the FMU time 0")
+    inst.fmu.doStep(0.0, 0.5)
+    assert inst.fmu.getFloat64([time_vr]) == [0.5]
+    inst.fmu.terminate()
+    inst.fmu.freeInstance()
+
+
+def test_fmi3_event_indicators_are_variables(tmp_path):
+    """BouncingBall's indicator (the height) is readable by value reference, and matches ME's array."""
+    path = build_fmu(examples.BouncingBall(), tmp_path / "BouncingBall.fmu", fmi_version=3)
+    inst = Fmi3(path, kind="me")
+    md = inst.md
+    (indicator,) = md.eventIndicators
+    inst.fmu.enterInitializationMode(startTime=0.0)
+    inst.fmu.exitInitializationMode()
+    z_var = inst.fmu.getFloat64([indicator.variable.valueReference])[0]
+    z = (ctypes.c_double * 1)()
+    inst.fmu.getEventIndicators(z, 1)
+    z_arr = z[0]
+    assert z_var == pytest.approx(z_arr, abs=2e-9)      # the array is shifted off zero by 1e-9
+    assert z_var != 0.0
+    inst.fmu.freeInstance()
+
+
+def test_fmi3_refuses_what_it_does_not_provide(thermostat3):
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        Fmi3(thermostat3, eventModeUsed=True)
+    inst = Fmi3(thermostat3)
+    inst.fmu.enterInitializationMode(startTime=0.0)
+    assert inst.rejected(inst.fmu.getFloat64, [0], 2) == \
+        "fmi3GetFloat64: nValues = 2 for 1 scalar variables (expected equal)"
+    inst.fmu.freeInstance()
+
+
+def test_fmi_version_is_checked(tmp_path):
+    with pytest.raises(BuildError, match=r"fmi_version: expected 2 or 3, got 4"):
+        build_fmu(examples.FirstOrderLag(), tmp_path / "x.fmu", fmi_version=4)
+
+
+def test_fmi2_and_fmi3_share_the_model_c():
+    model = examples.Thermostat().compile()
+    g2, g3 = generate(model, 2), generate(model, 3)
+    assert g2.files["model.c"] == g3.files["model.c"] and g2.files["config.h"] == g3.files["config.h"]
+    assert g2.guid == g3.guid
+    assert "buildDescription.xml" in g3.files and "buildDescription.xml" not in g2.files
+
+
+def test_cli_exports_fmi3(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "pi3.fmu"
+    p = subprocess.run([sys.executable, "-m", "smarobot.tools.cli", "export", "pi", "--fmi", "3", "-o", str(out)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().splitlines()[-1] == str(out)
+    assert read_model_description(str(out)).fmiVersion == "3.0" and validate_fmu(str(out)) == []
+    bad = subprocess.run([sys.executable, "-m", "smarobot.tools.cli", "export", "pi", "--fmi", "4"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    assert "--fmi: invalid choice: 4 (choose from 2, 3)" in bad.stderr
