@@ -241,7 +241,10 @@ class FmuLayout:
         for v in self.variables:
             if v.unit in DISPLAY_UNITS and v.unit not in shown:
                 type_name, quantity, display = DISPLAY_UNITS[v.unit]
-                factor = parse_unit(v.unit).factor / parse_unit(display).factor
+                unit, shown_as = parse_unit(v.unit), parse_unit(display)
+                if unit.exponents != shown_as.exponents or unit.offset or shown_as.offset:
+                    raise ModelError(f"DISPLAY_UNITS: {display!r} is not a scale of {v.unit!r}")   # a bug here
+                factor = unit.factor / shown_as.factor
                 shown[v.unit] = {"type": type_name, "quantity": quantity, "name": display, "factor": factor}
         return dict(sorted(shown.items()))
 
