@@ -282,6 +282,8 @@ int event_instant(ModelInstance *c) {
 }
 
 /* --- CoSimulation ---------------------------------------------------------------------- */
+#define DO_STEP(c) ((c)->fmi3 ? "fmi3DoStep" : "fmi2DoStep")   /* the function the messages come from */
+
 int instance_do_step(ModelInstance *c, double t_end) {
     double *r = c->d.r, t = c->d.time;
     SolverRun run;
@@ -297,14 +299,16 @@ int instance_do_step(ModelInstance *c, double t_end) {
         double need = (t_end - t) / run.hmax;
         if (run.hmax <= 1e-14 * fmax(1.0, fabs(t_end))) {
             log_message(c, fmi2Error, LOG_ERROR,
-                        "fmi2DoStep: solver.max_step = %g s is below the time resolution at t=%.17g", run.hmax, t_end);
+                        "%s: solver.max_step = %g s is below the time resolution at t=%.17g", DO_STEP(c), run.hmax,
+                        t_end);
             return -1;
         }
         if (need > (double)MAX_STEPS_PER_DOSTEP) {
             log_message(c, fmi2Error, LOG_ERROR,
-                        "fmi2DoStep: the communication step of %g s needs at least %.3g internal steps of "
-                        "solver.max_step = %g s; at most %lu are allowed in one fmi2DoStep (raise solver.max_step "
-                        "or shorten the communication step)", t_end - t, need, run.hmax, MAX_STEPS_PER_DOSTEP);
+                        "%s: the communication step of %g s needs at least %.3g internal steps of "
+                        "solver.max_step = %g s; at most %lu are allowed in one %s (raise solver.max_step "
+                        "or shorten the communication step)", DO_STEP(c), t_end - t, need, run.hmax,
+                        MAX_STEPS_PER_DOSTEP, DO_STEP(c));
             return -1;
         }
     }
@@ -319,7 +323,7 @@ int instance_do_step(ModelInstance *c, double t_end) {
             SolverResult res = solver_advance(&run, &c->d.solver, &c->d.time, t_stop, r, c->d.cond, c->d.band);
             c->dirty = 1;
             if (res == SOLVER_FAILED) {
-                log_message(c, fmi2Error, LOG_ERROR, "fmi2DoStep: integration failed at t=%.17g: %s", c->d.time,
+                log_message(c, fmi2Error, LOG_ERROR, "%s: integration failed at t=%.17g: %s", DO_STEP(c), c->d.time,
                             run.why);
                 return -1;
             }
@@ -436,7 +440,7 @@ void instance_serialize(const ModelData *d, fmi2Byte *out) {
 
 int instance_check_serialized(ModelInstance *c, const fmi2Byte *in, size_t size) {
     SerialHeader h;
-    const char *fn = "fmi2DeSerializeFMUstate";
+    const char *fn = c->fmi3 ? "fmi3DeserializeFMUState" : "fmi2DeSerializeFMUstate";
     if (size < sizeof h) {
         log_message(c, fmi2Error, LOG_ERROR, "%s: %zu bytes are not a serialized smarobot FMU state", fn, size);
         return -1;

@@ -209,3 +209,44 @@ def test_cli_exports_fmi3(tmp_path):
                          capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
     assert "--fmi: invalid choice: 4 (choose from 2, 3)" in bad.stderr
+
+
+@pytest.mark.parametrize("kind", ["CoSimulation", "ModelExchange"])
+def test_sampled_blocks_are_time_events_in_fmi3(tmp_path, kind):
+    """A sampled PI loop: the FMI 3 FMU takes the samples as time events, as the FMI 2 FMU does."""
+    from smarobot.models.catalog import resolve
+
+    model = resolve("SampledPILoop").compile()
+    paths = {v: build_fmu(model, tmp_path / f"loop{v}.fmu", fmi_version=v) for v in (2, 3)}
+    assert validate_fmu(str(paths[3])) == []
+    r2, r3 = (simulate_fmu(str(paths[v]), fmi_type=kind, start_values={"r": 1.0}, output_interval=0.01)
+              for v in (2, 3))
+    assert np.array_equal(r2["u"], r3["u"]) and np.max(np.abs(r3["y"] - r2["y"])) <= 1e-9 * np.max(np.abs(r2["y"]))
+    held = np.diff(r3["u"][r3["time"] < 1.0])
+    assert 0 < np.count_nonzero(held) <= 21       # u changes only at the samples (period 0.05 s), held between
+
+
+def test_fmi3_state_round_trip_and_step_failure_message(thermostat3):
+    inst = Fmi3(thermostat3)
+    inst.fmu.enterInitializationMode(startTime=0.0)
+    inst.fmu.exitInitializationMode()
+    inst.fmu.doStep(0.0, 1.0)
+    state = inst.fmu.getFMUState()
+    blob = inst.fmu.serializeFMUState(state)
+    values = inst.fmu.getFloat64(list(range(len(inst.md.modelVariables))))
+    inst.fmu.doStep(1.0, 1.0)
+    assert inst.fmu.getFloat64(list(range(len(inst.md.modelVariables)))) != values
+    inst.fmu.setFMUState(inst.fmu.deserializeFMUState(blob))
+    assert inst.fmu.getFloat64(list(range(len(inst.md.modelVariables)))) == values
+    assert inst.rejected(inst.fmu.deserializeFMUState, bytes(8)) == \
+        "fmi3DeserializeFMUState: 8 bytes are not a serialized smarobot FMU state"
+    inst.fmu.freeFMUState(state)
+    inst.fmu.freeInstance()
+
+    inst = Fmi3(thermostat3)
+    inst.fmu.enterInitializationMode(startTime=0.0)
+    inst.fmu.setFloat64([inst.vr["solver.max_step"]], [1e-300])
+    inst.fmu.exitInitializationMode()
+    assert inst.rejected(inst.fmu.doStep, 0.0, 1.0) == \
+        "fmi3DoStep: solver.max_step = 1e-300 s is below the time resolution at t=1"
+    inst.fmu.freeInstance()
