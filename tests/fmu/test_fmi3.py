@@ -250,3 +250,22 @@ def test_fmi3_state_round_trip_and_step_failure_message(thermostat3):
     assert inst.rejected(inst.fmu.doStep, 0.0, 1.0) == \
         "fmi3DoStep: solver.max_step = 1e-300 s is below the time resolution at t=1"
     inst.fmu.freeInstance()
+
+
+def test_cli_exports_a_scenario_loop_as_fmi3(tmp_path):
+    """A scenario's whole loop (plant, controller, reference, sampled blocks) as one FMI 3 FMU."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    scenario = Path(__file__).resolve().parents[2] / "scenarios" / "fig13_14_closed_loop_step.toml"
+    out = tmp_path / "loop3.fmu"
+    p = subprocess.run([sys.executable, "-m", "smarobot.tools.cli", "export", str(scenario), "--fmi", "3",
+                        "-o", str(out)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().splitlines()[-1] == str(out)
+    assert validate_fmu(str(out)) == []
+    md = read_model_description(str(out))
+    assert md.fmiVersion == "3.0" and float(md.defaultExperiment.stepSize) == 0.05
+    r = simulate_fmu(str(out), stop_time=2.0)
+    assert r["time"][-1] == pytest.approx(2.0) and all(np.all(np.isfinite(r[n])) for n in r.dtype.names)
