@@ -7,6 +7,7 @@ Agreement metric: for each output, max |fmi3 - fmi2| / max |fmi2| over every rec
 """
 
 import ctypes
+import json
 import zipfile
 
 import numpy as np
@@ -269,3 +270,98 @@ def test_cli_exports_a_scenario_loop_as_fmi3(tmp_path):
     assert md.fmiVersion == "3.0" and float(md.defaultExperiment.stepSize) == 0.05
     r = simulate_fmu(str(out), stop_time=2.0)
     assert r["time"][-1] == pytest.approx(2.0) and all(np.all(np.isfinite(r[n])) for n in r.dtype.names)
+
+
+# --- misuse under AddressSanitizer and UBSan: every call is fmi3Error, no report -------------------
+ASAN = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g"]
+
+MISUSE_CHILD = """
+import ctypes, json, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Model, FMU3Slave
+path = sys.argv[1]
+md = read_model_description(path)
+unzipped = extract(path)
+n = len(md.modelVariables)
+out = {}
+
+def status(name, call):
+    try:
+        call()
+        out[name] = 0
+    except FMICallException as e:
+        out[name] = e.status
+
+def make(cls, ident):
+    fmu = cls(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=ident, instanceName="m")
+    fmu.instantiate(logMessage=lambda *a: None)
+    return fmu
+
+cs = make(FMU3Slave, md.coSimulation.modelIdentifier)
+c, N = cs.component, None
+vr = (ctypes.c_uint32 * 2)(0, 10 ** 6)
+vals = (ctypes.c_double * 2)()
+status("step before init", lambda: cs.doStep(0.0, 0.1))
+status("get before init", lambda: cs.getFloat64([0]))
+cs.enterInitializationMode(startTime=0.0)
+status("enter init twice", lambda: cs.enterInitializationMode(startTime=0.0))
+status("set NaN", lambda: cs.setFloat64([md.modelVariables[1].valueReference], [float("nan")]))
+cs.exitInitializationMode()
+status("get huge vr", lambda: cs.fmi3GetFloat64(c, vr, 2, vals, 2))
+status("get NULL values", lambda: cs.fmi3GetFloat64(c, vr, 1, N, 1))
+status("get NULL vrs", lambda: cs.fmi3GetFloat64(c, N, 1, vals, 1))
+status("get nValues mismatch", lambda: cs.fmi3GetFloat64(c, vr, 1, vals, 2))
+status("set NULL values", lambda: cs.fmi3SetFloat64(c, vr, 1, N, 1))
+status("set indicator", lambda: cs.setFloat64([n - 2], [1.0]))
+status("set time", lambda: cs.setFloat64([n - 1], [1.0]))
+status("get int", lambda: cs.fmi3GetInt32(c, vr, 1, (ctypes.c_int32 * 1)(), 1))
+status("get clock", lambda: cs.fmi3GetClock(c, vr, 1, (ctypes.c_bool * 1)()))
+status("step NULL outputs", lambda: cs.fmi3DoStep(c, 0.0, 0.1, True, N, N, N, N))
+status("step negative", lambda: cs.doStep(0.0, -1.0))
+status("step not contiguous", lambda: cs.doStep(5.0, 0.1))
+status("ME call on CS", lambda: cs.fmi3GetContinuousStates(c, vals, 2))
+status("state NULL", lambda: cs.fmi3GetFMUState(c, N))
+status("set made-up state", lambda: cs.fmi3SetFMUState(c, ctypes.c_void_p(ctypes.addressof(vals))))
+status("deserialize garbage", lambda: cs.deserializeFMUState(bytes(64)))
+status("directional NULL", lambda: cs.fmi3GetDirectionalDerivative(c, vr, 1, vr, 1, N, 1, N, 1))
+status("adjoint", lambda: cs.fmi3GetAdjointDerivative(c, vr, 1, vr, 1, vals, 1, vals, 1))
+status("debug logging bad category", lambda: cs.fmi3SetDebugLogging(c, True, 1, (ctypes.c_char_p * 1)(b"nope")))
+status("own step after all that", lambda: cs.doStep(0.0, 0.1))
+me = make(FMU3Model, md.modelExchange.modelIdentifier)
+m = me.component
+me.enterInitializationMode(startTime=0.0)
+me.exitInitializationMode()
+status("update NULL", lambda: me.fmi3UpdateDiscreteStates(m, N, N, N, N, N, N))
+big = (ctypes.c_double * 64)()
+status("indicators wrong size", lambda: me.fmi3GetEventIndicators(m, big, len(md.eventIndicators) + 1))
+status("states NULL", lambda: me.fmi3GetContinuousStates(m, N, 1))
+status("set time in event mode NaN", lambda: me.fmi3SetTime(m, float("nan")))
+status("CS call on ME", lambda: me.doStep(0.0, 0.1) if hasattr(me, "doStep") else me.fmi3DoStep(
+    m, 0.0, 0.1, True, ctypes.byref(ctypes.c_bool()), ctypes.byref(ctypes.c_bool()), ctypes.byref(ctypes.c_bool()),
+    ctypes.byref(ctypes.c_double())))
+print(json.dumps(out))
+"""
+
+
+def test_fmi3_misuse_under_address_sanitizer(tmp_path):
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    if not shutil.which("gcc"):
+        pytest.skip("needs gcc with AddressSanitizer")
+    libasan = subprocess.run(["gcc", "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
+    if not os.path.isabs(libasan) or not os.path.exists(libasan):
+        pytest.skip("no libasan.so")
+    path = build_fmu(examples.Thermostat(), tmp_path / "Thermostat.fmu", extra_flags=ASAN, fmi_version=3)
+    env = {**os.environ, "LD_PRELOAD": libasan, "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1"}
+    res = subprocess.run([sys.executable, "-c", MISUSE_CHILD, str(path)], capture_output=True, text=True,
+                         timeout=300, env=env)
+    assert "AddressSanitizer" not in res.stderr and "runtime error" not in res.stderr, res.stderr[-3000:]
+    assert res.returncode == 0, res.stderr[-3000:]
+    out = json.loads(res.stdout.splitlines()[-1])
+    hostile = {k: v for k, v in out.items() if not k.startswith("own")}
+    assert len(hostile) == 28 and {k for k, v in hostile.items() if v != fmi3Error} == set(), out
+    assert out["own step after all that"] == 0
