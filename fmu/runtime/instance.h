@@ -1,6 +1,6 @@
 /* The instance of an FMU: its values, logging, event iteration, the CoSimulation step
- * and FMU state snapshots. fmi2_api.c calls it; it calls the solver and the model
- * (see model.h for the direction of the dependencies).
+ * and FMU state snapshots. fmi2_api.c (or fmi3_api.c, through these FMI 2 types) calls
+ * it; it calls the solver and the model (see model.h for the direction of the dependencies).
  */
 #ifndef SMAROBOT_INSTANCE_H
 #define SMAROBOT_INSTANCE_H

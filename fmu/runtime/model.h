@@ -4,6 +4,7 @@
  * `model.c` (the variable table and the equations). The runtime depends one way:
  *
  *     fmi2_api.c  (FMI functions: call sequence, argument checks)       fmi2_api.h is fmi2Functions.h
+ *     or fmi3_api.c (the same for FMI 3.0, over the same instance)     fmi3Functions.h
  *       -> instance.c (instance, logging, values, events, FMU state)    instance.h
  *         -> solver.c (Dormand-Prince 5(4), event location)            solver.h
  *           -> model.c (generated equations)                            model.h (this file)
@@ -24,7 +25,7 @@
 /* Everything of the runtime and the model is internal to the binary: only the fmi2*
  * functions (declared FMI2_Export by fmi2Functions.h) are exported. Marked here in the
  * sources, not by a compiler flag, so that any build of sources/ (fmpy compile, CMake, a
- * plain cc) gives the same 44 exported symbols. */
+ * plain cc) gives the same 44 exported symbols (an FMI 3.0 build: the 75 fmi3* functions). */
 #if defined(__GNUC__) && !defined(_WIN32)
 #define SMAROBOT_INTERNAL __attribute__((visibility("hidden")))
 #else
