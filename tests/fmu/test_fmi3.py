@@ -365,3 +365,20 @@ def test_fmi3_misuse_under_address_sanitizer(tmp_path):
     hostile = {k: v for k, v in out.items() if not k.startswith("own")}
     assert len(hostile) == 28 and {k for k, v in hostile.items() if v != fmi3Error} == set(), out
     assert out["own step after all that"] == 0
+
+
+def test_fmi3_binary_exports_exactly_the_fmi3_functions(thermostat3, tmp_path):
+    """Every function fmi3Functions.h declares, and nothing else (the runtime and model are hidden)."""
+    import re
+    import subprocess
+
+    from smarobot.fmu.runtime import FOLDER
+
+    with zipfile.ZipFile(thermostat3) as z:
+        so = tmp_path / "Thermostat.so"
+        so.write_bytes(z.read("binaries/x86_64-linux/Thermostat.so"))
+    out = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True).stdout
+    exported = {line.split()[-1] for line in out.splitlines() if line.split()[1:2] == ["T"]}
+    declared = set(re.findall(r"FMI3_Export\s+fmi3\w+TYPE\s+(fmi3\w+);",
+                              (FOLDER / "fmi3Functions.h").read_text()))
+    assert len(declared) == 75 and exported == declared
