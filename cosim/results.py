@@ -8,10 +8,17 @@ PNG; a simulation's CSV, JSON and PNG) are renamed together, after all of them w
 (`Batch`). The output folder is created and checked for writing
 before a simulation starts (`prepare_folder`). JSON is strict: a non-finite number is written
 as a string ("never" for a settling time that never comes, "nan"), never as Infinity/NaN.
+
+Every CSV has one convention (`csv_text`): a header of names, numbers round-trip exact (at most 17
+significant digits), and the units in the JSON of the same name beside it, under "units":
+
+    df, units = pd.read_csv("out/SoftRobot.csv"), json.load(open("out/SoftRobot.json"))["units"]
 """
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import math
 import os
@@ -170,10 +177,22 @@ def _discard(tmp):
         pass
 
 
-def write_csv(path: Path, names: list, columns: list, fmt: str = "%.12g", batch: Batch | None = None) -> Path:
-    data = np.column_stack(columns)
-    return atomic_write(path, lambda f: np.savetxt(f, data, delimiter=",", header=",".join(names), comments="",
-                                                   fmt=fmt), batch)
+def csv_text(names: list, columns: list) -> bytes:
+    """One CSV convention for every result: a header of names (quoted where a name needs it), then one
+    row per sample, each number written with the fewest digits that read back as the same double
+    (Python's repr: at most 17 significant digits, round-trip exact; "nan", "inf" as such). Units are
+    not in the CSV (it stays loadable by fmpy, numpy and pandas as is) but in the JSON beside it, under
+    "units"."""
+    head = io.StringIO()
+    csv.writer(head, lineterminator="\n").writerow(names)
+    data = np.column_stack([np.asarray(c, dtype=float) for c in columns]) if columns else np.empty((0, 0))
+    rows = "".join(",".join(map(repr, row)) + "\n" for row in data.tolist())
+    return (head.getvalue() + rows).encode()
+
+
+def write_csv(path: Path, names: list, columns: list, batch: Batch | None = None) -> Path:
+    text = csv_text(names, columns)
+    return atomic_write(path, lambda f: f.write(text), batch)
 
 
 def strict(obj):
@@ -231,8 +250,8 @@ def write_runs(sc, runs: list, out_dir: Path, batch: Batch | None = None) -> lis
             return write_runs(sc, runs, out_dir, own)
     paths = []
     for r in runs:
-        csv = out_dir / f"{sc.name}_{r.controller}.csv"
-        write_csv(csv, ["time", *r.result.signals], [r.result.time, *r.result.signals.values()], batch=batch)
+        csv_path = out_dir / f"{sc.name}_{r.controller}.csv"
+        write_csv(csv_path, ["time", *r.result.signals], [r.result.time, *r.result.signals.values()], batch=batch)
         meta = {
             "scenario": str(sc.path), "scenario_sha256": sc.sha256,
             "title": sc.title, "controller": r.controller, "seed": sc.seed, "dt": sc.dt, "duration": sc.duration,
@@ -241,16 +260,21 @@ def write_runs(sc, runs: list, out_dir: Path, batch: Batch | None = None) -> lis
             "paper": {m.name: m.paper.get(r.controller) for m in sc.metrics},
             "fmu": {"path": str(r.fmu), "guid": r.guid}, "versions": versions(),
         }
-        paths += [csv, write_json(csv.with_suffix(".json"), meta, batch)]
+        paths += [csv_path, write_json(csv_path.with_suffix(".json"), meta, batch)]
     return paths
 
 
-def write_simulation(result, md, out_dir: Path, stem: str, interface: str, batch: Batch) -> dict:
-    """`smarobot simulate`: CSV (one column per signal) and JSON sidecar (units, FMU GUID, versions)."""
-    units = {v.name: v.unit or (v.declaredType.unit if v.declaredType else "") for v in md.modelVariables}
-    units["time"] = "s"
-    names = list(result.dtype.names)
-    csv = write_csv(out_dir / f"{stem}.csv", names, [result[n] for n in names], fmt="%.17g", batch=batch)
-    meta = {"model": md.modelName, "guid": md.guid, "fmi_type": interface, "units": {n: units.get(n) for n in names},
-            "versions": versions()}
-    return {"csv": csv, "json": write_json(out_dir / f"{stem}.json", meta, batch), "units": units}
+def write_simulation(sim, out_dir: Path, stem: str, batch: Batch) -> dict:
+    """`smarobot simulate`: the CSV (time, then one column per recorded variable) and its JSON: the
+    units of every column and the settings that reproduce the run (stop time, step, rtol, start
+    values, the inputs file with its SHA-256), the FMU's GUID, the versions."""
+    from smarobot.cosim.simulate import units_of
+
+    units = units_of(sim.md)
+    names = list(sim.result.dtype.names)
+    csv_path = write_csv(out_dir / f"{stem}.csv", names, [sim.result[n] for n in names], batch=batch)
+    meta = {"model": sim.md.modelName, "guid": sim.md.guid, "fmi_type": sim.interface,
+            "start_time": 0.0, "stop_time": sim.stop_time, "step": sim.step, "rtol": sim.rtol,
+            "start_values": sim.start_values, "inputs_file": sim.inputs_file,
+            "units": {n: units.get(n, "") for n in names}, "versions": versions()}
+    return {"csv": csv_path, "json": write_json(out_dir / f"{stem}.json", meta, batch), "units": units}

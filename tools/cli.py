@@ -3,6 +3,7 @@
     smarobot export [DIAGRAM] [-o FILE.fmu]     build an FMU; its path is the last line printed
     smarobot export SCENARIO.toml --controller NAME [-o FILE.fmu]   the scenario's whole loop as one FMU
     smarobot simulate FMU [-o DIR] [...]         simulate an FMU with fmpy, write CSV/JSON/PNG
+        [--input-file CSV] [--output-variables NAME,...]   inputs over time, the variables to record
     smarobot figure NAME [-o DIR] [--fmu FILE]   a figure of the plant alone (stiffness: Fig. 3,
                                                  actuator: Fig. 5), with the paper's statements beside
     smarobot run SCENARIO... | --all [-o DIR]    run paper experiments; metrics beside the paper's
@@ -117,15 +118,24 @@ def cmd_simulate(args) -> int:
     from smarobot.tools.plots import plot_simulation
 
     start = _parse_start(args.start)
+    outputs = None
+    if args.output_variables is not None:
+        outputs = [n.strip() for n in args.output_variables.split(",")]
+        if not all(outputs):
+            raise _CliError(f"--output-variables {args.output_variables!r}: expected NAME,NAME,... "
+                            f"(no empty name)", 2)
     out = prepare_folder(args.output)
-    result, md = run(args.fmu, args.interface, args.stop_time, args.step, start, args.rtol)
+    sim = run(args.fmu, args.interface, args.stop_time, args.step, start, args.rtol, args.input_file, outputs)
     stem = Path(args.fmu).stem
     with Batch() as batch:                      # CSV, JSON and PNG appear together or not at all
-        files = write_simulation(result, md, out, stem, args.interface, batch)
-        files["png"] = plot_simulation(result, files["units"], md.modelName, out / f"{stem}.png", batch)
-    print(f"simulated {md.modelName} ({args.interface}) to t={result['time'][-1]:g} s, {len(result)} points")
+        files = write_simulation(sim, out, stem, batch)
+        if not args.no_plot:
+            files["png"] = plot_simulation(sim.result, files["units"], sim.md.modelName, out / f"{stem}.png", batch)
+    print(f"simulated {sim.md.modelName} ({args.interface}) to t={sim.result['time'][-1]:g} s, "
+          f"{len(sim.result)} points")
     for kind in ("csv", "json", "png"):
-        print(files[kind])
+        if kind in files:
+            print(files[kind])
     return 0
 
 
@@ -276,6 +286,12 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--step", type=_positive, help="output (communication) interval")
     s.add_argument("--rtol", type=_positive, help="relative tolerance")
     s.add_argument("--start", action="append", metavar="NAME=VALUE", help="start or parameter value (repeatable)")
+    s.add_argument("--input-file", metavar="CSV", help="inputs over time in fmpy's format: a header "
+                   "'time,<input>,...', one row of numbers per time (linear between rows; a time given "
+                   "twice is a step)")
+    s.add_argument("--output-variables", metavar="NAME,...", help="the variables to record (default: the "
+                   "FMU's outputs)")
+    s.add_argument("--no-plot", action="store_true", help="write the CSV and JSON only")
     s.set_defaults(func=cmd_simulate)
     f = sub.add_parser("figure", help="a figure of the plant alone, beside the paper's statements")
     f.add_argument("name", choices=("stiffness", "actuator"), help="stiffness: Fig. 3; actuator: Fig. 5")

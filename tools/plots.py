@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from smarobot.cosim.metrics import error as tracking_error, position
 from smarobot.cosim.results import pyplot, save_figure
 
 
 def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
     """The scenario figure: tracking, error, input, force and stiffness panels, one line per controller."""
+    from smarobot.cosim.metrics import error as tracking_error, position    # sympy: not for `simulate`
+
     plt = pyplot()
 
     panels = ["tracking", "error", "input"]
@@ -53,20 +54,46 @@ def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
         plt.close(fig)
 
 
-def plot_simulation(result, units: dict, title: str, path: Path, batch=None) -> Path:
-    """`smarobot simulate`: one panel per recorded signal."""
+def by_unit(names: list, units: dict) -> dict:
+    """{unit: [names]} in the order the units first appear; a variable without a unit is "1"."""
+    panels: dict = {}
+    for name in names:
+        panels.setdefault(units.get(name) or "1", []).append(name)
+    return panels
+
+
+MAX_LEGEND = 12         # curves named in one panel's legend; beyond, the first ones and a count
+
+
+def simulation_figure(result, units: dict, title: str):
+    """`smarobot simulate`'s figure: one panel per unit, every recorded signal of that unit in it."""
     plt = pyplot()
 
-    signals = [n for n in result.dtype.names if n != "time"]
-    fig, axes = plt.subplots(len(signals), 1, sharex=True, figsize=(7, 1.6 + 1.4 * len(signals)), squeeze=False)
-    for ax, name in zip(axes[:, 0], signals):
-        ax.plot(result["time"], result[name], lw=1.2)
-        ax.set_ylabel(f"{name} [{units.get(name) or '1'}]")
+    panels = by_unit([n for n in result.dtype.names if n != "time"], units)
+    n = max(1, len(panels))
+    height = min(1.2 + 1.9 * n, 24)
+    fig, axes = plt.subplots(n, 1, sharex=True, figsize=(10, height), squeeze=False)
+    for ax, (unit, names) in zip(axes[:, 0], panels.items()):
+        for name in names:
+            ax.plot(result["time"], result[name], lw=1.1, label=name)
+        ax.set_ylabel(f"[{unit}]")
         ax.grid(alpha=0.3)
+        handles, labels = ax.get_legend_handles_labels()
+        if len(names) > MAX_LEGEND:
+            handles, labels = handles[:MAX_LEGEND], labels[:MAX_LEGEND - 1] + [f"... ({len(names)} in all)"]
+        ax.legend(handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     axes[-1, 0].set_xlabel("time [s]")
     axes[0, 0].set_title(title)
-    fig.tight_layout()
+    # fixed margins (legends in the right one): tight_layout measured every label, a third of the plot's time
+    fig.subplots_adjust(left=0.09, right=0.84, top=1 - 0.45 / height, bottom=0.55 / height, hspace=0.3)
+    return fig
+
+
+def plot_simulation(result, units: dict, title: str, path: Path, batch=None) -> Path:
+    """`smarobot simulate`: `simulation_figure` written as a PNG."""
+    plt = pyplot()
+    fig = simulation_figure(result, units, title)
     try:
-        return save_figure(fig, path, dpi=120, batch=batch)
+        return save_figure(fig, path, dpi=110, batch=batch)
     finally:
         plt.close(fig)
