@@ -121,7 +121,7 @@ def remove_stale_folders() -> list:
     if _swept:
         return []
     _swept = True
-    from smarobot.fmu.build import remove_stale
+    from smarobot.fmu.files import remove_stale
 
     return remove_stale(Path(tempfile.gettempdir()), UNZIP_PREFIX)
 

@@ -6,22 +6,12 @@ this project's FMI runtime and the standard FMI 2.0 headers), so any tool can re
 
 Concurrent builds are safe: a build holds `locked(path)` and writes the archive with
 `replace_atomically(path)`, so a reader sees the old FMU or the new one, never a part.
-Both helpers are for any file that several processes may write (result caches too):
-
-    with locked(cache):                        # one writer at a time (<cache>.lock, flock)
-        if not cache.exists():
-            with atomic_write(cache, "w") as f:    # a per-process temporary name, then os.replace
-                f.write(text)
+Both helpers (fmu/files.py) are for any file that several processes may write (result caches too).
 """
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
-import glob
 import os
-import secrets
-import threading
 import platform
 import shlex
 import shutil
@@ -38,6 +28,7 @@ from smarobot.models.errors import SmarobotError
 from smarobot.models.flat import FlatModel
 
 from .codegen import Generated, check_model, generate
+from .files import atomic_write, locked, remove_stale, replace_atomically  # noqa: F401  (re-exported)
 from .runtime import FOLDER as RUNTIME
 from .runtime import SOURCES
 
@@ -49,71 +40,8 @@ class BuildError(SmarobotError, RuntimeError):
     """The FMU could not be built; the message says which step failed and why."""
 
 
-# --- files that several processes write ---------------------------------------------------
-_held = threading.local()   # lock files this thread holds: path -> depth
-
-
-@contextlib.contextmanager
-def locked(path: str | os.PathLike):
-    """Hold an exclusive lock for `path` across processes and threads: fcntl.flock on the
-    file `<path>.lock` beside it (created if missing, never removed, since removing a lock
-    file races with the next locker). Re-entrant within one thread, so a caller may hold
-    the lock around a check-then-build that locks again inside. Blocks until free."""
-    lock = Path(str(path) + ".lock").resolve()
-    depth = getattr(_held, "paths", None)
-    if depth is None:
-        depth = _held.paths = {}
-    if depth.get(lock):
-        depth[lock] += 1
-        try:
-            yield
-        finally:
-            depth[lock] -= 1
-        return
-    lock.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
-        depth[lock] = 1
-        try:
-            yield
-        finally:
-            del depth[lock]
-            fcntl.flock(fd, fcntl.LOCK_UN)
-    finally:
-        os.close(fd)
-
-
-@contextlib.contextmanager
-def replace_atomically(path: str | os.PathLike):
-    """Yield a fresh per-process temporary path in path's folder; when the block succeeds,
-    rename it over `path` with os.replace (atomic on POSIX: readers see the old file or the
-    new one); when it fails, remove it. The temporary file is created empty (mode 0666 less
-    the umask, as an ordinary file) so that its name cannot be taken by another writer."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-@contextlib.contextmanager
-def atomic_write(path: str | os.PathLike, mode: str = "w", **open_args):
-    """Open a file for writing under a temporary name (see replace_atomically) and put it in
-    place as `path` only when the block completes: a failed or interrupted write (a full
-    disk included) leaves any previous file untouched and no part-file behind."""
-    if not mode.startswith(("w", "x")):
-        raise ValueError(f"atomic_write: mode must be 'w' or 'wb', got {mode!r}")
-    with replace_atomically(path) as tmp:
-        with open(tmp, mode.replace("x", "w"), **open_args) as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
+# the helpers for files that several processes write live in .files (standard library only); kept
+# importable from here for the callers that know them by this module
 
 
 def fmi_platform() -> tuple[str, str]:
@@ -184,44 +112,6 @@ def build_fmu(model: FlatModel | Diagram, path: str | os.PathLike | None = None,
 
 
 BUILD_PREFIX = ".smarobot-build-"     # + pid + "-" + random: a build's sources, objects and compiler temporaries
-
-
-def remove_stale(folder: Path, prefix: str, sep: str = "-") -> list:
-    """Remove the folders `prefix<pid><sep>*` in `folder` (with sep ".", the files: replace_atomically's
-    temporaries) whose process is gone (killed with SIGKILL, it could not remove them itself); those of
-    living processes, and other users', are left alone."""
-    removed = []
-    try:
-        entries = list(Path(folder).glob(f"{glob.escape(prefix)}*{sep}*"))
-    except OSError:
-        return removed
-    for entry in entries:
-        pid = entry.name[len(prefix):].partition(sep)[0]
-        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
-            continue
-        try:
-            if entry.is_symlink() or entry.lstat().st_uid != os.getuid():
-                continue
-            if sep == "-" and entry.is_dir():
-                shutil.rmtree(entry, ignore_errors=True)
-            elif sep == "." and entry.is_file() and entry.name.endswith(".tmp"):
-                entry.unlink()
-            else:
-                continue
-            removed.append(entry)
-        except OSError:
-            pass
-    return removed
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OverflowError, ValueError):   # another user's process, or no such number
-        return True
-    return True
 
 
 def _build(model: FlatModel, path: Path, folder: str, suffix: str, extra_flags) -> Path:

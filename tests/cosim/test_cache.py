@@ -62,7 +62,7 @@ def test_a_damaged_cache_file_is_recomputed_not_fatal(tmp_path):
 def test_lock_is_exclusive_between_processes(tmp_path):
     """A second process cannot take the lock while this one holds it (flock, non-blocking probe)."""
     target = tmp_path / "m.fmu"
-    probe = ("import fcntl, os, sys\nfd = os.open(sys.argv[1], os.O_RDWR)\n"
+    probe = ("import fcntl, os, sys\nfd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT)\n"
              "try:\n    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)\n    print('free')\n"
              "except BlockingIOError:\n    print('held')\n")
     with cache.locked(target):

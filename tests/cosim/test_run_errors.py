@@ -237,7 +237,7 @@ def test_a_build_leaves_no_folder_and_keeps_the_compiler_temporaries_inside_it(t
     (out / ".smarobot-build-999999999-stale").mkdir()          # a pid no process has: a killed build's folder
     (out / ".Lag.fmu.999999999.abcd.tmp").write_bytes(b"PK")     # and its half-written archive
     build_fmu(examples.FirstOrderLag(), out / "Lag.fmu")
-    assert sorted(p.name for p in out.iterdir()) == ["Lag.fmu", "Lag.fmu.lock"]      # the lock stays, by design
+    assert sorted(p.name for p in out.iterdir()) == ["Lag.fmu"]      # the lock is removed on release
     used = log.read_text().split()
     assert used and all(u.startswith(str(out / ".smarobot-build-")) for u in used), used
 

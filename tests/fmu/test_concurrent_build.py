@@ -36,7 +36,7 @@ def test_parallel_builds_into_a_cold_folder_all_succeed(tmp_path):
         p.join(timeout=60)
     assert [o for _, o in outcomes] == ["ok"] * N_PROCESSES, outcomes
     assert all(p.exitcode == 0 for p in procs)
-    assert sorted(f.name for f in path.parent.iterdir()) == ["FirstOrderLag.fmu", "FirstOrderLag.fmu.lock"]
+    assert sorted(f.name for f in path.parent.iterdir()) == ["FirstOrderLag.fmu"]      # no lock left behind
     assert validate_fmu(str(path)) == []
     res = simulate_fmu(str(path), stop_time=1.0, output_interval=0.5, start_values={"u": 1.0})
     assert res["y"][-1] == pytest.approx(2.0 * (1 - 2.718281828459045 ** -2), rel=1e-5)
@@ -58,7 +58,7 @@ def test_atomic_write_keeps_the_old_file_when_the_write_fails(tmp_path):
 
 
 def _try_lock(lockfile, results):
-    fd = os.open(lockfile, os.O_RDWR)
+    fd = os.open(lockfile, os.O_RDWR | os.O_CREAT)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         results.put("acquired")
