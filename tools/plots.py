@@ -4,10 +4,40 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from smarobot.cosim.results import pyplot, save_figure
 
 
-def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
+ERROR_KINDS = ("rms_error", "max_min_error")     # the metrics whose windows hold the errors a figure is about
+ERROR_MARGIN = 1.25                               # the error axis spans this times the largest error that matters
+
+
+def error_range(time, errors: list, windows: list) -> tuple:
+    """(half-range, fraction of samples outside it) of a symmetric error axis scaled to the errors
+    that matter: those inside the scenario's error-metric windows (Fig. 9: the stiffness pulses),
+    not the transient of the first step, which is tens of mm where the pulses' errors are about one.
+    None for the half-range when the full range shows them well enough (no window, or clipping
+    would hide less than a third of the span)."""
+    time = np.asarray(time)
+    inside = np.zeros(time.shape, bool)
+    for lo, hi in windows:
+        inside |= (time >= lo) & (time <= hi)
+    if not windows or not inside.any():
+        return None, 0.0
+    e = np.concatenate([np.abs(np.asarray(x)) for x in errors])
+    mask = np.tile(inside, len(errors))
+    finite = np.isfinite(e)
+    if not (finite & mask).any():
+        return None, 0.0
+    half = ERROR_MARGIN * float(np.max(e[finite & mask]))
+    full = float(np.max(e[finite])) if finite.any() else 0.0
+    if half <= 0 or full <= 1.5 * half:
+        return None, 0.0
+    return half, float(np.mean(e[finite] > half))
+
+
+def runs_figure(sc, runs: list):
     """The scenario figure: tracking, error, input, force and stiffness panels, one line per controller."""
     from smarobot.cosim.metrics import error as tracking_error, position    # sympy: not for `simulate`
 
@@ -45,9 +75,23 @@ def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
         a.set_ylabel(labels[name])
         a.grid(alpha=0.3)
         a.legend(fontsize=7, loc="best")
+    half, clipped = error_range(first.time, [tracking_error(r.result) for r in runs],
+                                [m.window for m in sc.metrics if m.kind in ERROR_KINDS])
+    if half is not None:
+        ax["error"].set_ylim(-half, half)
+        ax["error"].text(0.99, 0.04, f"scaled to the errors in the metric windows: {100 * clipped:.1f}% of the samples "
+                         f"(outside them) beyond +-{half:.2g} mm, clipped",
+                         transform=ax["error"].transAxes, ha="right", va="bottom", fontsize=7, color="0.3")
     axes[-1, 0].set_xlabel("time [s]")
     axes[0, 0].set_title(f"{sc.title}" + (f" (cf. paper {sc.figure})" if sc.figure else ""), fontsize=10)
     fig.tight_layout()
+    return fig
+
+
+def plot_runs(sc, runs: list, path: Path, batch=None) -> Path:
+    """`runs_figure` written as a PNG."""
+    plt = pyplot()
+    fig = runs_figure(sc, runs)
     try:
         return save_figure(fig, path, batch=batch)
     finally:
