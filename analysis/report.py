@@ -115,32 +115,14 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Pr
     return report
 
 
-def _plots(out, loop_tfs, smap, B_grid, sims, dt, B_paper):
+def _plots(out, loop_tfs, smap, B_grid, sims, dt, B_used):
     plt = pyplot()
 
+    systems = {c: loop_tfs[("heating", c)] for c in CONTROLLERS}
     for kind in ("bode", "nyquist"):
-        plt.figure(figsize=(9, 6))
-        for c in CONTROLLERS:
-            L = loop_tfs[("heating", c)]
-            if kind == "bode":
-                ct.bode_plot(L, omega_limits=(1e-3, math.pi / dt), label=c)
-            else:
-                ct.nyquist_plot(L, omega_limits=(1e-3, math.pi / dt), label=c, warn_encirclements=False,
-                                warn_nyquist=False)
-        plt.suptitle(f"Loop transfer functions at the heating point, dt = {dt:g} s ({kind})")
-        save_figure(plt.gcf(), out / f"{kind}.png", dpi=100)
+        save_figure(an.frequency_figure(kind, systems, dt, "the heating point"), out / f"{kind}.png", dpi=100)
         plt.close("all")
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    ax.pcolormesh(np.arange(len(DT_GRID) + 1), np.geomspace(B_grid[0], B_grid[-1], len(B_grid) + 1), smap,
-                  cmap="RdYlGn", shading="flat", vmin=0, vmax=1)
-    ax.set_yscale("log")
-    ax.set_xticks(np.arange(len(DT_GRID)) + 0.5, [f"{d:g}" for d in DT_GRID])
-    ax.axhline(B_paper, color="k", ls="--", lw=1, label=f"Table 3: B = {B_paper:g}")
-    ax.set_xlabel("sample time dt [s]")
-    ax.set_ylabel("B_bar [V s^2/mm]")
-    ax.set_title("Linearised TDE loop at the heating point: stable (green) / unstable (red)")
-    ax.legend()
-    fig.tight_layout()
+    fig = an.stability_map_figure(smap, B_grid, DT_GRID, B_used)
     save_figure(fig, out / "stability_map.png", dpi=100)
     plt.close(fig)
     fig, ax = plt.subplots(len(sims), 1, sharex=True, figsize=(8, 1.8 * len(sims) + 0.8))

@@ -182,6 +182,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_analyse(args) -> int:
+    from smarobot.analysis.loops import table3_B
     from smarobot.analysis.report import analyse
     from smarobot.controllers import TimeDelayController
     from smarobot.cosim.results import prepare_folder
@@ -199,7 +200,7 @@ def cmd_analyse(args) -> int:
         print(f"  heating branch, {c:20s} {x['status']:9s} spectral radius {x['spectral_radius']:.4f}")
     print(f"  largest stable TDE B_bar at the heating point: {r['B_max_heating']:.4g} (Eq 32 as printed), "
           f"{r['B_max_heating_filtered']:.4g} (with its low-pass; TDE default: "
-          f"{TimeDelayController.params['B'].value:g}; Table 3: 0.022)")
+          f"{TimeDelayController.params['B'].value:g}; Table 3: {table3_B():g})")
     for name in ("analysis.md", "analysis.json"):
         print(out / name)
     return 0
