@@ -56,7 +56,7 @@ def read_inputs(path: str | Path, md) -> np.ndarray:
     path = Path(path)
     where = f"--input-file {path}"
     try:
-        with open(path, newline="", encoding="utf-8") as f:
+        with open(path, newline="", encoding="utf-8-sig") as f:     # a spreadsheet's BOM too
             rows = list(csv.reader(f))
     except FileNotFoundError:
         raise SimulationFailed(f"{where}: no such file") from None
@@ -76,12 +76,13 @@ def read_inputs(path: str | Path, md) -> np.ndarray:
             raise SimulationFailed(f"{where}: column {j} {name!r} is given twice")
         seen.add(name)
         if name not in variables or variables[name].causality != "input":
-            what = "has no variable" if name not in variables else f"has {name!r} as a {variables[name].causality}, not"
-            raise SimulationFailed(f"{where}: column {j} {name!r}: the FMU {what} an input "
-                                   f"(its inputs: {', '.join(inputs) or 'none'})")
+            what = "no variable of the FMU" if name not in variables else \
+                f"the FMU's {variables[name].causality} variable"
+            raise SimulationFailed(f"{where}: column {j} {name!r} is {what}; expected one of its inputs "
+                                   f"({', '.join(inputs) or 'it has none'})")
     if len(header) < 2:
-        raise SimulationFailed(f"{where}: only a time column; expected one column per input "
-                               f"(its inputs: {', '.join(inputs) or 'none'})")
+        raise SimulationFailed(f"{where}: only a time column; expected a column per input to set "
+                               f"({', '.join(inputs) or 'it has none'})")
     body = rows[1:]
     if not body:
         raise SimulationFailed(f"{where}: a header but no rows; expected at least one row of numbers")
