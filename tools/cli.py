@@ -122,7 +122,7 @@ def cmd_simulate(args) -> int:
     if args.output_variables is not None:
         outputs = [n.strip() for n in args.output_variables.split(",")]
         if not all(outputs):
-            raise _CliError(f"--output-variables {args.output_variables!r}: expected NAME,NAME,... "
+            raise _CliError(f"smarobot simulate --output-variables {args.output_variables!r}: expected NAME,NAME,... "
                             f"(no empty name)", 2)
     out = prepare_folder(args.output)
     sim = run(args.fmu, args.interface, args.stop_time, args.step, start, args.rtol, args.input_file, outputs)
