@@ -4,9 +4,9 @@ A diagram is named by its catalog name, by "package.module:Class", or by
 "path/to/file.py:Class" for a diagram that is not installed. A block (a Block class, e.g. a
 sampled controller) named the same way is exported alone: `block_diagram` wraps it into a
 one-block Diagram whose inputs and outputs are the block's ports and whose parameters (a sampled
-block's `period` among them) are the FMU's, named `<instance>.<parameter>`. The paper's loop
-blocks are named by their class names (BLOCKS), each instance named as the co-simulation master
-names it (cosim/loop.py), so a parameter has one name: `controller.B`, `reader.V_min`.
+block's `period` among them) are the FMU's, named `<instance>.<parameter>`. The instance name is
+the caller's (default "block"): the models know nothing of the loop above them, whose blocks and
+node names are the controllers' (controllers/nodes.py, controllers/exportable.py).
 """
 
 from __future__ import annotations
@@ -28,37 +28,21 @@ CATALOG = {
     "Thermostat": "smarobot.models.examples.thermostat:Thermostat",
     "SampledPILoop": "smarobot.models.examples.sampled_pi:SampledPILoop",
 }
-# The paper's loop, block by block (resolve wraps a block with block_diagram; their parameters are
-# documented in docs/controllers.md, the diagrams' in docs/model.md).
-BLOCKS = {
-    "EstimatedForceController": "smarobot.controllers.estimated_force:EstimatedForceController",
-    "TimeDelayController": "smarobot.controllers.tde:TimeDelayController",
-    "IncrementalPI": "smarobot.controllers.pi:IncrementalPI",
-    "StiffnessSmcRbf": "smarobot.controllers.stiffness:StiffnessSmcRbf",
-    "FlexSensorReader": "smarobot.controllers.sensing:FlexSensorReader",
-    "SelfSensingStiffness": "smarobot.controllers.sensing:SelfSensingStiffness",
-    "StepReference": "smarobot.controllers.references:StepReference",
-}
 DEFAULT = "SoftRobot"
-# The instance name of a block exported alone: the name the master gives it in the loop.
-INSTANCE_NAMES = {"EstimatedForceController": "controller", "TimeDelayController": "controller",
-                  "IncrementalPI": "controller", "StiffnessSmcRbf": "stiffness_controller",
-                  "FlexSensorReader": "reader", "SelfSensingStiffness": "self_sensing", "StepReference": "reference"}
 BLOCK_EXPERIMENT = {"stop_time": 10.0}      # a block alone: its sample period is the default step
 
 
-def block_diagram(block, name: str | None = None, instance: str | None = None) -> Diagram:
+def block_diagram(block, name: str | None = None, instance: str = "block") -> Diagram:
     """A one-block Diagram of `block` (a Block class or instance): the block's inputs and outputs are
-    the diagram's (same names), its parameters the FMU's (`instance.parameter`; default instance
-    name: INSTANCE_NAMES, else "block"). The diagram is named after the class (the FMU's
-    modelIdentifier); a sampled block's period is the default step size."""
+    the diagram's (same names), its parameters the FMU's (`instance.parameter`). The diagram is
+    named after the class (the FMU's modelIdentifier); a sampled block's period is the default
+    step size."""
     from .block import Block
 
     blk = block() if isinstance(block, type) else block
     if not isinstance(blk, Block):
         raise ModelError(f"expected a block (a smarobot.models Block), got {type(blk).__name__}")
     cls = type(blk)
-    instance = instance or INSTANCE_NAMES.get(cls.__name__, "block")
     both = sorted(set(cls.inputs) & set(cls.outputs))
     if both:
         raise ModelError(f"block {cls.__name__}: {both[0]!r} is both an input and an output; a block exported "
@@ -73,13 +57,14 @@ def block_diagram(block, name: str | None = None, instance: str | None = None) -
                    description=f"{cls.__name__} alone: {' '.join(doc[0].split())}" if doc else f"{cls.__name__} alone")
 
 
-def resolve(spec: str | None = None) -> Diagram:
-    """The Diagram instance named by spec (default: DEFAULT)."""
+def resolve(spec: str | None = None, instance=None) -> Diagram:
+    """The Diagram instance named by spec (default: DEFAULT); a block is wrapped by block_diagram,
+    its instance named `instance(block class)` (default: "block")."""
     spec = spec or DEFAULT
-    target = CATALOG.get(spec) or BLOCKS.get(spec, spec)
+    target = CATALOG.get(spec, spec)
     if ":" not in target:
-        raise ModelError(f"unknown diagram {spec!r}: expected one of {', '.join(CATALOG)}, a block "
-                         f"({', '.join(BLOCKS)}), 'package.module:Class' or 'file.py:Class'")
+        raise ModelError(f"unknown diagram {spec!r}: expected one of {', '.join(CATALOG)}, "
+                         f"'package.module:Class' or 'file.py:Class'")
     obj = load_object(target, "diagram")
     where, _, attr = target.rpartition(":")
     from .block import Block
@@ -88,13 +73,15 @@ def resolve(spec: str | None = None) -> Diagram:
         if isinstance(obj, type) and issubclass(obj, Diagram):
             obj = obj()
         elif isinstance(obj, Block) or isinstance(obj, type) and issubclass(obj, Block):
-            obj = block_diagram(obj)
+            cls = obj if isinstance(obj, type) else type(obj)
+            obj = block_diagram(obj, instance=instance(cls) if instance else "block")
     except (ModelError, KeyboardInterrupt):
         raise
     except BaseException as e:                # noqa: BLE001 - SystemExit too
         raise ModelError(f"{where}:{attr}: __init__ (making it) raised {_raised(e)}") from None
     if not isinstance(obj, Diagram):
-        raise ModelError(f"{where}:{attr} is not a Diagram or a Block (it is {type(obj).__name__})")
+        what = f"the class {obj.__name__}, of neither kind" if isinstance(obj, type) else type(obj).__name__
+        raise ModelError(f"{where}:{attr} is not a Diagram or a Block (it is {what}): only the block language exports")
     return obj
 
 

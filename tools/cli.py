@@ -69,16 +69,14 @@ def _parse_start(items) -> dict:
 
 def cmd_export(args) -> int:
     from smarobot.fmu.build import build_fmu
-    from smarobot.models.catalog import block_diagram, resolve
 
     if args.diagram and args.diagram.endswith(".toml"):
         return _export_loop(args)
     if args.controller:
         raise _CliError("smarobot export: --controller goes with a scenario file (SCENARIO.toml)", 2)
-    from smarobot.controllers import REGISTRY        # a controller by its registry name: the block alone
+    from smarobot.controllers.exportable import diagram    # a diagram, or a block alone named by its node
 
-    diagram = block_diagram(REGISTRY[args.diagram]) if args.diagram in REGISTRY else resolve(args.diagram)
-    model = diagram.compile()
+    model = diagram(args.diagram).compile()
     print(f"compiled {model.name}: {len(model.states)} states, {len(model.inputs)} inputs, "
           f"{len(model.outputs)} outputs, {len(model.events)} event indicators, {len(model.params)} parameters")
     path = build_fmu(model, args.output or Path("build") / f"{model.name}.fmu")
@@ -236,20 +234,21 @@ def cmd_tune(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from smarobot.models.catalog import BLOCKS, CATALOG, DEFAULT, resolve
+    from smarobot.controllers.exportable import diagram, names
+    from smarobot.models.catalog import DEFAULT
 
-    print("diagrams:")
-    for name in CATALOG:
-        mark = " (default)" if name == DEFAULT else ""
-        print(f"  {name:26s} {resolve(name).description}{mark}")
-    print("blocks of the loop, exported alone:")
-    for name in BLOCKS:
-        print(f"  {name:26s} {resolve(name).description.removeprefix(f'{name} alone: ')}")
-    from smarobot.controllers import REGISTRY
-
-    print("controllers by registry name (smarobot export NAME; a scenario's controllers):")
-    for name, cls in REGISTRY.items():
-        print(f"  {name:26s} {cls.__name__}")
+    groups = names()
+    titles = {"diagrams": "diagrams:", "blocks": "blocks of the loop, exported alone:",
+              "controllers": "controllers by registry name (smarobot export NAME; a scenario's controllers):"}
+    for group, title in titles.items():
+        print(title)
+        for name in groups[group]:
+            if group == "controllers":
+                text = diagram(name).name
+            else:
+                d = diagram(name)
+                text = d.description.removeprefix(f"{d.name} alone: ") + (" (default)" if name == DEFAULT else "")
+            print(f"  {name:26s} {text}")
     return 0
 
 

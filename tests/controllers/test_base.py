@@ -69,9 +69,26 @@ def test_with_params_returns_a_changed_copy():
         == pytest.approx(0.04, rel=1e-12)
 
 
-def test_registry():
-    assert REGISTRY == {"estimated_force": EstimatedForceController, "tde": TimeDelayController,
-                        "pi": IncrementalPI}
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_every_registry_entry_is_a_position_controller_that_exports(name):
+    """A registry entry: a scenario's name (a Python name, no ':' of a file), a block or a Controller
+    class, the node "controller" of the loop, exported by its registry name and by its class name
+    alike with the parameters prefixed `controller.`."""
+    from smarobot.controllers.exportable import diagram
+    from smarobot.controllers.nodes import BLOCKS, CONTROLLER, NODES, node_name
+    from smarobot.models.block import Block
+
+    cls = REGISTRY[name]
+    assert name.isidentifier() and name not in NODES
+    assert isinstance(cls, type) and issubclass(cls, (Block, Controller))
+    assert node_name(cls) == CONTROLLER and BLOCKS[cls.__name__] is cls
+    for spec in (name, cls.__name__, f"{cls.__module__}:{cls.__name__}"):
+        d = diagram(spec)
+        assert list(d.blocks) == [CONTROLLER] and type(d.blocks[CONTROLLER]) is cls, spec
+
+
+def test_the_registry_names_each_class_once():
+    assert len(set(REGISTRY.values())) == len(REGISTRY)
 
 
 @pytest.mark.parametrize("cls", list(REGISTRY.values()) + [StiffnessSmcRbf])

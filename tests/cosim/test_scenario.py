@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from smarobot.controllers import REGISTRY
 from smarobot.cosim.scenario import ScenarioError, load
 from support.scenarios import GOOD
 
@@ -31,7 +32,8 @@ def cli(*args):
     (lambda s: s.replace("dt = 0.05", "dt = -1.0"), "dt: expected a positive number, got -1.0"),
     (lambda s: s.replace("window = [5, 20]", "window = [5, 900]"),
      "metrics[0].window: expected a window inside the run [0, 20] s with start < stop, got [5, 900]"),
-    (lambda s: s.replace('["tde"]', '["lqr"]'), "controllers[0]: expected one of estimated_force, tde, pi or a 'path/to/file.py:Class', got 'lqr'"),
+    (lambda s: s.replace('["tde"]', '["lqr"]'), f"controllers[0]: expected one of {', '.join(REGISTRY)} or a "
+                                                 f"'path/to/file.py:Class', got 'lqr'"),
     (lambda s: s.replace('kind = "step"', 'kind = "ramp"'), "reference.kind: expected one of step, square, sine, expr"),
     (lambda s: s.replace('kind = "rms_error"', 'kind = "mean_error"'), "metrics[0].kind: expected one of rms_error"),
     (lambda s: s.replace("[reference]", "[reference]\nspeed = 3"), "reference.speed: expected one of the keys"),

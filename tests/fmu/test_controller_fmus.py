@@ -18,7 +18,8 @@ from support.fmi import Instance
 from smarobot.controllers import EstimatedForceController, TimeDelayController
 from smarobot.cosim.blocks import native
 from smarobot.fmu.build import build_fmu
-from smarobot.models.catalog import block_diagram, resolve
+from smarobot.controllers.exportable import diagram as resolve
+from smarobot.controllers.nodes import BLOCKS
 
 DT, N = 0.05, 400
 
@@ -45,7 +46,7 @@ def _native(cls, rows) -> dict:
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
     folder = tmp_path_factory.mktemp("controllers")
-    return {cls: build_fmu(block_diagram(cls).compile(), folder / f"{cls.__name__}.fmu")
+    return {cls: build_fmu(resolve(cls.__name__).compile(), folder / f"{cls.__name__}.fmu")
             for cls in (TimeDelayController, EstimatedForceController)}
 
 
@@ -133,15 +134,12 @@ def test_cli_exports_a_controller_by_its_registry_name(tmp_path):
     assert p.stdout.strip().splitlines()[-1] == str(tmp_path / "pi.fmu") and validate_fmu(str(tmp_path / "pi.fmu")) == []
 
 
-@pytest.mark.parametrize("name", ["EstimatedForceController", "TimeDelayController", "IncrementalPI",
-                                  "StiffnessSmcRbf", "FlexSensorReader", "SelfSensingStiffness", "StepReference"])
+@pytest.mark.parametrize("name", list(BLOCKS))
 def test_every_block_exports_with_descriptions_and_units(name):
     """Each block of the loop compiles alone; every FMU variable has a description and a unit
     (parameters: docs/controllers.md)."""
     from smarobot.fmu.codegen import FmuLayout
-    from smarobot.models.catalog import BLOCKS
 
-    assert name in BLOCKS
     d = resolve(name)
     layout = FmuLayout(d.compile())
     assert [v.name for v in layout.variables if not (v.description and v.unit)] == []

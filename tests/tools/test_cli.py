@@ -117,15 +117,21 @@ def test_a_bug_is_not_reported_as_a_one_line_error(monkeypatch):
 
 
 def test_list_shows_diagrams_blocks_and_controllers(capsys):
-    """`smarobot list`: every name `smarobot export` takes, in three groups."""
-    from smarobot.controllers import REGISTRY
-    from smarobot.models.catalog import BLOCKS, CATALOG
+    """`smarobot list`: every name `smarobot export` takes without a file, in three groups, each of
+    which resolves to a diagram (a block: the block alone, its instance named by its node)."""
+    from smarobot.controllers.exportable import diagram, names
+    from smarobot.controllers.nodes import node_name
+    from smarobot.models.catalog import CATALOG, DEFAULT
 
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    names = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
-    assert names == [*CATALOG, *BLOCKS, *REGISTRY]
-    assert "SoftRobot                  SMA soft robot" in out and "(default)" in out
+    listed = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
+    groups = names()
+    assert listed == [n for group in groups.values() for n in group] and len(set(listed)) == len(listed)
+    assert groups["diagrams"] == list(CATALOG) and f"  {DEFAULT} " in out and out.count("(default)") == 1
+    for name in groups["blocks"] + groups["controllers"]:
+        (instance, blk), = diagram(name).blocks.items()
+        assert instance == node_name(type(blk)), name
 
 
 def test_figure_actuator_runs_and_writes_its_png(tmp_path):
