@@ -121,13 +121,15 @@ def operating_inputs(cls, x_op: float = X_OP, S_b: float = S_B_OP) -> dict:
 
 
 def controller_linearisation(name, dt: float, params: dict | None = None, x_op: float = X_OP,
-                             V_op: float = V_OP, S_b: float = S_B_OP, plant: dict | None = None):
+                             V_op: float = V_OP, S_b: float = S_B_OP, plant: dict | None = None,
+                             start: dict | None = None):
     """The exact discrete linearisation (analysis/sampled.py) of a position controller at sample
     time dt, about its steady state at x_op with the reference constant and its command held at
     V_op (volts; the memory that the command output reads starts there after the first sample,
     so an integrating controller sits at V_op with its saturation inactive). The command's scale to
     volts is the one the controller declares to plot (`plots`, a function of the plant's
-    parameters `plant` for PWM). Returns (Linearisation, command output, its scale to volts)."""
+    parameters `plant` for PWM). `start`: memories to find the steady state from (steady_state).
+    Returns (Linearisation, command output, its scale to volts)."""
     from smarobot.cosim.loop import plots
 
     from .sampled import LinearisationError, equations, linearize
@@ -143,7 +145,8 @@ def controller_linearisation(name, dt: float, params: dict | None = None, x_op: 
     memory = next((n for n, sym in raw["x"].items() if raw["out"][signal] == sym), None)
     hold = {memory: V_op / scale} if memory is not None else {}
     try:
-        lin = linearize(_block(cls, dt, {**variant, **(params or {})}), operating_inputs(cls, x_op, S_b), hold=hold)
+        lin = linearize(_block(cls, dt, {**variant, **(params or {})}), operating_inputs(cls, x_op, S_b), hold=hold,
+                        start=start)
     except LinearisationError as e:
         raise AnalysisError(str(e)) from None
     return lin, signal, scale
@@ -266,6 +269,72 @@ def closed_loop(plant_d: ct.TransferFunction, controller: ct.TransferFunction) -
             "phase_margin_deg": float(pm), "stability_margin": float(sm),
             "phase_crossover_rad_s": float(wpc), "gain_crossover_rad_s": float(wgc),
             "delay_margin_s": float(delay), "loop": loop}
+
+
+# --- a loop with no gain: open, not "stable" --------------------------------------------------------
+GAIN_TOL = 1e-9        # mm/V: a plant DC gain below this is rounding noise (linearize.second_order's)
+OPEN_PLANT = "no gain from V on this branch: the loop is open"
+OPEN_CONTROLLER = ("the controller has no gain from x_meas at the operating point (inside a deadband, or a "
+                   "saturation active): the loop is open")
+
+
+def _coefficients(tf) -> np.ndarray:
+    return np.atleast_1d(np.squeeze(tf.num[0][0]))
+
+
+def plant_has_gain(K_x: float) -> bool:
+    """Does a branch's DC gain K_x [mm/V] (second_order) act at all? Inside a minor loop, or on a
+    branch that the model holds (a flat or elastic one), the linearisation's gain is rounding noise
+    (1e-16) and any closed-loop verdict on it would be the controller's poles alone."""
+    return bool(math.isfinite(K_x) and abs(K_x) > GAIN_TOL)
+
+
+def loop_verdict(plant_d: ct.TransferFunction, controller: ct.TransferFunction, K_x: float) -> dict:
+    """closed_loop(plant_d, controller), or {"status": "open", "note": why} when the plant (its DC
+    gain K_x) or the controller (a transfer function that is exactly zero) has no gain: no spectral
+    radius or margins are made up for a loop that is not closed."""
+    if not plant_has_gain(K_x):
+        return {"status": "open", "stable": False, "note": OPEN_PLANT}
+    if not np.any(_coefficients(controller)):
+        return {"status": "open", "stable": False, "note": OPEN_CONTROLLER}
+    return closed_loop(plant_d, controller)
+
+
+def _stable(plant_d: ct.TransferFunction, controller: ct.TransferFunction) -> bool:
+    """Every closed-loop pole strictly inside the unit circle, from the characteristic polynomial
+    d_c d_p + n_c n_p alone (as the TDE map decides: at a small dt a slow stable pole is within
+    MARGINAL of 1, which closed_loop would call marginal)."""
+    nc, dc = _coefficients(controller), np.atleast_1d(np.squeeze(controller.den[0][0]))
+    npl, dpl = _coefficients(plant_d), np.atleast_1d(np.squeeze(plant_d.den[0][0]))
+    p0, p1 = _pad(np.polymul(dc, dpl), np.polymul(nc, npl))
+    return _schur_stable(p0 + p1)
+
+
+def gain_stability_map(cls, gain: str, values, dt_values, linear_plant: ct.StateSpace, params: dict | None = None,
+                       **point) -> list:
+    """stable[i][j]: is the loop of controller `cls` (a SampledBlock class) with its parameter `gain` at
+    values[i] and the sample time dt_values[j] stable around `linear_plant` (controller_tf at `point`:
+    x_op, V_op, S_b, plant)? None where the controller has no linearisation there (a kink)."""
+    out = [[None] * len(dt_values) for _ in values]
+    for j, dt in enumerate(dt_values):
+        pd = discretize(linear_plant, dt)
+        try:                                  # the steady state of the declared gain: where the others start
+            start = controller_linearisation(cls, dt, params, **point)[0].memories
+        except AnalysisError:
+            start = None
+        for i, v in enumerate(values):
+            try:
+                c = controller_tf(cls, dt, {**(params or {}), gain: float(v)}, start=start, **point)
+            except AnalysisError:
+                continue
+            out[i][j] = _stable(pd, c) if np.any(_coefficients(c)) else False
+    return out
+
+
+def stable_range(values, column) -> tuple | None:
+    """(lowest, highest) value of a map's column that is stable, None if none is."""
+    stable = [float(v) for v, ok in zip(values, column) if ok]
+    return (min(stable), max(stable)) if stable else None
 
 
 def tde_loop_stability(pd: ct.TransferFunction, dt: float, params: dict | None = None):

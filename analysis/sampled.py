@@ -118,13 +118,16 @@ def _block(block) -> Block:
     return block() if isinstance(block, type) else block
 
 
-def steady_state(block, inputs: dict, hold: dict | None = None, samples: int = 200, tol: float = 1e-12) -> dict:
+def steady_state(block, inputs: dict, hold: dict | None = None, samples: int = 2000, tol: float = 1e-12,
+                 start: dict | None = None) -> dict:
     """The memories before a sample once the block, fed constant `inputs`, has stopped changing:
     from its start values, the first sample (k = 0: its first-sample branches initialise the
     histories from the inputs), then `hold` (memories set to given values, e.g. the command an
     integrating controller holds at the operating point), then generic samples until the
-    memories are a fixed point (at most `samples`); LinearisationError otherwise. The block's own
-    update expressions are evaluated (in numbers), as in linearize()."""
+    memories are a fixed point (at most `samples`); LinearisationError otherwise. `start`: memories
+    to iterate from instead (generic samples only, no first sample and no `hold`), e.g. the steady
+    state of the same block with another gain, which a slow filter reaches in hundreds of samples.
+    The block's own update expressions are evaluated (in numbers), as in linearize()."""
     blk = _block(block)
     cls = type(blk)
     raw = equations(cls)
@@ -135,8 +138,9 @@ def steady_state(block, inputs: dict, hold: dict | None = None, samples: int = 2
         raise LinearisationError(f"{cls.__name__} has no memory {bad[0]!r} (memories: {', '.join(names)})")
     base = {raw["p"][n]: sp.Float(blk.param_value(n)) for n in cls.params}
     base.update({raw["u"][n]: sp.Float(v) for n, v in u.items()})
-    m = {n: blk.start_value(n) for n in names}
-    for k in range(samples + 1):
+    m = {n: blk.start_value(n) for n in names} if start is None else {n: float(start[n]) for n in names}
+    last = m
+    for k in range(0 if start is None else 1, samples + 1):
         point = {**base, raw["k"]: sp.Integer(0 if k == 0 else GENERIC_SAMPLE),
                  **{raw["x"][n]: sp.Float(v) for n, v in m.items()}}
         new = dict(zip(names, (float(v) for v in _forward(cls, raw["cse_update"], [], point, 0)[0])))
@@ -158,15 +162,16 @@ def _inputs(cls, values: dict) -> dict:
     return {n: float(values[n]) for n in cls.inputs}
 
 
-def linearize(block, inputs: dict, memories: dict | None = None, hold: dict | None = None) -> Linearisation:
+def linearize(block, inputs: dict, memories: dict | None = None, hold: dict | None = None,
+              start: dict | None = None) -> Linearisation:
     """The block's linearisation at a generic sample (k >= 1) about `inputs` and `memories` (the
-    memories before the sample; default: steady_state(block, inputs, hold)). The block's parameters
-    are those of the instance (a class: its declared values)."""
+    memories before the sample; default: steady_state(block, inputs, hold, start=start)). The
+    block's parameters are those of the instance (a class: its declared values)."""
     blk = _block(block)
     cls = type(blk)
     raw = equations(cls)
     u = _inputs(cls, inputs)
-    m = steady_state(blk, u, hold) if memories is None else dict(memories)
+    m = steady_state(blk, u, hold, start=start) if memories is None else dict(memories)
     names = list(cls.memories)
     missing = [n for n in names if n not in m]
     if missing:

@@ -170,8 +170,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_analyse(args) -> int:
-    from smarobot.analysis.report import analyse
-    from smarobot.controllers import TimeDelayController
+    from smarobot.analysis.report import analyse, summary_lines
     from smarobot.cosim.results import prepare_folder
     from smarobot.cosim.runner import check
     from smarobot.cosim.scenario import load
@@ -180,14 +179,9 @@ def cmd_analyse(args) -> int:
     check(sc)
     out = prepare_folder(args.output)
     r = analyse(sc, out, x_op=args.x, dt=args.dt, progress=not args.quiet)
-    h = r["closed_loops"]["heating"]
     print(f"{sc.name}: dt = {r['dt']:g} s, x = {args.x:g} mm; Eq 31 poles "
           f"{', '.join(f'{p.real:g}' for p in r['eq31']['poles'])}")
-    for c, x in h.items():
-        print(f"  heating branch, {c:20s} {x['status']:9s} spectral radius {x['spectral_radius']:.4f}")
-    print(f"  largest stable TDE B_bar at the heating point: {r['B_max_heating']:.4g} (Eq 32 as printed), "
-          f"{r['B_max_heating_filtered']:.4g} (with its low-pass; TDE default: "
-          f"{TimeDelayController.params['B'].value:g}; Table 3: 0.022)")
+    print("\n".join(summary_lines(r)))
     for name in ("analysis.md", "analysis.json"):
         print(out / name)
     return 0

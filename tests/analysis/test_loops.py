@@ -233,13 +233,15 @@ def test_analyse_writes_report_plots_and_json(tmp_path):
         assert (tmp_path / name).stat().st_size > 500, name
     data = json.loads((tmp_path / "analysis.json").read_text())
     assert data["closed_loops"]["heating"]["estimated_force"]["status"] == "stable"
-    assert data["closed_loops"]["minor"]["tde"]["status"] == "marginal"
+    # inside the minor loop the plant has no gain: the loop is open, with no made-up verdict (issue 17)
+    assert data["closed_loops"]["minor"]["tde"] == {"status": "open", "stable": False, "note": an.OPEN_PLANT}
+    assert "nan" not in (tmp_path / "analysis.json").read_text() and "nan" not in (tmp_path / "analysis.md").read_text()
     assert data["B_max_heating"] == pytest.approx(r["B_max_heating"])
     # the TDE's default B_bar is half the largest stable value of the law as it runs (a 6 dB gain margin)
     from smarobot.controllers import TimeDelayController
     assert data["B_max_heating_filtered"] < data["B_max_heating"]               # the low-pass's lag costs margin
     assert TimeDelayController.params["B"].value == pytest.approx(data["B_max_heating_filtered"] / 2, rel=0.01)
-    filtered = data["closed_loops"]["heating"]["tde_filtered"]
+    filtered = data["closed_loops"]["heating"]["tde"]           # the scenario's TDE: its declaration as it runs
     assert filtered["status"] == "stable" and filtered["gain_margin_db"] == pytest.approx(6.0, abs=0.2)
     # the estimated-force controller's low-pass keeps far more than 6 dB on the calibrated plant (docs/controllers.md)
     assert data["closed_loops"]["heating"]["estimated_force"]["gain_margin_db"] > 18.0
