@@ -4,8 +4,10 @@ estimator is the plant's own SMA-3 blocks (models/soft_robot.py StiffnessModel),
 the loop. Nothing here imports fmpy or the co-simulation: cosim/blocks.py compiles these blocks
 for the Python master.
 
-REGISTRY names the position controllers a scenario can list; adding one is one file and one line
-here (docs/develop.md, "Adding a controller"). A scenario may also name `path/to/file.py:Class`.
+REGISTRY names the position controllers a scenario can list; adding one is its module and one line
+here, with its parameters documented (docs/develop.md, "Adding a controller"). A scenario may also
+name `path/to/file.py:Class`. The loop's node names and the blocks by class name are in nodes.py,
+what `smarobot export` takes in exportable.py.
 """
 
 from .base import Controller, ControllerError

@@ -35,3 +35,19 @@ def test_a_closed_loop_gets_its_verdict_and_margins():
 def test_a_stable_range_is_none_when_nothing_is_stable():
     assert an.stable_range([1.0, 2.0, 3.0], [False, None, False]) is None
     assert an.stable_range([1.0, 2.0, 3.0], [True, True, None]) == (1.0, 2.0)
+
+
+def test_what_the_report_does_with_each_kind_of_controller():
+    """A sampled block is linearised (its first free gain swept); a plain-Python controller and a
+    block that is not sampled are listed with the reason."""
+    from smarobot.analysis.report import PLAIN, _describe
+    from smarobot.controllers import Controller, TimeDelayController
+    from smarobot.controllers.references import StepReference
+
+    class Gain(Controller):
+        inputs, outputs = ("x_meas",), ("V_sma2",)
+
+    assert _describe(TimeDelayController) == {"class": "TimeDelayController", "origin": "TimeDelayController",
+                                              "linearisable": True, "note": None, "gain": "B"}
+    assert _describe(Gain)["note"] == PLAIN == "not linearisable (a plain-Python controller)"
+    assert _describe(StepReference)["note"] == "not linearisable (a block that is not a sampled block)"
