@@ -272,7 +272,8 @@ def closed_loop(plant_d: ct.TransferFunction, controller: ct.TransferFunction) -
 
 
 # --- a loop with no gain: open, not "stable" --------------------------------------------------------
-GAIN_TOL = 1e-9        # mm/V: a plant DC gain below this is rounding noise (linearize.second_order's)
+GAIN_TOL = 1e-9        # mm/V: a plant gain below this at every frequency is rounding noise
+GAIN_OMEGA = np.logspace(-3, 2, 51)     # rad/s: where peak_gain looks (the plant's poles: 0.1 to 10 rad/s)
 OPEN_PLANT = "no gain from V on this branch: the loop is open"
 OPEN_CONTROLLER = ("the controller has no gain from x_meas at the operating point (inside a deadband, or a "
                    "saturation active): the loop is open")
@@ -282,18 +283,25 @@ def _coefficients(tf) -> np.ndarray:
     return np.atleast_1d(np.squeeze(tf.num[0][0]))
 
 
-def plant_has_gain(K_x: float) -> bool:
-    """Does a branch's DC gain K_x [mm/V] (second_order) act at all? Inside a minor loop, or on a
+def peak_gain(plant) -> float:
+    """The largest |G(j omega)| [mm/V] of the reduced plant V -> x_meas over GAIN_OMEGA: its gain
+    whatever its DC gain (an integrator's is infinite, a branch held's 0)."""
+    g = reduced(plant)
+    return float(np.max(np.abs(g(1j * GAIN_OMEGA))))
+
+
+def plant_has_gain(gain: float) -> bool:
+    """Does a branch's plant act at all (gain: peak_gain [mm/V])? Inside a minor loop, or on a
     branch that the model holds (a flat or elastic one), the linearisation's gain is rounding noise
     (1e-16) and any closed-loop verdict on it would be the controller's poles alone."""
-    return bool(math.isfinite(K_x) and abs(K_x) > GAIN_TOL)
+    return bool(math.isfinite(gain) and abs(gain) > GAIN_TOL)
 
 
-def loop_verdict(plant_d: ct.TransferFunction, controller: ct.TransferFunction, K_x: float) -> dict:
-    """closed_loop(plant_d, controller), or {"status": "open", "note": why} when the plant (its DC
-    gain K_x) or the controller (a transfer function that is exactly zero) has no gain: no spectral
-    radius or margins are made up for a loop that is not closed."""
-    if not plant_has_gain(K_x):
+def loop_verdict(plant_d: ct.TransferFunction, controller: ct.TransferFunction, plant_gain: float) -> dict:
+    """closed_loop(plant_d, controller), or {"status": "open", "note": why} when the plant (its
+    peak_gain) or the controller (a transfer function that is exactly zero) has no gain: no
+    spectral radius or margins are made up for a loop that is not closed."""
+    if not plant_has_gain(plant_gain):
         return {"status": "open", "stable": False, "note": OPEN_PLANT}
     if not np.any(_coefficients(controller)):
         return {"status": "open", "stable": False, "note": OPEN_CONTROLLER}

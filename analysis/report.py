@@ -89,7 +89,7 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Pr
             points[branch] = {"x_mm": op.x, "V_sma2": op.V, "poles": list(np.asarray(ct.poles(P))),
                               "A": P.A.tolist(), "B": P.B.tolist(), "C": P.C.tolist(), "D": P.D.tolist(),
                               "states": list(P.state_labels), "K_x_mm_per_V": red["K_x"], "tau1_s": red["tau1"],
-                              "tau2_s": red["tau2"], "B_eq25": red["B"],
+                              "tau2_s": red["tau2"], "B_eq25": red["B"], "peak_gain_mm_per_V": an.peak_gain(P),
                               "gamma": tde_ctrl.B / red["B"] if np.isfinite(red["B"]) and red["B"] else 0.0}
         report["operating_points"] = points
         # closed loops at dt: every controller of the scenario that is a sampled block, from its
@@ -99,7 +99,7 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Pr
         loops, variants, loop_tfs = {}, {}, {}
         for branch, (op, P) in plants.items():
             pd = an.discretize(P, dt)
-            K_x = points[branch]["K_x_mm_per_V"]
+            gain = points[branch]["peak_gain_mm_per_V"]
             at = {"x_op": op.x, "V_op": op.V, "plant": sc.plant.parameters}
             loops[branch], variants[branch] = {}, {}
             for name, cls in classes.items():
@@ -110,15 +110,19 @@ def _analyse(sc: Scenario, out_dir: Path, x_op: float, dt: float | None, bar: Pr
                 except an.AnalysisError as e:        # e.g. its command saturated at this branch's V
                     loops[branch][name] = {"status": "not linearised", "stable": False, "note": str(e)}
                     continue
-                loops[branch][name] = _verdict(pd, ctrl, K_x, loop_tfs, (branch, name))
+                loops[branch][name] = _verdict(pd, ctrl, gain, loop_tfs, (branch, name))
             for v in printed:                      # the variant's own values win over the scenario's
                 own = {k: x for k, x in _own_parameters(sc, EXTRA[v]).items() if k not in an.VARIANTS[v][1]}
-                ctrl = an.controller_tf(v, dt, own, **at)
-                variants[branch][v] = _verdict(pd, ctrl, K_x, loop_tfs, (branch, f"{v} (as printed)"))
+                try:
+                    ctrl = an.controller_tf(v, dt, own, **at)
+                except an.AnalysisError as e:
+                    variants[branch][v] = {"status": "not linearised", "stable": False, "note": str(e)}
+                    continue
+                variants[branch][v] = _verdict(pd, ctrl, gain, loop_tfs, (branch, f"{v} (as printed)"))
         report["controllers"] = controllers
         report["variants"] = variants
         report["closed_loops"] = loops
-        if not an.plant_has_gain(points["heating"]["K_x_mm_per_V"]):
+        if not an.plant_has_gain(points["heating"]["peak_gain_mm_per_V"]):
             raise an.AnalysisError(f"the plant has no gain from V on the heating branch at x = {x_op:g} mm: "
                                    f"no loop to analyse there (choose another --x)")
         bar.update(4, "stability maps")
@@ -152,7 +156,7 @@ def _tde_study(report, plant, plants, points, start, dt, tde_params, tde_ctrl) -
     """The paper's TDE analysis (docs/reading.md section 3): the stable B_bar against dt on each
     branch with a gain, the (B_bar, dt) map, and the prediction against the nonlinear FMU."""
     report["stable_B"] = {b: ({str(d): _range(an.stable_B_range(plants[b][1], d, tde_params)) for d in DT_GRID}
-                              if an.plant_has_gain(points[b]["K_x_mm_per_V"]) else None)
+                              if an.plant_has_gain(points[b]["peak_gain_mm_per_V"]) else None)
                           for b in ("heating", "cooling")}
     B_grid = np.geomspace(1e-4, 1e-1, 40)
     smap = an.stability_map(plants["heating"][1], B_grid, DT_GRID, tde_params)
@@ -220,8 +224,8 @@ def _describe(cls) -> dict:
     return entry
 
 
-def _verdict(pd, ctrl, K_x, loop_tfs, key) -> dict:
-    r = an.loop_verdict(pd, ctrl, K_x)
+def _verdict(pd, ctrl, plant_gain, loop_tfs, key) -> dict:
+    r = an.loop_verdict(pd, ctrl, plant_gain)
     loop = r.pop("loop", None)
     if loop is not None:
         loop_tfs[key] = loop
@@ -237,10 +241,14 @@ def _gain_map(sc, name, cls, entry, P, op, dt) -> dict:
     """The controller's stability map at the heating point over its first free gain and dt."""
     gain = entry["gain"]
     params = _own_parameters(sc, name)
-    value = float(params.get(gain, cls.params[gain].value))
+    if not (isinstance(gain, str) and gain in cls.params):
+        entry["stability_map"] = {"gain": str(gain), "note": f"no map: its first declared gain {gain!r} is not one "
+                                                             f"of its parameters"}
+        return entry["stability_map"]
+    value = params.get(gain, cls.params[gain].value)
+    value = float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else math.nan
     if not (math.isfinite(value) and value > 0):
-        entry["stability_map"] = {"gain": gain, "value": value, "note": f"{gain} = {value:g}: no positive gain "
-                                                                        f"to scale"}
+        entry["stability_map"] = {"gain": gain, "note": f"no map: {gain} is not a positive number to scale"}
         return entry["stability_map"]
     values = [value * f for f in GAIN_FACTORS]
     stable = an.gain_stability_map(cls, gain, values, DT_GRID, P, params, x_op=op.x, V_op=op.V,
@@ -369,10 +377,10 @@ def _markdown(sc, r) -> str:
               "| branch | x [mm] | V [V] | K_x [mm/V] | tau1 [s] | tau2 [s] | B [V s^2/mm] | gamma = B_bar/B |",
               "|---|---|---|---|---|---|---|---|"]
     for b, p in r["operating_points"].items():
-        gain = an.plant_has_gain(p["K_x_mm_per_V"])
+        gain = an.plant_has_gain(p["peak_gain_mm_per_V"])
         lines.append(f"| {b} | {p['x_mm']:.2f} | {p['V_sma2']:.4f} | {f(p['K_x_mm_per_V']) if gain else '0 (no gain)'} | "
                      f"{f(p['tau1_s'])} | {f(p['tau2_s'])} | {f(p['B_eq25'])} | {f(p['gamma']) if gain else '-'} |")
-    open_branches = [b for b, p in r["operating_points"].items() if not an.plant_has_gain(p["K_x_mm_per_V"])]
+    open_branches = [b for b, p in r["operating_points"].items() if not an.plant_has_gain(p["peak_gain_mm_per_V"])]
     if open_branches:
         lines += ["", f"On the {' and '.join(open_branches)} branch{'es' if len(open_branches) > 1 else ''} the plant "
                   f"has no gain from V to x (the branch held: a flat or elastic stretch, or inside a minor loop): the "

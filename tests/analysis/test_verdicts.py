@@ -11,10 +11,19 @@ DT = 0.05
 PLANT = ct.c2d(ct.tf([35.0], [2.0, 2.5, 1.0]), DT, "zoh")        # K_x = 35 mm/V, two lags
 
 
-@pytest.mark.parametrize("K_x", [0.0, -1.88e-16, 3e-10, float("nan")])
-def test_a_plant_with_no_gain_leaves_the_loop_open(K_x):
-    r = an.loop_verdict(PLANT, ct.tf([0.05], [1.0], DT), K_x)
+@pytest.mark.parametrize("gain", [0.0, -1.88e-16, 3e-10, float("nan")])
+def test_a_plant_with_no_gain_leaves_the_loop_open(gain):
+    r = an.loop_verdict(PLANT, ct.tf([0.05], [1.0], DT), gain)
     assert r == {"status": "open", "stable": False, "note": an.OPEN_PLANT}
+
+
+def test_the_plant_gain_is_its_peak_not_its_dc_gain():
+    """Rounding noise has none; two lags have their DC gain; an integrator (DC gain infinite, which
+    linearize.second_order reports as K_x = 0) has a gain."""
+    assert not an.plant_has_gain(an.peak_gain(ct.ss(ct.tf([-1.88e-16], [4.0, 4.5, 1.0]))))
+    assert an.peak_gain(ct.ss(ct.tf([35.0], [2.0, 2.5, 1.0]))) == pytest.approx(35.0, rel=1e-3)
+    integrator = ct.ss(ct.tf([2.0], [1.0, 0.0]))
+    assert an.plant_has_gain(an.peak_gain(integrator)) and an.peak_gain(integrator) == pytest.approx(2e3, rel=1e-9)
 
 
 def test_a_controller_with_no_gain_leaves_the_loop_open():
