@@ -199,12 +199,13 @@ def summary_lines(r: dict) -> list:
         rng = (m.get("stable_range") or {}).get(str(m.get("at_dt")))
         if "stable" in m:
             top = "at least " if rng and rng[1] == m["values"][-1] else ""
-            parts.append(f"stable {m['gain']} up to {top}{_number(rng[1], 4)} at dt = {m['at_dt']:g} s (the scenario's "
-                         f"{_number(m['value'], 4)})" if rng else f"no stable {m['gain']} on its map at dt = {m['at_dt']:g} s")
+            at = f"at dt = {m['at_dt']:g} s"
+            parts.append(f"stable {m['gain']} up to {top}{_number(rng[1], 4)} {at} (the scenario's "
+                         f"{_number(m['value'], 4)})" if rng else f"no stable {m['gain']} on its map {at}")
         lines.append(f"  {name}: " + "; ".join(parts))
     if "B_max_heating" in r:
-        lines.append(f"  TDE, Eq 32 as printed: largest stable B_bar at the heating point {_number(r['B_max_heating'], 4)}, "
-                     f"with its low-pass {_number(r['B_max_heating_filtered'], 4)} (the scenario's B_bar: "
+        lines.append(f"  TDE, Eq 32 as printed: largest stable B_bar at the heating point "
+                     f"{_number(r['B_max_heating'], 4)}, with its low-pass {_number(r['B_max_heating_filtered'], 4)} (the scenario's B_bar: "
                      f"{_number(r['tde_B'], 4)}; Table 3: 0.022)")
     return lines
 
@@ -378,7 +379,8 @@ def _markdown(sc, r) -> str:
               "|---|---|---|---|---|---|---|---|"]
     for b, p in r["operating_points"].items():
         gain = an.plant_has_gain(p["peak_gain_mm_per_V"])
-        lines.append(f"| {b} | {p['x_mm']:.2f} | {p['V_sma2']:.4f} | {f(p['K_x_mm_per_V']) if gain else '0 (no gain)'} | "
+        K_x = f(p["K_x_mm_per_V"]) if gain else "0 (no gain)"
+        lines.append(f"| {b} | {p['x_mm']:.2f} | {p['V_sma2']:.4f} | {K_x} | "
                      f"{f(p['tau1_s'])} | {f(p['tau2_s'])} | {f(p['B_eq25'])} | {f(p['gamma']) if gain else '-'} |")
     open_branches = [b for b, p in r["operating_points"].items() if not an.plant_has_gain(p["peak_gain_mm_per_V"])]
     if open_branches:

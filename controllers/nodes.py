@@ -23,7 +23,8 @@ from .sensing import FlexSensorReader, SelfSensingStiffness
 from .stiffness import StiffnessSmcRbf
 
 REFERENCE, READER, CONTROLLER, SCHEDULE = "reference", "reader", "controller", "schedule"
-STIFFNESS_REFERENCE, SELF_SENSING, STIFFNESS, ESTIMATOR = "stiffness_reference", "self_sensing", "stiffness", "estimator"
+STIFFNESS_REFERENCE, SELF_SENSING = "stiffness_reference", "self_sensing"
+STIFFNESS, ESTIMATOR = "stiffness", "estimator"
 NODES = (REFERENCE, READER, CONTROLLER, SCHEDULE, STIFFNESS_REFERENCE, SELF_SENSING, STIFFNESS, ESTIMATOR)
 # The nodes whose block is always the same class.
 FIXED = {READER: FlexSensorReader, SELF_SENSING: SelfSensingStiffness, STIFFNESS: StiffnessSmcRbf}

@@ -284,7 +284,8 @@ def parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
     a = sub.add_parser("analyse", help="loop analysis with python-control (report, plots, JSON)")
     a.add_argument("scenario", nargs="?", default="scenarios/fig09_step_stiffness.toml",
-                   help="scenario file for dt and controller parameters (default: fig09)")
+                   help="scenario file: its dt, its controllers (each analysed) and their parameters "
+                        "(default: fig09)")
     a.add_argument("-o", "--output", default="out/analysis", help="output folder (default: out/analysis)")
     a.add_argument("--x", type=_finite, default=35.0, help="tip position of the operating points [mm] (default 35)")
     a.add_argument("--dt", type=_positive, help="sample time [s] (default: the scenario's)")
