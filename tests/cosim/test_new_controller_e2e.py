@@ -2,7 +2,8 @@
 says: a proportional controller with a deadband as a sampled block, named `file.py:Class` by a
 scenario, runs (`smarobot run`), exports alone with its parameters prefixed by its node
 (`controller.K`), goes into the scenario's loop FMU and is analysed by `smarobot analyse`
-(linearised from its declaration: margins and a stability map over its gain)."""
+(linearised from its declaration: margins and a stability map over its gain); a plain-Python
+controller in the same file runs and is listed as not linearisable."""
 
 import csv
 import json
@@ -51,13 +52,26 @@ class Proportional(PDeadband):
     """PDeadband with no deadband: V_SMA-2 = clip(V0 + K e, 0, V_max)."""
 
     params = {**PDeadband.params, "deadband": Param(0.0, "mm", "no deadband", min=0.0)}
+
+
+class Hold:
+    """A constant voltage, in plain Python (the step() protocol): it runs, and has no linearisation."""
+
+    inputs = ("x_meas",)
+    outputs = ("V_sma2",)
+
+    def reset(self):
+        pass
+
+    def step(self, t, u):
+        return {"V_sma2": 3.5}
 '''
 
 SCENARIO = '''
 title = "a proportional controller with a deadband"
 duration = 4.0
 dt = 0.05
-controllers = ["ctrl.py:Proportional", "ctrl.py:PDeadband"]
+controllers = ["ctrl.py:Proportional", "ctrl.py:PDeadband", "ctrl.py:Hold"]
 [reference]
 kind = "step"
 at = 1.0
@@ -136,5 +150,9 @@ def test_it_is_analysed_from_its_declaration(folder, capsys):
     # linearised inside its deadband the controller has no gain: the loop is open, no verdict made up
     assert data["closed_loops"]["heating"]["PDeadband"] == {"status": "open", "stable": False, "note": OPEN_CONTROLLER}
     assert "stable" not in data["controllers"]["PDeadband"]["stability_map"]     # no loop at its gain: no map
+    assert data["controllers"]["Hold"] == {"class": "Hold", "origin": "ctrl.py:Hold", "linearisable": False,
+                                           "note": "not linearisable (a plain-Python controller)", "gain": None}
+    assert all("Hold" not in data["closed_loops"][b] for b in data["closed_loops"])
     assert "Proportional: heating stable" in printed and "PDeadband: heating open" in printed
+    assert "  Hold: not linearisable (a plain-Python controller)" in printed
     assert "TimeDelay" not in printed and "nan" not in (out / "analysis.md").read_text()
