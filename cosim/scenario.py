@@ -75,10 +75,11 @@ else:  # pragma: no cover
 
 from smarobot.controllers import REGISTRY, Controller, ControllerError, FlexSensorReader
 from smarobot.controllers.expressions import MAX_NODES, ExpressionError, tree_size, with_derivatives
+from smarobot.controllers.nodes import NODES
 from smarobot.controllers.references import POSITION_OUTPUTS
 from smarobot.cosim import loop
 from smarobot.cosim.blocks import BlockError, with_params
-from smarobot.cosim.spec import NODES, SECTIONS, LoopSpec, loop_spec
+from smarobot.cosim.spec import SECTIONS, LoopSpec, loop_spec
 from smarobot.models.block import Block
 from smarobot.models.catalog import DEFAULT
 from smarobot.models.errors import MAX_INT_DIGITS, SmarobotError, finite

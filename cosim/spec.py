@@ -15,19 +15,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from smarobot.controllers import (FlexSensorReader, SelfSensingStiffness, StiffnessSmcRbf, on_off_stiffness,
-                                  position_reference, stiffness_reference)
+from smarobot.controllers import on_off_stiffness, position_reference, stiffness_reference
+from smarobot.controllers.nodes import (CONTROLLER, ESTIMATOR, FIXED, READER, REFERENCE, SCHEDULE, SELF_SENSING,
+                                        STIFFNESS, STIFFNESS_REFERENCE)
 
 from . import loop
 
-CONTROLLER, ESTIMATOR = "controller", "estimator"
-# Every node a loop can have, in the master's order (the estimator is an FMU node).
-NODES = ("reference", "reader", "schedule", "stiffness_reference", "self_sensing", "stiffness", CONTROLLER,
-         ESTIMATOR)
 # [controller.NAME] tables besides the position controllers' own: the class whose parameters they set
-# (None: the estimator, whose table holds start values of its FMU).
-SECTIONS = {"reader": FlexSensorReader, "self_sensing": SelfSensingStiffness, "stiffness": StiffnessSmcRbf,
-            ESTIMATOR: None}
+# (None: the estimator, whose table holds start values of its FMU). The node names: controllers/nodes.py.
+SECTIONS = {**FIXED, ESTIMATOR: None}
 ESTIMATE = "S_b_est"        # the input through which a controller reads the stiffness estimate
 ESTIMATOR_PORTS = ("i_sma3", "S_b_est")     # the estimator's signals, renamed by [wiring] "estimator.PORT"
 
@@ -73,7 +69,7 @@ class LoopSpec:
 
     def plant_settings(self) -> dict:
         """The plant start values the loop's controllers declare: {variable: (value, declaring class)}."""
-        classes = [self.cls] + ([StiffnessSmcRbf] if self.closed_loop else [])
+        classes = [self.cls] + ([FIXED[STIFFNESS]] if self.closed_loop else [])
         return {name: (value, cls.__name__) for cls in classes for name, value in loop.plant_settings(cls).items()}
 
 
@@ -86,15 +82,15 @@ def loop_spec(controller: str, cls: type, reference: dict, stiffness, wiring: di
         return Node(n, node_cls, dict(wiring.get(n, {})), dict(tables.get(table_key or n, {})), block)
 
     ref = position_reference(**reference)
-    nodes = [node("reference", type(ref), ref), node("reader", FlexSensorReader)]
+    nodes = [node(REFERENCE, type(ref), ref), node(READER, FIXED[READER])]
     closed = stiffness.kind == "closed_loop"
     if closed:
         s_ref = stiffness_reference(stiffness.segments, stiffness.initial)
-        nodes += [node("stiffness_reference", type(s_ref), s_ref), node("self_sensing", SelfSensingStiffness),
-                  node("stiffness", StiffnessSmcRbf)]
+        nodes += [node(STIFFNESS_REFERENCE, type(s_ref), s_ref), node(SELF_SENSING, FIXED[SELF_SENSING]),
+                  node(STIFFNESS, FIXED[STIFFNESS])]
     else:
         schedule = on_off_stiffness(stiffness.pulses)
-        nodes.append(node("schedule", type(schedule), schedule))
+        nodes.append(node(SCHEDULE, type(schedule), schedule))
     nodes.append(node(CONTROLLER, cls, table_key=name))
     estimator = not closed and ESTIMATE in tuple(cls.inputs)
     if estimator:

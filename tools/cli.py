@@ -71,16 +71,14 @@ def _parse_start(items) -> dict:
 
 def cmd_export(args) -> int:
     from smarobot.fmu.build import build_fmu
-    from smarobot.models.catalog import block_diagram, resolve
 
     if args.diagram and args.diagram.endswith(".toml"):
         return _export_loop(args)
     if args.controller:
         raise _CliError("smarobot export: --controller goes with a scenario file (SCENARIO.toml)", 2)
-    from smarobot.controllers import REGISTRY        # a controller by its registry name: the block alone
+    from smarobot.controllers.exportable import diagram    # a diagram, or a block alone named by its node
 
-    diagram = block_diagram(REGISTRY[args.diagram]) if args.diagram in REGISTRY else resolve(args.diagram)
-    model = diagram.compile()
+    model = diagram(args.diagram).compile()
     print(f"compiled {model.name}: {len(model.states)} states, {len(model.inputs)} inputs, "
           f"{len(model.outputs)} outputs, {len(model.events)} event indicators, {len(model.params)} parameters")
     path = build_fmu(model, args.output or Path("build") / f"{model.name}.fmu", fmi_version=args.fmi)
@@ -189,9 +187,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_analyse(args) -> int:
-    from smarobot.analysis.loops import table3_B
-    from smarobot.analysis.report import analyse
-    from smarobot.controllers import TimeDelayController
+    from smarobot.analysis.report import analyse, summary_lines
     from smarobot.cosim.results import prepare_folder
     from smarobot.cosim.runner import check
     from smarobot.cosim.scenario import load
@@ -200,14 +196,9 @@ def cmd_analyse(args) -> int:
     check(sc)
     out = prepare_folder(args.output)
     r = analyse(sc, out, x_op=args.x, dt=args.dt, progress=not args.quiet)
-    h = r["closed_loops"]["heating"]
     print(f"{sc.name}: dt = {r['dt']:g} s, x = {args.x:g} mm; Eq 31 poles "
           f"{', '.join(f'{p.real:g}' for p in r['eq31']['poles'])}")
-    for c, x in h.items():
-        print(f"  heating branch, {c:20s} {x['status']:9s} spectral radius {x['spectral_radius']:.4f}")
-    print(f"  largest stable TDE B_bar at the heating point: {r['B_max_heating']:.4g} (Eq 32 as printed), "
-          f"{r['B_max_heating_filtered']:.4g} (with its low-pass; TDE default: "
-          f"{TimeDelayController.params['B'].value:g}; Table 3: {table3_B():g})")
+    print("\n".join(summary_lines(r)))
     for name in ("analysis.md", "analysis.json"):
         print(out / name)
     return 0
@@ -254,20 +245,21 @@ def cmd_tune(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from smarobot.models.catalog import BLOCKS, CATALOG, DEFAULT, resolve
+    from smarobot.controllers.exportable import diagram, names
+    from smarobot.models.catalog import DEFAULT
 
-    print("diagrams:")
-    for name in CATALOG:
-        mark = " (default)" if name == DEFAULT else ""
-        print(f"  {name:26s} {resolve(name).description}{mark}")
-    print("blocks of the loop, exported alone:")
-    for name in BLOCKS:
-        print(f"  {name:26s} {resolve(name).description.removeprefix(f'{name} alone: ')}")
-    from smarobot.controllers import REGISTRY
-
-    print("controllers by registry name (smarobot export NAME; a scenario's controllers):")
-    for name, cls in REGISTRY.items():
-        print(f"  {name:26s} {cls.__name__}")
+    groups = names()
+    titles = {"diagrams": "diagrams:", "blocks": "blocks of the loop, exported alone:",
+              "controllers": "controllers by registry name (smarobot export NAME; a scenario's controllers):"}
+    for group, title in titles.items():
+        print(title)
+        for name in groups[group]:
+            if group == "controllers":
+                text = diagram(name).name
+            else:
+                d = diagram(name)
+                text = d.description.removeprefix(f"{d.name} alone: ") + (" (default)" if name == DEFAULT else "")
+            print(f"  {name:26s} {text}")
     return 0
 
 
@@ -317,7 +309,8 @@ def parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
     a = sub.add_parser("analyse", help="loop analysis with python-control (report, plots, JSON)")
     a.add_argument("scenario", nargs="?", default="scenarios/fig09_step_stiffness.toml",
-                   help="scenario file for dt and controller parameters (default: fig09)")
+                   help="scenario file: its dt, its controllers (each analysed) and their parameters "
+                        "(default: fig09)")
     a.add_argument("-o", "--output", default="out/analysis", help="output folder (default: out/analysis)")
     a.add_argument("--x", type=_finite, default=35.0, help="tip position of the operating points [mm] (default 35)")
     a.add_argument("--dt", type=_positive, help="sample time [s] (default: the scenario's)")

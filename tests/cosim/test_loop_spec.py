@@ -7,9 +7,11 @@ import functools
 
 import pytest
 
-from smarobot.cosim import assembly, loop, plant as plant_module
+from smarobot.controllers.nodes import CONTROLLER, ESTIMATOR, NODES
+from smarobot.cosim import assembly, loop
+from smarobot.cosim import plant as plant_module
 from smarobot.cosim.scenario import load
-from smarobot.cosim.spec import CONTROLLER, ESTIMATOR, NODES, SECTIONS
+from smarobot.cosim.spec import SECTIONS
 from smarobot.tools import cli
 
 CONTROLLER_FILE = '''
