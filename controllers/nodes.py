@@ -1,6 +1,6 @@
 """The loop's nodes by name: one name per node everywhere, the master's node, a scenario's
 `[wiring]` key `node.port`, its `[controller.NODE]` table and the prefix of a block's parameters
-in an FMU (`controller.K`, `reader.V_min`, `stiffness.c1`).
+in an FMU (`controller.K`, `reader.V_min`, `stiffness_controller.c1`).
 
     reference            the position reference x_d (its class follows [reference].kind)
     reader               the flex-sensor reader, Eq 34                       FlexSensorReader
@@ -8,7 +8,7 @@ in an FMU (`controller.K`, `reader.V_min`, `stiffness.c1`).
     schedule             the open-loop SMA-3 on-off schedule (its class follows the pulses)
     stiffness_reference  the desired stiffness S_d, Eqs 37-38 (its class follows the segments)
     self_sensing         the stiffness sensed from R3, Eq 35                  SelfSensingStiffness
-    stiffness            the stiffness controller, Eq 36                      StiffnessSmcRbf
+    stiffness_controller the stiffness controller, Eq 36                      StiffnessSmcRbf
     estimator            the controller-side SMA-3 model (an FMU node: the StiffnessModel diagram)
 
 `node_name(cls)` is the node a block class takes in the loop; `BLOCKS` are the project's loop
@@ -24,7 +24,7 @@ from .stiffness import StiffnessSmcRbf
 
 REFERENCE, READER, CONTROLLER, SCHEDULE = "reference", "reader", "controller", "schedule"
 STIFFNESS_REFERENCE, SELF_SENSING = "stiffness_reference", "self_sensing"
-STIFFNESS, ESTIMATOR = "stiffness", "estimator"
+STIFFNESS, ESTIMATOR = "stiffness_controller", "estimator"
 NODES = (REFERENCE, READER, CONTROLLER, SCHEDULE, STIFFNESS_REFERENCE, SELF_SENSING, STIFFNESS, ESTIMATOR)
 # The nodes whose block is always the same class.
 FIXED = {READER: FlexSensorReader, SELF_SENSING: SelfSensingStiffness, STIFFNESS: StiffnessSmcRbf}

@@ -6,7 +6,7 @@ import pytest
 from smarobot.controllers import REGISTRY, on_off_stiffness, position_reference, stiffness_reference
 from smarobot.controllers.exportable import diagram
 from smarobot.controllers.nodes import BLOCKS, CONTROLLER, FIXED, NODES, node_name
-from smarobot.cosim.scenario import LOOP_SECTIONS
+from smarobot.cosim.spec import SECTIONS as LOOP_SECTIONS
 from smarobot.models import Param, Port, SampledBlock
 
 
@@ -17,7 +17,8 @@ def test_node_names_are_unique_python_names():
 
 def test_every_fixed_node_is_its_class_and_its_table():
     """A fixed node's class takes that node, exports under it, and a scenario's [controller.NODE]
-    table of a loop block is named as the node (the stiffness controller: `stiffness`)."""
+    table of a loop block is named as the node (the stiffness controller: `stiffness_controller`, not the
+    plant's `stiffness` block nor the scenario's [stiffness] section)."""
     for name, cls in FIXED.items():
         assert node_name(cls) == name and BLOCKS[cls.__name__] is cls
         assert list(diagram(cls.__name__).blocks) == [name]

@@ -85,15 +85,16 @@ def test_the_loop_spec_names_each_node_once(tmp_path):
     (tmp_path / "s.toml").write_text(SCENARIO.replace("[stiffness]\nkind = \"open_loop\"\npulses = [[1.0, 1.5, 1.2]]",
                                                       "[stiffness]\nkind = \"closed_loop\"\n"
                                                       "segments = [[0.5, 2.0, \"700\"]]\n"
-                                                      "[controller.stiffness]\nc1 = 2.0"))
+                                                      "[controller.stiffness_controller]\nc1 = 2.0"))
     sc = load(tmp_path / "s.toml")
     ls = sc.loop("Mine")
     assert sc.loop("mine.py:Mine") is ls and ls.name == "Mine" and ls.cls.__name__ == "Mine"
     names = [n.name for n in ls.nodes]
-    assert names == ["reference", "reader", "stiffness_reference", "self_sensing", "stiffness", CONTROLLER]
+    assert names == ["reference", "reader", "stiffness_reference", "self_sensing", "stiffness_controller", CONTROLLER]
     assert set(names) <= set(NODES) and len(set(names)) == len(names)
-    # the [controller.stiffness] table belongs to the node of the same name, and to no other
-    assert ls.node("stiffness").table == {"c1": 2.0} and ls.node("stiffness").cls is SECTIONS["stiffness"]
+    # the [controller.stiffness_controller] table belongs to the node of the same name, and to no other
+    assert ls.node("stiffness_controller").table == {"c1": 2.0}
+    assert ls.node("stiffness_controller").cls is SECTIONS["stiffness_controller"]
     assert not ls.estimator and ls.closed_loop
     assert not sc.loop("estimated_force").estimator          # closed loop: S_b_est is the self-sensing's S_a
     with pytest.raises(KeyError):

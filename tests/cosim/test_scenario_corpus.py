@@ -234,7 +234,7 @@ CASES = [
     ("estimator-table-in-closed-loop", ef('[stiffness]\nkind = "closed_loop"\nsegments = [[1, 5, "700"]]\n'
                                           '[controller.estimator]\nmismatch = 0.5'), "controller.estimator",
      "no estimator"),
-    ("stiffness-table-in-open-loop", add("[controller.stiffness]\nV_max = 4.0"), "controller.stiffness",
+    ("stiffness-table-in-open-loop", add("[controller.stiffness_controller]\nV_max = 4.0"), "controller.stiffness_controller",
      "this loop has no stiffness block"),
     ("self-sensing-table-without-stiffness", add("[controller.self_sensing]\ntau = 2.0"), "controller.self_sensing",
      "no self_sensing block"),
@@ -252,7 +252,7 @@ CASES = [
     ("V_max-below-V_min-ef", ef("[controller.estimated_force]\nV_min = 5.5\nV_max = 1.0"),
      "controller.estimated_force", "V_max = 1 is below V_min = 5.5"),
     ("stiffness-V_max-negative", add('[stiffness]\nkind = "closed_loop"\nsegments = [[1, 5, "700"]]\n'
-                                     '[controller.stiffness]\nV_max = -1.0'), "controller.stiffness",
+                                     '[controller.stiffness_controller]\nV_max = -1.0'), "controller.stiffness_controller",
      "below its declared minimum 0"),
     ("pwm-max-zero", add("[controller.pi]\npwm_max = 0").replace('["tde"]', '["pi"]'), "controller.pi",
      "below its declared minimum 1"),

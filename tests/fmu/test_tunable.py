@@ -12,10 +12,11 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from support.fmi import Instance, rejected
 
+from smarobot.controllers.exportable import diagram as resolve
 from smarobot.fmu.build import build_fmu
 from smarobot.fmu.codegen import FmuLayout
 from smarobot.models import Block, Diagram, ModelError, Param, Port, SampledBlock, State
-from smarobot.models.catalog import block_diagram, resolve
+from smarobot.models.catalog import block_diagram
 from smarobot.models.sensors import FlexSensor, ResistanceMeter
 
 PERIOD = 0.05

@@ -46,14 +46,17 @@ def test_the_stability_map_names_table_3s_B_as_the_cli_does():
 
 
 def test_the_cli_prints_table_3s_B_from_the_same_place(tmp_path, monkeypatch, capsys):
-    """The CLI's summary line around a finished analysis (its numbers given here: the analysis itself
+    """The CLI's summary around a finished analysis (its numbers given here: the analysis itself
     is tests/analysis/test_loops.py's) cites the B_bar the stability map's legend does."""
     import smarobot.analysis.report as report
     from smarobot.tools.cli import main
 
     done = {"dt": DT, "eq31": {"poles": [-0.5, -0.2]}, "B_max_heating": 0.05, "B_max_heating_filtered": 0.04,
-            "closed_loops": {"heating": {"tde": {"status": "stable", "spectral_radius": 0.9}}}}
+            "tde_B": TimeDelayController.params["B"].value,
+            "controllers": {"tde": {"linearisable": False, "note": "given"}}}
     monkeypatch.setattr(report, "analyse", lambda *a, **k: done)
     assert main(["analyse", "-o", str(tmp_path), "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert f"Table 3: {loops.table3_B():g})" in out and f"TDE default: {TimeDelayController.params['B'].value:g}" in out
+    assert f"Table 3: {loops.table3_B():g})" in out
+    assert f"the scenario's B_bar: {TimeDelayController.params['B'].value:g}" in out
+
