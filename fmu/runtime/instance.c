@@ -351,7 +351,8 @@ int instance_check_values(ModelInstance *c, const ModelData *d, const char *fn) 
             return -1;
         }
     }
-    if (!isfinite(d->solver.h) || d->solver.h < 0 || (d->failed != 0 && d->failed != 1)) {
+    if (!isfinite(d->solver.h) || d->solver.h < 0 || (d->solver.rejected != 0 && d->solver.rejected != 1) ||
+        (d->failed != 0 && d->failed != 1)) {
         log_message(c, fmi2Error, LOG_ERROR, "%s: the state's integrator memory is malformed", fn);
         return -1;
     }

@@ -18,6 +18,15 @@
  *
  * Tolerances: rtol and atol in a weighted RMS norm.
  *
+ * Step-size control (next_step, rejected_step): the error-per-step rule err^-0.2 in
+ * [0.2 h, 5 h], with two of Hairer's safeguards for a right-hand side that is not smooth: no
+ * growth on the step accepted right after a rejection, and, when the same step is rejected a
+ * second time, the reduction from the order the two errors show instead of the smooth q = 5.
+ * The SoftRobot's right-hand side has kinks that mark no event (the SMA-2 stop's max(q, 0) and
+ * clip, the tendon's oscillation reversing q many times a second): there the error of a step
+ * grows like h or h^2 (docs/fmu.md, "Integrator"). Built with -DSMAROBOT_SOLVER_LEGACY_STEP the
+ * controller is the plain rule of earlier versions, for the benchmark's comparison.
+ *
  * Declared bounds hold exactly: after every accepted step (and at a located event) each
  * state with a declared min/max is projected into it, so a bounded state never reports a
  * value outside its range (the integration error itself is not changed by this).
@@ -107,6 +116,37 @@ static int too_small(double h, double t) { return !(h > 1e-14 * fmax(1.0, fabs(t
 static SolverResult fail(SolverRun *run, const char *why) {
     snprintf(run->why, sizeof run->why, "%s", why);
     return SOLVER_FAILED;
+}
+
+#define SAFETY 0.9
+#define ERR_TARGET 0.5            /* a step retried from the order its errors show aims at this error */
+
+/* The next step size after an accepted step h with error err (<= 1): not larger than h right
+ * after a rejection (Hairer's rule: the rejection has just shown where the error outgrows h^5). */
+static double next_step(const SolverMemory *m, double h, double err) {
+    double fac = SAFETY * pow(fmax(err, 1e-10), -0.2);
+#ifdef SMAROBOT_SOLVER_LEGACY_STEP
+    (void)m;
+#else
+    if (m->rejected) fac = fmin(fac, 1.0);
+#endif
+    return h * fmin(5.0, fmax(0.2, fac));
+}
+
+/* The step size to retry with after step h was rejected with error err (> 1); prev_h, prev_err:
+ * the attempt rejected just before it from the same point, or prev_h = 0. A second rejection
+ * shows the order q of the error (err ~ h^q: 1 to 2 across a kink, not 5), and the retry aims at
+ * ERR_TARGET on it; the plain rule err^-0.2 would need up to nine attempts to get under a kink. */
+static double rejected_step(double h, double err, double prev_h, double prev_err) {
+#ifndef SMAROBOT_SOLVER_LEGACY_STEP
+    if (prev_h > h && prev_err > err) {
+        double q = fmin(5.0, fmax(1.0, log(prev_err / err) / log(prev_h / h)));
+        return h * fmax(0.1, fmin(SAFETY, pow(ERR_TARGET / err, 1.0 / q)));
+    }
+#else
+    (void)prev_h, (void)prev_err;
+#endif
+    return h * fmax(0.1, SAFETY * pow(err, -0.2));
 }
 
 #define STEP_UNDERFLOW "the step size fell below 1e-14 (stiff, discontinuous or non-finite derivatives)"
@@ -310,8 +350,10 @@ static double first_event(const Dense *dn, const double *r, const int *cond, con
  * a little later: returns 0 with y, k7 an ordinary step end at *te, and the crossing is located
  * again from there, on a step that starts next to it. If it does and shows the crossing
  * earlier, the crossing is located again on the fresh step's own dense output and the step
- * repeated (REFINE times at most); returns 1 with the last fresh state that shows a changed
- * relation in y, *te its time.
+ * repeated (REFINE times at most): a repeated step that shows no change is again an ordinary
+ * step end (returns 0; keeping the last state that showed the change instead left a kink's
+ * event 1.9e-4 s late at rtol 1e-4), else returns 1 with the last fresh state that shows a
+ * changed relation in y, *te its time.
  *
  * Returns 1 with the dense output at *te (which shows the change by construction) where a
  * fresh step fails its error test, and where the crossing is not resolved: the indicator has
@@ -341,10 +383,10 @@ static int event_state(SolverRun *run, SolverMemory *m, double t, double *te, co
         model_indicators(t_try, yt, r, z);
         int changed = 0;
         for (int i = 0; i < N_EVENTS; i++) changed |= solver_relation_changed(cond[i], band[i], z[i]);
-        if (!changed) {
-            if (pass > 0) break;             /* keep the fresh state of the pass before */
+        if (!changed) {                      /* an ordinary step end just before the crossing */
             memcpy(y, yt, sizeof(double) * N_STATES);
             memcpy(k7, kt, sizeof(double) * N_STATES);
+            *te = t_try;
             return 0;
         }
         memcpy(y, yt, sizeof(double) * N_STATES);
@@ -405,6 +447,7 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
     model_indicators(*t, x, r, z0);
     if (N_EVENTS > 0) indicator_rates(*t, x, k1, r, z0, fmin(m->h, t_end - *t), zd0);
 
+    double prev_h = 0.0, prev_err = 0.0;          /* the last rejected attempt from the present *t */
     while (*t < t_end) {
         if (over_budget(run, *t)) return SOLVER_FAILED;
         run->attempts++;
@@ -417,12 +460,16 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
         double err = dopri5_step(*t, h, x, k1, r, run->rtol, run->atol, y1, k7, &dn);
         if (err > 1.0) { /* reject */
             m->n_rejected++;
-            m->h = h * fmax(0.1, 0.9 * pow(err, -0.2));
+            m->h = rejected_step(h, err, prev_h, prev_err);
+            m->rejected = 1;
+            prev_h = h, prev_err = err;
             if (too_small(m->h, *t)) return fail(run, STEP_UNDERFLOW);
             continue;
         }
         m->n_steps++;
-        if (N_STATES == 0 || !truncated) m->h = h * fmin(5.0, fmax(0.2, 0.9 * pow(fmax(err, 1e-10), -0.2)));
+        prev_h = 0.0;
+        if (N_STATES == 0 || !truncated) m->h = next_step(m, h, err);
+        m->rejected = 0;
         if (N_STATES > 0 && too_small(m->h, *t)) return fail(run, STEP_UNDERFLOW);
 
         if (solver_project(y1)) model_derivatives(*t + h, y1, r, k7);   /* FSAL held for the unprojected y1 */

@@ -13,6 +13,7 @@
 /* What the integrator carries from one call to the next: plain values, part of the FMU state. */
 typedef struct {
     double h;                          /* the next internal step size; 0: estimate one */
+    int rejected;                      /* the last attempt was rejected: the next accepted one may not grow h */
     unsigned long n_steps, n_rejected; /* accepted and rejected internal steps */
 } SolverMemory;
 
