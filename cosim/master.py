@@ -187,7 +187,7 @@ class CoSimulation:
         for _, get, _, _, out_sigs, _ in io:
             bus.update(zip(out_sigs, get()))
         for k in range(n + 1):
-            t = k * dt
+            t = k * dt      # never a sum of steps: t_k exactly as fmpy's simulate_fmu and the loop FMU's clocks
             for step, ins, outs in plan:
                 y = step(t, {port: bus[sig] for port, sig in ins})
                 for port, sig in outs:
@@ -198,8 +198,10 @@ class CoSimulation:
             rec[k] = [bus[s] for s in signals]
             if k == n:
                 break
-            for _, _, _, do_step, _, _ in io:
-                do_step(dt)
+            h = (k + 1) * dt - t            # exact (Sterbenz), so the FMUs end the step exactly on t_k+1
+            for f, _, _, do_step, _, _ in io:
+                f.plant.time = t
+                do_step(h)
             for _, get, _, _, out_sigs, _ in io:
                 bus.update(zip(out_sigs, get()))
             bar.update(k)

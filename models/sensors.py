@@ -17,9 +17,17 @@ from .sma import clip
 SEED = {"min": 0.0, "max": 4294967295.0}     # a noise seed is a 32-bit unsigned integer
 
 
+# The sample index is floor(t rate + NOISE_EPS): a communication point on a sample boundary
+# (t = k dt with dt rate an integer, the default 1 kHz on a 50 ms grid) draws the sample that
+# starts there whatever the last bit of t (k dt rounds to either side of n/rate: floor(t rate)
+# alone changed its sample at 97 of 20000 points of a 10 ms grid). It moves each boundary a
+# millionth of a sample earlier; the rounding of t rate stays far below that up to t rate ~ 1e9.
+NOISE_EPS = 1e-6
+
+
 def white_noise(seed, rate, t):
     """Seeded standard-normal white noise held over 1/rate."""
-    return gauss_noise(seed, sp.floor(t * rate))
+    return gauss_noise(seed, sp.floor(t * rate + NOISE_EPS))
 
 
 def slow_drift(seed, time_constant, t):
