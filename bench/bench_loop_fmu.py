@@ -2,8 +2,10 @@
 9200 steps of 50 ms) with one controller. The master: its assembled loop (the plant FMU, the
 estimator FMU where the controller reads it, the native blocks), recording every signal. The
 loop FMU (smarobot export SCENARIO --controller NAME): a bare fmpy loop of fmi2DoStep and
-fmi2GetReal of every output per step, the same recording work. A C loop of the same work
-measured 2.4-3x faster than the master. Prints the ratio; asserts nothing.
+fmi2GetReal of every output per step, the same recording work, on the master's grid
+(doStep(k dt, (k + 1) dt - k dt)). A C loop of the same work measured 2.4-3x faster than the
+master. Prints the ratio, the internal steps of each (the master's plant FMU and the loop FMU,
+their own counts logged at fmi2Terminate) and how far the two runs are apart; asserts nothing.
 
     python bench/bench_loop_fmu.py [--controller estimated_force] [--repeat 3]
 """
@@ -21,7 +23,10 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from smarobot.cosim.loop_fmu import assembled, export_loop
+from smarobot.cosim.plant import callbacks
 from smarobot.cosim.scenario import load
+
+from bench_integrator import SUMMARY, CountingPlant
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,7 +38,9 @@ def _fmu_loop(path: Path, outputs: list, start: dict, dt: float, steps: int, rep
     folder = extract(str(path))
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName="loop")
-    fmu.instantiate()
+    summary = []
+    cb = callbacks(lambda status, category, text, name: summary.extend(SUMMARY.findall(text)))
+    fmu.instantiate(callbacks=cb)
     best, rec = float("inf"), None
     for i in range(repeat):
         if i:
@@ -51,13 +58,14 @@ def _fmu_loop(path: Path, outputs: list, start: dict, dt: float, steps: int, rep
         get(comp, vrs, n, vals)
         rec[0] = vals[:]
         for k in range(steps):
-            if do_step(comp, k * dt, dt, 1) > 1 or get(comp, vrs, n, vals) > 1:
+            if do_step(comp, k * dt, (k + 1) * dt - k * dt, 1) > 1 or get(comp, vrs, n, vals) > 1:
                 raise RuntimeError(f"the loop FMU failed at t = {k * dt:g} s")
             rec[k + 1] = vals[:]
         best = min(best, time.perf_counter() - t0)
+    fmu.setDebugLogging(True, ["logEvents"])
     fmu.terminate()
     fmu.freeInstance()
-    return best, rec
+    return best, rec, tuple(int(g) for g in summary[-1])
 
 
 def main(argv=None):
@@ -79,15 +87,27 @@ def main(argv=None):
                 t0 = time.perf_counter()
                 result = cosim.run(sc.duration, progress=False)
                 master = min(master, time.perf_counter() - t0)
-        fmu, rec = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, args.repeat)
+            original = cosim.fmus[0].plant
+            with CountingPlant(original.path) as counting:       # the plant's steps over one more run
+                cosim.fmus[0].plant = counting
+                cosim.run(sc.duration, progress=False)
+                counting.fmu.setDebugLogging(True, ["logEvents"])
+                counting.fmu.terminate()
+                plant_steps = counting.summary
+            cosim.fmus[0].plant = original
+        fmu, rec, loop_steps = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, args.repeat)
     x = rec[:, loop.outputs.index("x_meas")]
     print(f"{sc.name}, {args.controller}: {steps} steps of {sc.dt * 1e3:.0f} ms, {len(loop.outputs)} signals recorded")
     print(f"  loop FMU build:              {build:8.1f} s (once)")
     print(f"  Python master:               {master:8.3f} s  ({master / steps * 1e6:6.1f} us/step)")
     print(f"  loop FMU, bare fmpy loop:    {fmu:8.3f} s  ({fmu / steps * 1e6:6.1f} us/step)")
     print(f"  ratio master/loop FMU:       {master / fmu:8.2f}x   (a C loop of the same work: 2.4-3x)")
-    print(f"  largest |x_meas| difference: {np.max(np.abs(x - result['x_meas'])):.3g} mm (the plant's 1 kHz noise "
-          f"sits on the 50 ms grid: docs/fmu.md)")
+    for who, (a, r, e) in (("master's plant FMU", plant_steps), ("loop FMU", loop_steps)):
+        print(f"  {who + ':':27s} {a:8d} steps accepted, {r} rejected ({100 * r / (a + r):.1f} %), {e} events")
+    dx = x - result["x_meas"]
+    same = "bit for bit" if not np.any(dx) else f"first at t = {np.argmax(dx != 0) * sc.dt:g} s"
+    print(f"  x_meas, loop FMU - master:   largest {np.max(np.abs(dx)):.3g} mm ({same}); tip x "
+          f"{np.max(np.abs(rec[:, loop.outputs.index('x')] - result['x'])):.3g} mm")
 
 
 if __name__ == "__main__":
