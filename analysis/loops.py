@@ -255,6 +255,8 @@ def closed_loop(plant_d: ct.TransferFunction, controller: ct.TransferFunction) -
     loop = controller * plant_d
     cl = ct.feedback(loop, 1)
     poles = np.asarray(ct.poles(cl))
+    if not np.any(np.asarray(loop.num[0][0])):   # no gain (inside a minor loop): nothing feeds back, and
+        poles = np.concatenate([ct.poles(controller), ct.poles(plant_d)])   # the open-loop poles stay
     rho = float(np.max(np.abs(poles))) if len(poles) else 0.0
     with warnings.catch_warnings():      # python-control's notice that it uses the 'frd' method
         warnings.simplefilter("ignore", UserWarning)
