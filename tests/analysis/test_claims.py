@@ -337,6 +337,7 @@ def claims_run(tmp_path_factory):
     return p, out
 
 
+@pytest.mark.slow
 def test_claims_writes_markdown_png_and_strict_json(claims_run):
     p, out = claims_run
     assert p.returncode == 0, p.stderr
@@ -359,6 +360,7 @@ def test_claims_writes_markdown_png_and_strict_json(claims_run):
     assert "| holds | ties | fails | not counted: a baseline unhealthy (marginal) |" in md
 
 
+@pytest.mark.slow
 def test_claims_count_only_configurations_with_healthy_baselines(claims_run):
     _, out = claims_run
     doc = json.loads((out / "claims.json").read_text())

@@ -77,6 +77,7 @@ def _run(path, loop, sc):
                         output=loop.outputs, start_values=loop.start)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_the_loop_fmu_reproduces_the_master(short, master, fmus, controller):
     """x_meas and the command equal the master's at every communication point: the measured position
@@ -94,6 +95,7 @@ def test_the_loop_fmu_reproduces_the_master(short, master, fmus, controller):
     assert np.array_equal(res["i_sma3"], ref["i_sma3"])                       # the held schedule
 
 
+@pytest.mark.slow
 def test_outputs_are_the_recorded_signals(short, master, fmus):
     """The FMU's outputs are the CSV columns of `smarobot run`, by the same names."""
     for c in CONTROLLERS:

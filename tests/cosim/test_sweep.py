@@ -181,6 +181,7 @@ def sweeps(tiny):
     return one, two, remote
 
 
+@pytest.mark.slow
 def test_results_do_not_depend_on_the_number_of_workers(sweeps):
     one, two, _ = sweeps
     assert len(one.results) == 4 and all("runs" in r for r in one.results), one.results
@@ -191,6 +192,7 @@ def test_results_do_not_depend_on_the_number_of_workers(sweeps):
     assert len(set(rms)) == 4
 
 
+@pytest.mark.slow
 def test_an_existing_scheduler_by_address(sweeps):
     one, _, remote = sweeps
     assert remote.results == one.results
@@ -201,6 +203,7 @@ def test_an_unreachable_scheduler_is_a_one_line_error(tiny):
         sweep(tiny, [parse_param("controller.tde.B=0.01")], scheduler="nonsense", progress=False)
 
 
+@pytest.mark.slow
 def test_sweep_files(sweeps, tmp_path):
     import csv
     import json
