@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from smarobot.cosim import cache
 
 TINY = """
@@ -23,6 +25,7 @@ window = [0, 1]
 """
 
 
+@pytest.mark.slow
 def test_runs_started_together_on_a_cold_build_folder_all_succeed(tmp_path):
     """Three `smarobot run` processes, no build/: one builds the plant FMU, all three run."""
     (tmp_path / "tiny.toml").write_text(TINY)

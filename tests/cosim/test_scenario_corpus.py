@@ -481,7 +481,8 @@ name = "f"
 fmu = "FirstOrderLag"
 parameters = { "lag.T" = 1.0 }
 '''
-HOSTILE_VALUES = [BIG, "-" + BIG, "1e400", "nan", "true", '"x"', "[]", "{}", "1979-05-27", f"[{BIG}]", "-0.0", "1e-400"]
+HOSTILE_VALUES = [BIG, "-" + BIG, "1e400", "nan", "true", '"x"', "[]", "{}", "1979-05-27", f"[{BIG}]",
+                  pytest.param("-0.0", marks=pytest.mark.slow), pytest.param("1e-400", marks=pytest.mark.slow)]  # they run
 
 
 @pytest.mark.parametrize("value", HOSTILE_VALUES, ids=["big", "-big", "1e400", "nan", "bool", "string", "list", "table",
