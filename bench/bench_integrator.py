@@ -80,6 +80,8 @@ def main(argv=None):
         plants = {k: CountingPlant(p) for k, p in paths.items()}
         try:
             found = {k: counts(cosim, plant, duration) for k, plant in plants.items()}
+            for plant in plants.values():
+                plant.close()
             plants = {k: CountingPlant(p) for k, p in paths.items()}          # fresh instances to time
             walls = {k: float("inf") for k in plants}
             for _ in range(args.repeat):
