@@ -84,16 +84,20 @@ def test_literal_tde_is_not_healthy_on_the_rigs_instruments(results):
     assert_healthy(strong["tde"])
 
 
-def test_first_reading_of_the_proposed_law_hunts_on_the_rigs_adc(results):
+def test_first_reading_of_the_proposed_law_hunts_more_on_the_rigs_adc(results):
     """Eq 23 with de/dt from the raw x_meas (tau_f = 0) and Eq 24 learning once per sample (the
-    first port's reading): one 12-bit ADC step moves the command by psi q dx/dt, about 0.43 V,
-    the per-sample RBF integrates it fast, and the loop hunts after Fig. 7's steps (on the calibrated
-    plant it still settles on average, but limit-cycles in the holds); with Eq 24 as the printed rate
-    and the low-pass on x_meas (the defaults) it is healthy."""
+    first port's reading): one 12-bit ADC step moves the command by psi q dx/dt, about 0.43 V, and
+    the per-sample RBF integrates it fast: in the holds after Fig. 7's steps the tip hunts about
+    twice as much as with Eq 24 as the printed rate and the low-pass on x_meas (the defaults).
+    Largest hunting score, printed reading / defaults, seeds 1-3: 1.16/0.62, 1.21/0.59, 1.41/0.65
+    mm. On the calibrated plant neither crosses health's limit-cycle threshold (an earlier reading
+    of one noise draw did: the verdict moved with the draw, the ratio does not)."""
+    def worst(run):
+        return max(w["hunting_score"] for w in health(run)["windows"])
     _, printed = results("fig07_square", RIG, {"estimated_force": {"tau_f": 0.0, "rbf_continuous": 0.0}})
-    assert not health(printed["estimated_force"])["checks"]["no_limit_cycle"]
     _, default = results("fig07_square", RIG)
     assert_healthy(default["estimated_force"])
+    assert worst(printed["estimated_force"]) > 1.5 * worst(default["estimated_force"])
 
 
 def test_literal_pi_limit_cycles_even_on_ideal_instruments(results):
@@ -133,28 +137,39 @@ def test_fig07_proposed_beats_pi_which_beats_tde_the_paper_has_tde_before_pi(res
 @pytest.mark.parametrize("instruments", ["rig", "ideal"])
 def test_fig07_proposed_settles_first(results, instruments):
     """Section 3.3: after the step down at 80 s the proposed method settles first (12 s vs 30 s).
-    On the calibrated plant it does: the force feed-forward puts the tip within 1 mm at once (1.4 s on
-    the rig, 1.5 s with ideal instruments) while TDE's slow reaching law takes 21 s with ideal
-    instruments and on the rig never holds the 1 mm band through the window's last tenth ("never",
-    not the window's length)."""
+    On the calibrated plant it does: the force feed-forward puts the tip within 1 mm at once (1.5 s
+    with ideal instruments), while TDE's slow reaching law takes 21 s with ideal instruments and on
+    the rig never holds the 1 mm band through the window's last tenth ("never", not the window's
+    length). On the rig the proposed method's own time moves with the noise draw, because the 1 mm
+    band is a few ADC steps wide: 49.95, 1.45 and 6.05 s for seeds 1-3 (TDE: never, 53.6 s, never)."""
     m = "settling after 80 s"
     sc, runs = results("fig07_square", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
     ef, tde = healthy(runs, "estimated_force", "tde")
-    assert ef.metrics[m] < 5.0 and tde.metrics[m] > 15.0
+    assert ef.metrics[m] < tde.metrics[m] and tde.metrics[m] > 15.0
+    if instruments == "ideal":
+        assert ef.metrics[m] < 5.0
     assert claim("fig07.settling", sc, runs)["outcome"] == "holds"
 
 
 # --- Fig. 8: sine ----------------------------------------------------------------------------------
-@pytest.mark.parametrize("instruments", ["rig", "ideal"])
-def test_fig08_proposed_has_the_smallest_peak_error(results, instruments):
+def test_fig08_proposed_has_the_smallest_peak_error_with_ideal_instruments(results):
     """Fig. 8: the proposed method's max/min errors are the smallest (2.8/-3.8 against TDE's
-    4.8/-3.8 mm). Holds against the filtered TDE and the PI, with both instruments (on the rig
-    1.6 against 2.9 and 4.2 mm)."""
-    _, runs = results("fig08_sine", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
+    4.8/-3.8 mm). With ideal instruments it holds against the filtered TDE and the PI."""
+    _, runs = results("fig08_sine", IDEAL_INSTRUMENTS)
     tde, pi = healthy(runs, "tde", "pi")
-    ef = runs["estimated_force"]
     m = "max/min error, 1/120 Hz"
-    assert peak(ef, m) < peak(tde, m) < peak(pi, m)
+    assert peak(runs["estimated_force"], m) < peak(tde, m) < peak(pi, m)
+
+
+def test_fig08_on_the_rig_the_proposed_and_tde_peaks_are_not_told_apart(results):
+    """On the rig's instruments the proposed method's and TDE's largest errors are within a few
+    tenths of a millimetre of each other, and which is smaller moves with the noise draw (seeds
+    1-3: 3.01/2.82, 2.68/2.85, 2.63/2.53 mm): the sine's peaks are set by the wire's lag, which
+    neither controller removes, and the ADC's steps decide the last tenths."""
+    _, runs = results("fig08_sine", RIG)
+    ef, tde = healthy(runs, "estimated_force", "tde")
+    m = "max/min error, 1/120 Hz"
+    assert abs(peak(ef, m) - peak(tde, m)) < 0.3
 
 
 # --- Fig. 9: step and open-loop stiffness pulses ---------------------------------------------------
@@ -254,9 +269,10 @@ def test_fig14_is_a_tie_on_both_instruments(results):
 
 def test_fig16_is_a_tie_on_the_rig_and_fails_with_ideal_instruments(results):
     """Fig. 16: the paper has the proposed method oscillating less under closed-loop stiffness
-    control on a sine. On the rig's instruments the proposed method's e_RMS is the smaller (0.51
-    against 0.68 mm), inside the 0.70 mm RMS of the ADC step over the sine: a tie. With ideal
+    control on a sine. On the rig's instruments the two e_RMS differ by less than the 0.70 mm RMS of
+    the ADC step over the sine, the smaller one changing with the noise draw (TDE - proposed:
+    -0.18, -0.21, -0.03 mm for seeds 1-3): a tie. With ideal
     instruments TDE's is the smaller by more than the 0.1 mm floor (0.19 against 0.50 mm): it fails."""
     e = closed_loop_rms(results, "fig15_16_closed_loop_sine", "fig16.rms")
-    assert e["rig"][0] < e["rig"][1] and e["rig"][2] == "ties"
+    assert e["rig"][2] == "ties"
     assert e["ideal"][1] < e["ideal"][0] - 0.1 and e["ideal"][2] == "fails"
