@@ -27,12 +27,17 @@ from types import SimpleNamespace
 import control as ct
 import numpy as np
 
-from smarobot.controllers import REGISTRY, TimeDelayController
+from smarobot.controllers import REGISTRY, FlexSensorReader, TimeDelayController, position_reference
+from smarobot.cosim.blocks import BlockError, native, with_params
+from smarobot.cosim.loop import plots
+from smarobot.cosim.master import CoSimulation, block_node, fmu_node
+from smarobot.cosim.results import pyplot
 from smarobot.models.errors import SmarobotError
 from smarobot.models.sensors import PwmDriver
 from smarobot.models.soft_robot import IDEAL_INSTRUMENTS
 from smarobot.models.stiffness import N_WIRES, BendingStiffness, StiffnessWires
 
+from .sampled import LinearisationError, equations, linearize
 
 MARGINAL = 1e-3       # |spectral radius - 1| below this: poles on the unit circle (uncontrolled integrators;
                       # a repeated one is computed to only about 1e-4)
@@ -90,7 +95,6 @@ def controller_params(cls, dt: float, params: dict | None = None) -> SimpleNames
 
 
 def _block(cls, dt, params):
-    from smarobot.cosim.blocks import BlockError, with_params
 
     try:
         return with_params(cls, {"period": dt, **(params or {})})
@@ -130,9 +134,7 @@ def controller_linearisation(name, dt: float, params: dict | None = None, x_op: 
     volts is the one the controller declares to plot (`plots`, a function of the plant's
     parameters `plant` for PWM). `start`: memories to find the steady state from (steady_state).
     Returns (Linearisation, command output, its scale to volts)."""
-    from smarobot.cosim.loop import plots
 
-    from .sampled import LinearisationError, equations, linearize
 
     check_dt(dt)
     cls, variant = _controller_class(name)
@@ -407,10 +409,6 @@ def simulate_tde(plant, point, B: float, dt: float, duration: float = 120.0, ste
                  start: dict | None = None) -> dict:
     """Close the TDE loop around the nonlinear plant FMU at an operating point: the reference
     steps by step_mm at t = 2 s; an ideal sensor. Returns the trajectory and how it ends."""
-    from smarobot.controllers import FlexSensorReader, position_reference
-    from smarobot.cosim.blocks import native
-    from smarobot.cosim.master import CoSimulation, block_node, fmu_node
-
     check_dt(dt)
     x0 = float(point.values["flex.x_f"])
     ref = native(position_reference("step", at=2.0, initial=x0, value=x0 + step_mm), dt)
@@ -430,8 +428,6 @@ def simulate_tde(plant, point, B: float, dt: float, duration: float = 120.0, ste
 def frequency_figure(kind: str, systems: dict, dt: float, where: str):
     """The Bode ("bode") or Nyquist ("nyquist") plot of the loop transfer functions {label: L(z)}, with
     a title and the legend beside the axes, never over the curves (the crossovers are at 10-50 rad/s)."""
-    from smarobot.cosim.results import pyplot
-
     plt = pyplot()
     fig = plt.figure(figsize=(11, 6.5))
     labels = list(systems)
@@ -457,8 +453,6 @@ def table3_B() -> float:
 def stability_map_figure(smap, B_grid, dt_grid, B_used: float):
     """Stable (green) / unstable (red) over (dt, B_bar), with Table 3's B_bar and the analysed one
     (when they differ) marked and named."""
-    from smarobot.cosim.results import pyplot
-
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8.5, 4.5))
     ax.pcolormesh(np.arange(len(dt_grid) + 1), np.geomspace(B_grid[0], B_grid[-1], len(B_grid) + 1), smap,

@@ -9,15 +9,16 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
+from smarobot.common.progress import Progress
 from smarobot.controllers import TimeDelayController
-from smarobot.cosim.gains import free_gains
-from smarobot.cosim.plant import FmuPlant
-from smarobot.models.sampled import SampledBlock
-
 from smarobot.cosim.cache import fmu_for
-from smarobot.cosim.master import Progress
+from smarobot.cosim.gains import free_gains
+from smarobot.cosim.loop import origin
+from smarobot.cosim.plant import FmuPlant
 from smarobot.cosim.results import atomic_write, pyplot, save_figure, write_json
 from smarobot.cosim.scenario import Scenario
+from smarobot.models.block import Block
+from smarobot.models.sampled import SampledBlock
 from smarobot.models.soft_robot import HELD_BRANCH, IDEAL_INSTRUMENTS
 
 from . import loops as an
@@ -212,9 +213,6 @@ def summary_lines(r: dict) -> list:
 def _describe(cls) -> dict:
     """What the analysis can do with a controller class: a sampled block is linearised from its
     declaration (the map sweeps its first free gain, cosim/gains.py); anything else is listed."""
-    from smarobot.cosim.loop import origin
-    from smarobot.models.block import Block
-
     entry = {"class": cls.__name__, "origin": origin(cls), "linearisable": True, "note": None,
              "gain": (free_gains(cls) or (None,))[0]}
     if not (isinstance(cls, type) and issubclass(cls, Block)):

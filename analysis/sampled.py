@@ -35,6 +35,8 @@ import control as ct
 import numpy as np
 import sympy as sp
 from sympy.logic.boolalg import BooleanAtom
+from sympy.polys.domains import QQ
+from sympy.polys.matrices import DomainMatrix
 
 from smarobot.models.block import Block
 from smarobot.models.diagram import block_equations
@@ -79,7 +81,6 @@ def equations(cls) -> dict:
 @dataclass
 class Linearisation:
     """x+ = A x + B u, y = C x + D u at the sample period dt, about (memories, inputs)."""
-
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
@@ -266,8 +267,6 @@ def transfer_function(A, B, C, D, dt: float) -> ct.TransferFunction:
     A, B, C, D = (np.asarray(M, dtype=float) for M in (A, B, C, D))
     keep = _structural(A, B, C)
     A, B, C = A[np.ix_(keep, keep)], B[keep], C[:, keep]
-    from sympy.polys.domains import QQ
-    from sympy.polys.matrices import DomainMatrix
 
     z = sp.Symbol("z")
     q = lambda M: DomainMatrix([[QQ.convert(sp.Rational(float(v))) for v in row] for row in M],  # noqa: E731

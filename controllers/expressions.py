@@ -17,7 +17,9 @@ import ast
 import math
 from functools import lru_cache
 
+import numpy as np
 import sympy as sp
+
 from smarobot.models.errors import SmarobotError
 
 T = sp.Symbol("t", real=True)
@@ -39,7 +41,6 @@ _ORDER = ("", "the first derivative of ", "the second derivative of ")
 class ExpressionError(SmarobotError, ValueError):
     """A formula that is not allowed, or a value that is not finite; `text` is the formula and
     `t` the time of a failed evaluation (None at parse time)."""
-
     def __init__(self, message: str, text: str | None = None, t: float | None = None):
         super().__init__(message)
         self.text, self.t = text, t
@@ -265,8 +266,6 @@ def compile_expr(text: str, derivatives: int = 0):
 def evaluate(text: str, times, derivatives: int = 0) -> list:
     """The expression and its first `derivatives` derivatives on an array of times (NumPy, at
     once); ExpressionError names the first time where one is not a finite real number."""
-    import numpy as np
-
     times = np.asarray(times, dtype=float)
     exprs = with_derivatives(text, derivatives)
     work = sum(tree_size(e) for e in exprs) * times.size

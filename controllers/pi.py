@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import sympy as sp
 
 from smarobot.models import Memory, Param, Port, SampledBlock, clip
 from smarobot.models.sensors import PWM_FULL_SCALE, PwmDriver
 
 
-
 def volts_per_count(plant_parameters: dict | None = None) -> float:
     """The SMA-2 voltage per PWM count below saturation, from the plant's own driver equation
     (models/sensors.py PwmDriver in PWM mode) with the scenario's driver parameters
     (`driver.V_supply`, ...): what the figure multiplies the PWM counts by to show volts."""
-    from types import SimpleNamespace
-
     pwm = sp.Symbol("pwm")
     params = {k: v.value for k, v in PwmDriver.params.items()} | {"mode": 1.0} | \
         {k.removeprefix("driver."): v for k, v in (plant_parameters or {}).items() if k.startswith("driver.")} | \
@@ -39,7 +38,6 @@ class IncrementalPI(SampledBlock):
     (the measured part is 0 at the first sample).
     The plant's driver must be in PWM mode (`plant_settings`: driver.mode = 1).
     """
-
     params = {
         "period": Param(0.05, "s", "sample period (the scenario's dt)", min=1e-6),
         "kp": Param(4.58, "1/mm", "proportional gain k_p in PWM counts per mm, Eq 33: SIMC on the linearised "

@@ -14,7 +14,10 @@ import hashlib
 import json
 from pathlib import Path
 
-from smarobot.fmu.build import atomic_write, build_fmu, locked
+import smarobot.fmu as fmu_pkg
+import smarobot.models as models_pkg
+from smarobot.common.files import atomic_write, locked
+from smarobot.fmu.build import build_fmu
 from smarobot.models.catalog import CATALOG, resolve
 from smarobot.models.errors import SmarobotError
 
@@ -42,8 +45,6 @@ def write_atomic(path: Path, data: bytes) -> None:
 
 def _sources_mtime() -> float:
     """The newest modification time of the files an FMU is generated from."""
-    import smarobot.fmu as fmu_pkg
-    import smarobot.models as models_pkg
     roots = [Path(models_pkg.__file__).parent, Path(fmu_pkg.__file__).parent]
     return max(f.stat().st_mtime for r in roots for f in r.rglob("*") if f.suffix in (".py", ".c", ".h", ".j2"))
 

@@ -39,7 +39,12 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+import smarobot.controllers as pkg
+from smarobot.controllers import REGISTRY
+from smarobot.common.files import atomic_write
 from smarobot.models.errors import SmarobotError
+
+from .loop import LoopError, name_of, resolve
 
 SETS = ("default", "printed", "tuned")
 FILE_KEYS = ("controller", "dt", "gains", "tuning")
@@ -53,8 +58,6 @@ class GainsError(SmarobotError, ValueError):
 
 def gains_dir() -> Path:
     """The folder of the shipped tuned gains (controllers/gains/)."""
-    import smarobot.controllers as pkg
-
     return Path(pkg.__file__).resolve().parent / "gains"
 
 
@@ -159,8 +162,6 @@ def file_text(name: str, dt: float, gains: dict, tuning: dict, comment: str = ""
 
 def write_file(path: str | Path, name: str, dt: float, gains: dict, tuning: dict, comment: str = "") -> Path:
     """A gains file, written through a temporary name and a rename (never half a file)."""
-    from smarobot.fmu.build import atomic_write
-
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -223,10 +224,7 @@ def gain_set(controller, which: str, dt: float, base: Path | None = None) -> dic
     set `which` ("default", "printed", "tuned" or a gains file, relative to `base`) at sample time
     dt: {parameter: value}. What a scenario's `gains` key selects, and what a study (the claims)
     calls to run a controller under a named set."""
-    from .loop import LoopError, name_of, resolve
-
     if isinstance(controller, type):
-        from smarobot.controllers import REGISTRY
 
         cls = controller
         name = next((k for k, c in REGISTRY.items() if c is cls), cls.__name__)

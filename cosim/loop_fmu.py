@@ -45,6 +45,7 @@ from pathlib import Path
 
 import sympy as sp
 
+from smarobot.fmu.build import build_fmu
 from smarobot.models.block import Block, Memory, ModelError, Param, Port
 from smarobot.models.catalog import CATALOG, resolve
 from smarobot.models.diagram import Diagram
@@ -54,6 +55,7 @@ from smarobot.models.sampled import SampledBlock
 
 from .assembly import open_loops
 from .blocks import NativeBlock
+from .cache import BUILD
 from .loop import name_of
 
 NEXT = "_next"               # suffix of a sampled block's output as it is just after a sample taken now
@@ -313,8 +315,6 @@ def _feeds_sampled(name, natives, sampled) -> bool:
 
 def _fmu_diagram(sc, node) -> Diagram:
     """The diagram an FMU node of the loop was built from: a catalog diagram, its catalog build."""
-    from .cache import BUILD
-
     name = node.plant.md.modelName
     built = Path(node.plant.path).resolve() == (BUILD / f"{name}.fmu").resolve()
     if name not in CATALOG or not built:
@@ -332,9 +332,7 @@ def _input_dependencies(node) -> dict:
 def export_loop(sc, controller: str | None = None, path=None, fmi_version: int = 2):
     """Build the loop FMU (default path build/<scenario>_<controller>.fmu; FMI 2.0, or 3.0 with
     fmi_version=3); returns (path, LoopDiagram)."""
-    from smarobot.fmu.build import build_fmu
 
-    from .cache import BUILD
 
     if path is not None and Path(path).suffix != ".fmu":      # before the compile, not after it
         raise LoopFmuError(f"output file {str(path)!r} must end in .fmu")

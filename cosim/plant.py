@@ -24,8 +24,10 @@ from pathlib import Path
 import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import calloc, free
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE)
+
+from smarobot.common.files import remove_stale
 from smarobot.models.errors import SmarobotError
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -121,7 +123,6 @@ def remove_stale_folders() -> list:
     if _swept:
         return []
     _swept = True
-    from smarobot.fmu.files import remove_stale
 
     return remove_stale(Path(tempfile.gettempdir()), UNZIP_PREFIX)
 

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from smarobot.common.files import umask
+from smarobot.cosim.simulate import units_of
 from smarobot.models.errors import SmarobotError
 
 
@@ -38,9 +40,9 @@ class ResultsError(SmarobotError):
 
 def pyplot():
     """matplotlib for files only: the Agg backend, imported when a plot is drawn (not at start-up)."""
-    import matplotlib
+    import matplotlib                    # deferred: half a second; a run without a figure never loads it
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt      # deferred: as matplotlib
     return plt
 
 
@@ -70,7 +72,6 @@ class Batch:
     never through a symlink) in its folder; commit() renames them all over their final names;
     leaving the `with` block by an exception (a full disk, Ctrl-C) deletes them instead.
     """
-
     def __init__(self):
         self.pending: list[tuple[str, Path]] = []
 
@@ -82,7 +83,7 @@ class Batch:
             raise ResultsError(f"{path}: could not be written ({_why(e)}); nothing was left there") from None
         self.pending.append((tmp, path))
         try:
-            os.fchmod(fd, 0o666 & ~_umask())   # a result file's mode is the umask's, as open() would give
+            os.fchmod(fd, 0o666 & ~umask())   # a result file's mode is the umask's, as open() would give
             with os.fdopen(fd, "wb") as f:
                 write(f)
                 f.flush()
@@ -154,20 +155,6 @@ def atomic_write(path: Path, write, batch: Batch | None = None) -> Path:
         return batch.write(path, write)
     with Batch() as single:
         return single.write(path, write)
-
-
-def _umask() -> int:
-    """The process's umask, read without changing it where Linux says it (/proc), else set and restored."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def _discard(tmp):
@@ -268,8 +255,6 @@ def write_simulation(sim, out_dir: Path, stem: str, batch: Batch) -> dict:
     """`smarobot simulate`: the CSV (time, then one column per recorded variable) and its JSON: the
     units of every column and the settings that reproduce the run (stop time, step, rtol, start
     values, the inputs file with its SHA-256), the FMU's GUID, the versions."""
-    from smarobot.cosim.simulate import units_of
-
     units = units_of(sim.md)
     names = list(sim.result.dtype.names)
     csv_path = write_csv(out_dir / f"{stem}.csv", names, [sim.result[n] for n in names], batch=batch)

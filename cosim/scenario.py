@@ -73,6 +73,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+import numpy as np
+
 from smarobot.controllers import REGISTRY, Controller, ControllerError, FlexSensorReader
 from smarobot.controllers.expressions import MAX_NODES, ExpressionError, tree_size, with_derivatives
 from smarobot.controllers.nodes import NODES
@@ -83,6 +85,9 @@ from smarobot.cosim.spec import SECTIONS, LoopSpec, loop_spec
 from smarobot.models.block import Block
 from smarobot.models.catalog import DEFAULT
 from smarobot.models.errors import MAX_INT_DIGITS, SmarobotError, finite
+
+from .ablations import ABLATIONS
+from .gains import SETS, GainsError, free_gains, gain_set
 
 MAX_FILE_BYTES = 1 << 20
 MAX_ROWS = 200                # rows of [reference] and [stiffness] together (segments, pulses)
@@ -116,7 +121,6 @@ class Plant:
 @dataclass(frozen=True)
 class Reference:
     """The desired position; None leaves the reference block's default (controllers/references.py)."""
-
     kind: str
     at: float | None = None
     value: float | None = None
@@ -189,7 +193,6 @@ class Scenario:
 
     def times(self):
         """The communication points the master visits: k dt, k = 0..steps."""
-        import numpy as np
         return self.dt * np.arange(self.steps + 1)
 
     def key(self, key: str) -> str:
@@ -533,8 +536,6 @@ def _stiffness(ck, st) -> Stiffness:
 def _gain_set(ck, key, cls, values: dict, dt: float) -> dict:
     """A [controller.NAME] table with its `gains` key (a gain set, cosim/gains.py) replaced by the
     set's values at dt; the table's own parameters win over the set."""
-    from .gains import SETS, GainsError, free_gains, gain_set
-
     which = values["gains"]
     where = join(key, "gains")
     if not (isinstance(cls, type) and issubclass(cls, Block) and free_gains(cls)):
@@ -665,7 +666,6 @@ def _wiring(ck, wiring) -> dict:
 
 
 def _ablations(ck, names) -> tuple:
-    from .ablations import ABLATIONS
 
     for i, a in enumerate(ck.array(names, "ablations", f"a list of ablation names ({', '.join(ABLATIONS)})")):
         ck.string(a, f"ablations[{i}]", tuple(ABLATIONS))

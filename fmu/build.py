@@ -9,7 +9,7 @@ sources/buildDescription.xml in place of <SourceFiles>.
 
 Concurrent builds are safe: a build holds `locked(path)` and writes the archive with
 `replace_atomically(path)`, so a reader sees the old FMU or the new one, never a part.
-Both helpers (fmu/files.py) are for any file that several processes may write (result caches too).
+Both helpers (common/files.py) are for any file that several processes may write (result caches too).
 """
 
 from __future__ import annotations
@@ -26,12 +26,12 @@ from pathlib import Path
 
 import fmpy
 
+from smarobot.common.files import atomic_write, locked, remove_stale
 from smarobot.models.diagram import Diagram
 from smarobot.models.errors import SmarobotError
 from smarobot.models.flat import FlatModel
 
 from .codegen import FMI_VERSIONS, Generated, check_model, generate
-from .files import atomic_write, locked, remove_stale, replace_atomically  # noqa: F401  (re-exported)
 from .runtime import FMI_HEADERS as HEADERS
 from .runtime import FOLDER as RUNTIME
 from .runtime import sources as runtime_sources

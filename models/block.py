@@ -67,7 +67,7 @@ C_KEYWORDS = frozenset("""auto break case char const continue default do double 
 RESERVED_NAMES = frozenset({"time"})   # the independent variable of every equation
 
 
-def _shown(text: str, limit: int = 40) -> str:
+def shown_name(text: str, limit: int = 40) -> str:
     return repr(text if len(text) <= limit else text[:limit] + "...")
 
 
@@ -76,10 +76,10 @@ def check_name(name, what: str) -> str:
     if not isinstance(name, str):
         raise ModelError(f"{what}: a name must be a string, got {type(name).__name__} {name!r}")
     if not _NAME.match(name):
-        raise ModelError(f"{what}: {_shown(name)} is not a valid name (a letter, then letters, digits or '_': "
+        raise ModelError(f"{what}: {shown_name(name)} is not a valid name (a letter, then letters, digits or '_': "
                          f"[A-Za-z][A-Za-z0-9_]*)")
     if len(name) > MAX_NAME:
-        raise ModelError(f"{what}: name {_shown(name)} is {len(name)} characters long; at most {MAX_NAME} allowed")
+        raise ModelError(f"{what}: name {shown_name(name)} is {len(name)} characters long; at most {MAX_NAME} allowed")
     if keyword.iskeyword(name):
         raise ModelError(f"{what}: {name!r} is a Python keyword and cannot be a name")
     return name
@@ -102,11 +102,11 @@ def check_text(text, what: str, limit: int = MAX_DESCRIPTION) -> str:
     if not isinstance(text, str):
         raise ModelError(f"{what}: expected text (a string), got {type(text).__name__} {text!r}")
     if len(text) > limit:
-        raise ModelError(f"{what}: {_shown(text)} is {len(text)} characters long; at most {limit} allowed")
+        raise ModelError(f"{what}: {shown_name(text)} is {len(text)} characters long; at most {limit} allowed")
     for i, ch in enumerate(text):
         code = ord(ch)
         if code < 0x20 or 0x7F <= code < 0xA0:
-            raise ModelError(f"{what}: control character {ch!r} at position {i} of {_shown(text)} "
+            raise ModelError(f"{what}: control character {ch!r} at position {i} of {shown_name(text)} "
                              f"(one line of printable text expected)")
         if 0xD800 <= code < 0xE000 or code in (0xFFFE, 0xFFFF):
             raise ModelError(f"{what}: character U+{code:04X} at position {i} is not allowed in text "
@@ -127,7 +127,7 @@ def check_flat_name(name, what: str) -> str:
     if not isinstance(name, str):
         raise ModelError(f"{what}: a name must be a string, got {type(name).__name__} {name!r}")
     for part in name.split("."):
-        check_name(part, f"{what} {_shown(name)}")
+        check_name(part, f"{what} {shown_name(name)}")
     return name
 
 

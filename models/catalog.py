@@ -16,8 +16,9 @@ import importlib.util
 import warnings
 from pathlib import Path
 
-from .block import ModelError
+from .block import Block, ModelError
 from .diagram import Diagram
+from .errors import describe
 
 CATALOG = {
     "SoftRobot": "smarobot.models.soft_robot:SoftRobot",
@@ -37,8 +38,6 @@ def block_diagram(block, name: str | None = None, instance: str = "block") -> Di
     the diagram's (same names), its parameters the FMU's (`instance.parameter`). The diagram is
     named after the class (the FMU's modelIdentifier); a sampled block's period is the default
     step size."""
-    from .block import Block
-
     blk = block() if isinstance(block, type) else block
     if not isinstance(blk, Block):
         raise ModelError(f"expected a block (a smarobot.models Block), got {type(blk).__name__}")
@@ -67,7 +66,6 @@ def resolve(spec: str | None = None, instance=None) -> Diagram:
                          f"'package.module:Class' or 'file.py:Class'")
     obj = load_object(target, "diagram")
     where, _, attr = target.rpartition(":")
-    from .block import Block
 
     try:                                      # a file's class: making it runs the user's __init__
         if isinstance(obj, type) and issubclass(obj, Diagram):
@@ -130,6 +128,5 @@ def load_object(target: str, what: str, base: Path | None = None):
 
 
 def _raised(e: BaseException) -> str:
-    from .errors import describe
 
     return describe(e)

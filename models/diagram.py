@@ -27,7 +27,7 @@ import math
 import numbers
 import warnings
 
-from .block import (RESERVED_NAMES, TIME, Block, ModelError, Namespace, When, _shown, check_model_name, check_name,
+from .block import (RESERVED_NAMES, TIME, Block, ModelError, Namespace, When, shown_name, check_model_name, check_name,
                     check_text, symbol)
 from .equations import NotAnExpression, as_expression, problem, replace_literally
 from .errors import describe
@@ -87,7 +87,7 @@ class _Compiler:
     def __init__(self, diagram: Diagram):
         self.d = diagram
         name = diagram.name
-        self.where = f"diagram {_shown(name) if isinstance(name, str) else repr(name)}"
+        self.where = f"diagram {shown_name(name) if isinstance(name, str) else repr(name)}"
 
     def fail(self, msg: str):
         raise ModelError(f"{self.where}: {msg}")

@@ -2,8 +2,11 @@
 
 Each package raises its own subclass (ModelError, BuildError, FmuError, ScenarioError, ...);
 the command line catches SmarobotError and nothing broader, so a real bug keeps its traceback.
-This module imports nothing, so the CLI can catch errors without loading SymPy.
+This module imports nothing of smarobot or SymPy (math only), so the CLI can catch errors without
+loading SymPy.
 """
+
+import math
 
 
 class SmarobotError(Exception):
@@ -52,7 +55,6 @@ def finite(value) -> bool:
     if isinstance(value, int):
         return -_INT_LIMIT < value < _INT_LIMIT
     try:
-        import math
         return math.isfinite(value) and not isinstance(value, complex)
     except (TypeError, ValueError, OverflowError):
         return False

@@ -17,7 +17,7 @@ import os
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-from smarobot.cosim.master import Progress
+from smarobot.common.progress import Progress
 from smarobot.cosim.runner import check, prepare, run_scenario
 from smarobot.cosim.scenario import from_data
 
@@ -90,7 +90,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
     """A distributed.Client: on an existing scheduler, or on a local cluster of `workers`
     single-threaded processes (default: the machine's cores), closed on exit."""
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client, LocalCluster       # deferred: Dask, only when a study runs
     except ImportError:                # pragma: no cover - a dependency of smarobot
         raise SweepError("sweeps need Dask: pip install 'dask[distributed]'") from None
     if scheduler:
@@ -149,7 +149,7 @@ def run_tasks(tasks: list, summarise=metrics_only, scheduler: str | None = None,
 
 
 def _submit(client, tasks, summarise, first_keys, progress, Progress) -> list:
-    from distributed import as_completed
+    from distributed import as_completed                  # deferred: Dask, only when a study runs
 
     warm = {}
     futures = []

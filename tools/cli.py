@@ -19,6 +19,9 @@ Every error is one line on stderr and a non-zero exit status; never a traceback.
 
 from __future__ import annotations
 
+# Imports inside functions are deferred: a command loads its job's modules (FMI, SymPy, Dask, matplotlib)
+# only when it runs, so `smarobot --help` and a command's argument errors answer at once.
+
 import argparse
 import contextlib
 import os

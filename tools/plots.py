@@ -39,7 +39,7 @@ def error_range(time, errors: list, windows: list) -> tuple:
 
 def runs_figure(sc, runs: list):
     """The scenario figure: tracking, error, input, force and stiffness panels, one line per controller."""
-    from smarobot.cosim.metrics import error as tracking_error, position    # sympy: not for `simulate`
+    from smarobot.cosim.metrics import error as tracking_error, position    # deferred: sympy, not for `simulate`
 
     plt = pyplot()
 

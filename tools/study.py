@@ -3,6 +3,9 @@ the sweep's plot (the studies are study/'s)."""
 
 from __future__ import annotations
 
+# Imports inside functions are deferred: a command loads its job's modules (FMI, SymPy, Dask, matplotlib)
+# only when it runs, so `smarobot --help` and a command's argument errors answer at once.
+
 import math
 import os
 from pathlib import Path

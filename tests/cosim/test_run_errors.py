@@ -209,7 +209,7 @@ def test_unpacked_fmus_of_dead_processes_are_removed(tmp_path, monkeypatch):
     import subprocess
     import sys
 
-    from smarobot.fmu.build import remove_stale
+    from smarobot.common.files import remove_stale
 
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
@@ -247,7 +247,7 @@ def test_a_run_killed_with_sigkill_leaves_a_folder_the_next_start_removes(fmu_pa
     import subprocess
     import sys
 
-    from smarobot.fmu.build import remove_stale
+    from smarobot.common.files import remove_stale
 
     child = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom smarobot.cosim.plant import FmuPlant\n"
                               f"p = FmuPlant({str(fmu_path('Thermostat'))!r})\nprint(p.unzipped, flush=True)\n"

@@ -235,7 +235,7 @@ CASES = [
                                           '[controller.estimator]\nmismatch = 0.5'), "controller.estimator",
      "no estimator"),
     ("stiffness-table-in-open-loop", add("[controller.stiffness_controller]\nV_max = 4.0"), "controller.stiffness_controller",
-     "this loop has no stiffness block"),
+     "this loop has no stiffness_controller block"),
     ("self-sensing-table-without-stiffness", add("[controller.self_sensing]\ntau = 2.0"), "controller.self_sensing",
      "no self_sensing block"),
     ("fmus-input-reads-nothing", lambda d, lag: add(f'[[fmus]]\nname = "f"\nfmu = "{lag}"\ninputs = {{ u = "nope" }}'),

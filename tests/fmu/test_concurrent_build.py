@@ -9,7 +9,8 @@ import pytest
 from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
-from smarobot.fmu.build import atomic_write, build_fmu, locked
+from smarobot.common.files import atomic_write, locked
+from smarobot.fmu.build import build_fmu
 from smarobot.models.examples import FirstOrderLag
 
 N_PROCESSES = 4

@@ -7,7 +7,7 @@ import stat
 
 import pytest
 
-from smarobot.fmu.files import atomic_write, lock_path, locked
+from smarobot.common.files import atomic_write, lock_path, locked
 from smarobot.tools.cli import main
 
 

@@ -4,7 +4,7 @@ import io
 
 import pytest
 
-import smarobot.cosim.master as master
+import smarobot.common.progress as master
 
 
 class Terminal(io.StringIO):

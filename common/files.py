@@ -151,3 +151,17 @@ def _alive(pid: int) -> bool:
     except (PermissionError, OverflowError, ValueError):   # another user's process, or no such number
         return True
     return True
+
+
+def umask() -> int:
+    """The process's umask, read without changing it where Linux says it (/proc), else set and restored."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
