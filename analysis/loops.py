@@ -19,7 +19,6 @@
 
 from __future__ import annotations
 
-import functools
 import math
 import warnings
 from types import SimpleNamespace
@@ -27,18 +26,17 @@ from types import SimpleNamespace
 import control as ct
 import numpy as np
 
-from smarobot.controllers import REGISTRY, FlexSensorReader, TimeDelayController, position_reference
-from smarobot.cosim.blocks import BlockError, native, with_params
+from smarobot.controllers import REGISTRY
+from smarobot.cosim.blocks import BlockError, with_params
 from smarobot.cosim.loop import plots
-from smarobot.cosim.master import CoSimulation, block_node, fmu_node
-from smarobot.cosim.results import pyplot
 from smarobot.models.errors import SmarobotError
 from smarobot.models.sensors import PwmDriver
-from smarobot.models.soft_robot import IDEAL_INSTRUMENTS
 from smarobot.models.stiffness import N_WIRES, BendingStiffness, StiffnessWires
 
 from .sampled import LinearisationError, equations, linearize
 
+DT_GRID = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5)     # s: the sample times the stability maps sweep
+L_GRID = (0.001, 0.02, 0.05, 0.1, 0.5, 1.0)     # s: the delays of the TDE's gamma ranges
 MARGINAL = 1e-3       # |spectral radius - 1| below this: poles on the unit circle (uncontrolled integrators;
                       # a repeated one is computed to only about 1e-4)
 
@@ -65,12 +63,6 @@ def error_dynamics(lam: float, zeta: float) -> dict:
             "poles": [complex(p) for p in poles], "natural_frequency": wn,
             "damping_ratio": damping, "settling_time_2pct": float(info2["SettlingTime"]),
             "settling_time_5pct": float(info5["SettlingTime"]), "system": sys}
-
-
-# --- the discrete TDE loop -------------------------------------------------------------------------
-def tde_error_recursion(gamma: float) -> dict:
-    """eps_k = (1 - gamma) eps_{k-1} + (1 - gamma) dv_k + dA_k/B: bounded iff |1 - gamma| < 1."""
-    return {"gamma": gamma, "factor": 1.0 - gamma, "bounded": abs(1.0 - gamma) < 1.0}
 
 
 # --- controllers linearised from their declarations (analysis/sampled.py) ---------------------------
@@ -170,58 +162,6 @@ def controller_tf(name, dt: float, params: dict | None = None, **point) -> ct.Tr
     return lin.tf(COMMAND_INPUT, signal, -scale)
 
 
-# --- the TDE law, from its declaration -------------------------------------------------------------
-@functools.lru_cache(maxsize=256)
-def _tde_law_cached(dt: float, params: tuple) -> tuple:
-    tf = controller_tf("tde", dt, {**dict(params), "B": 1.0})
-    num, den = (np.atleast_1d(np.squeeze(a)) for a in (tf.num[0][0], tf.den[0][0]))
-    return num / den[0], den / den[0]
-
-
-def tde_law(dt: float, params: dict | None = None) -> tuple:
-    """(N, D), polynomials in z (highest power first, D monic): the TDE controller of Eq 32 from
-    -x to V is B_bar N(z)/D(z) (linear in B_bar), linearised from its declaration."""
-    given = tuple(sorted((k, float(v)) for k, v in (params or {}).items() if k != "B"))
-    return _tde_law_cached(float(dt), given)
-
-
-def _schur_stable(poly: np.ndarray) -> bool:
-    """All roots strictly inside the unit circle."""
-    return bool(np.max(np.abs(np.roots(poly))) < 1.0)
-
-
-def _pad(*polys) -> list:
-    width = max(len(p) for p in polys)
-    return [np.concatenate([np.zeros(width - len(p)), p]) for p in polys]
-
-
-def _tde_polynomial_parts(L: float, params: dict | None = None) -> tuple:
-    """(p0, p1): the characteristic polynomial p0 + gamma p1 of the TDE law on the zero-order-hold
-    double integrator x'' = u/B (gamma = B_bar/B)."""
-    N, D = tde_law(L, params)
-    P = ct.c2d(ct.tf([1.0], [1.0, 0.0, 0.0]), L, "zoh")          # 1/s^2: the plant with B = 1
-    n, d = (np.atleast_1d(np.squeeze(a)) for a in (P.num[0][0], P.den[0][0]))
-    return tuple(_pad(np.polymul(D, d), np.polymul(N, n)))
-
-
-def tde_characteristic_polynomial(gamma: float, L: float, params: dict | None = None) -> np.ndarray:
-    """Coefficients (highest power first) of the sampled-data characteristic polynomial."""
-    p0, p1 = _tde_polynomial_parts(L, params)
-    return p0 + gamma * p1
-
-
-def tde_gamma_range(L: float, params: dict | None = None, gamma_max: float = 3.0, n: int = 3001) -> tuple:
-    """The interval of gamma = B_bar/B for which all roots lie inside the unit circle."""
-    check_dt(L)
-    gammas = np.linspace(1e-4, gamma_max, n)
-    p0, p1 = _tde_polynomial_parts(L, params)
-    stable = np.array([_schur_stable(p0 + g * p1) for g in gammas])
-    if not stable.any():
-        return (math.nan, math.nan)
-    idx = np.flatnonzero(stable)
-    return (float(gammas[idx[0]]), float(gammas[idx[-1]]))
-
-
 def simc_pi(K: float, tau1: float, tau2: float, dt: float, tau_c: float | None = None) -> dict:
     """A PI tuned by the SIMC rules (Skogestad 2003) for the plant K/((tau1 s + 1)(tau2 s + 1))
     sampled at dt: by the half rule a first order with delay, tau = tau1 + tau2/2 and
@@ -312,14 +252,24 @@ def loop_verdict(plant_d: ct.TransferFunction, controller: ct.TransferFunction, 
     return closed_loop(plant_d, controller)
 
 
+def schur_stable(poly: np.ndarray) -> bool:
+    """All roots strictly inside the unit circle."""
+    return bool(np.max(np.abs(np.roots(poly))) < 1.0)
+
+
+def padded(*polys) -> list:
+    width = max(len(p) for p in polys)
+    return [np.concatenate([np.zeros(width - len(p)), p]) for p in polys]
+
+
 def _stable(plant_d: ct.TransferFunction, controller: ct.TransferFunction) -> bool:
     """Every closed-loop pole strictly inside the unit circle, from the characteristic polynomial
     d_c d_p + n_c n_p alone (as the TDE map decides: at a small dt a slow stable pole is within
     MARGINAL of 1, which closed_loop would call marginal)."""
     nc, dc = _coefficients(controller), np.atleast_1d(np.squeeze(controller.den[0][0]))
     npl, dpl = _coefficients(plant_d), np.atleast_1d(np.squeeze(plant_d.den[0][0]))
-    p0, p1 = _pad(np.polymul(dc, dpl), np.polymul(nc, npl))
-    return _schur_stable(p0 + p1)
+    p0, p1 = padded(np.polymul(dc, dpl), np.polymul(nc, npl))
+    return schur_stable(p0 + p1)
 
 
 def gain_stability_map(cls, gain: str, values, dt_values, linear_plant: ct.StateSpace, params: dict | None = None,
@@ -347,124 +297,3 @@ def stable_range(values, column) -> tuple | None:
     """(lowest, highest) value of a map's column that is stable, None if none is."""
     stable = [float(v) for v, ok in zip(values, column) if ok]
     return (min(stable), max(stable)) if stable else None
-
-
-def tde_loop_stability(pd: ct.TransferFunction, dt: float, params: dict | None = None):
-    """A function B_bar -> closed-loop stable?, for TDE around the discrete plant pd.
-
-    The TDE law linearised from its declaration is C(z) = B_bar N(z)/D(z) (tde_law); with
-    pd = n(z)/d(z) the closed loop's characteristic polynomial is D(z) d(z) + B_bar N(z) n(z): two
-    fixed polynomials, so each verdict is one root computation (no transfer-function algebra; the
-    same poles as ct.feedback(C pd, 1))."""
-    N, D = tde_law(dt, params)
-    num, den = (np.atleast_1d(np.squeeze(a)) for a in (pd.num[0][0], pd.den[0][0]))
-    p0, p1 = _pad(np.polymul(D, den), np.polymul(N, num))
-    return lambda B: _schur_stable(p0 + float(B) * p1)
-
-
-def stability_map(plant: ct.StateSpace, B_values, dt_values, params: dict | None = None) -> np.ndarray:
-    """stable[i, j] for B_bar = B_values[i] and dt = dt_values[j] (TDE around the linear plant)."""
-    out = np.zeros((len(B_values), len(dt_values)), dtype=bool)
-    for j, dt in enumerate(dt_values):
-        stable = tde_loop_stability(discretize(plant, dt), dt, params)
-        for i, b in enumerate(B_values):
-            out[i, j] = stable(b)
-    return out
-
-
-def stable_B_range(plant: ct.StateSpace, dt: float, params: dict | None = None, lo=1e-5, hi=1.0,
-                   n: int = 121) -> tuple:
-    """(B_min, B_max): the interval of B_bar for which the linearised TDE loop is stable.
-
-    A log-spaced scan finds the first stable interval, whose ends are refined by bisection;
-    (nan, nan) if no B_bar in [lo, hi] is stable."""
-    stable = tde_loop_stability(discretize(plant, dt), dt, params)
-
-    grid = np.geomspace(lo, hi, n)
-    flags = [stable(b) for b in grid]
-    if not any(flags):
-        return (math.nan, math.nan)
-    i0 = flags.index(True)
-    i1 = i0
-    while i1 + 1 < n and flags[i1 + 1]:
-        i1 += 1
-
-    def edge(a, b):                     # a stable, b unstable
-        for _ in range(30):
-            m = math.sqrt(a * b)
-            a, b = (m, b) if stable(m) else (a, m)
-        return math.sqrt(a * b)
-    b_min = grid[0] if i0 == 0 else edge(grid[i0], grid[i0 - 1])
-    b_max = grid[-1] if i1 == n - 1 else edge(grid[i1], grid[i1 + 1])
-    return (float(b_min), float(b_max))
-
-
-def largest_stable_B(plant: ct.StateSpace, dt: float, params: dict | None = None) -> float:
-    """The B_bar at which the linearised TDE loop loses stability (upper end of the stable range)."""
-    return stable_B_range(plant, dt, params)[1]
-
-
-# --- analysis against simulation --------------------------------------------------------------------
-def simulate_tde(plant, point, B: float, dt: float, duration: float = 120.0, step_mm: float = 2.0,
-                 start: dict | None = None) -> dict:
-    """Close the TDE loop around the nonlinear plant FMU at an operating point: the reference
-    steps by step_mm at t = 2 s; an ideal sensor. Returns the trajectory and how it ends."""
-    check_dt(dt)
-    x0 = float(point.values["flex.x_f"])
-    ref = native(position_reference("step", at=2.0, initial=x0, value=x0 + step_mm), dt)
-    tde = native(TimeDelayController, dt, B=B, tau_f=0.0, u_start=point.V)   # the literal Eq 32 the analysis models
-    fmus = [fmu_node("plant", plant, start={**(start or {}), **point.values, **IDEAL_INSTRUMENTS})]
-    cosim = CoSimulation(dt, fmus, [block_node("reference", ref), block_node("reader", native(FlexSensorReader, dt)),
-                                    block_node("controller", tde)])
-    r = cosim.run(duration, progress=False)
-    e = r["x_ref"] - r["x_meas"]
-    tail = r.time >= duration - 30.0
-    return {"B": B, "dt": dt, "time": r.time, "x_meas": r["x_meas"], "x_ref": r["x_ref"], "V_sma2": r["V_sma2"],
-            "tail_rms_error": float(np.sqrt(np.mean(e[tail] ** 2))), "tail_peak_to_peak": float(np.ptp(r["x_meas"][tail])),
-            "tail_voltage_peak_to_peak": float(np.ptp(r["V_sma2"][tail]))}
-
-
-# --- plots ---------------------------------------------------------------------------------------
-def frequency_figure(kind: str, systems: dict, dt: float, where: str):
-    """The Bode ("bode") or Nyquist ("nyquist") plot of the loop transfer functions {label: L(z)}, with
-    a title and the legend beside the axes, never over the curves (the crossovers are at 10-50 rad/s)."""
-    plt = pyplot()
-    fig = plt.figure(figsize=(11, 6.5))
-    labels = list(systems)
-    title = f"Loop transfer functions L(z) at {where}, dt = {dt:g} s ({'Bode' if kind == 'bode' else 'Nyquist'})"
-    if kind == "bode":
-        ct.bode_plot(list(systems.values()), omega_limits=(1e-3, math.pi / dt), label=labels, title=title,
-                     legend_loc=False)
-    else:
-        ct.nyquist_plot(list(systems.values()), omega_limits=(1e-3, math.pi / dt), label=labels, title=title,
-                        legend_loc=False, warn_encirclements=False, warn_nyquist=False)
-    lines = [ln for ln in fig.axes[0].get_lines() if ln.get_label() in labels]
-    fig.subplots_adjust(right=0.78)
-    fig.legend(lines, [ln.get_label() for ln in lines], loc="center left", bbox_to_anchor=(0.79, 0.5),
-               fontsize=9, title="controller")
-    return fig
-
-
-def table3_B() -> float:
-    """Table 3's B_bar, kept in one place (the TDE's printed gains), for every label that cites it."""
-    return TimeDelayController.printed_gains["B"]
-
-
-def stability_map_figure(smap, B_grid, dt_grid, B_used: float):
-    """Stable (green) / unstable (red) over (dt, B_bar), with Table 3's B_bar and the analysed one
-    (when they differ) marked and named."""
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(8.5, 4.5))
-    ax.pcolormesh(np.arange(len(dt_grid) + 1), np.geomspace(B_grid[0], B_grid[-1], len(B_grid) + 1), smap,
-                  cmap="RdYlGn", shading="flat", vmin=0, vmax=1)
-    ax.set_yscale("log")
-    ax.set_xticks(np.arange(len(dt_grid)) + 0.5, [f"{d:g}" for d in dt_grid])
-    ax.axhline(table3_B(), color="k", ls="--", lw=1, label=f"Table 3: B = {table3_B():g}")
-    if not math.isclose(B_used, table3_B()):
-        ax.axhline(B_used, color="k", ls=":", lw=1.2, label=f"this analysis: B = {B_used:g}")
-    ax.set_xlabel("sample time dt [s]")
-    ax.set_ylabel("B_bar [V s^2/mm]")
-    ax.set_title("Linearised TDE loop at the heating point: stable (green) / unstable (red)")
-    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
-    fig.tight_layout()
-    return fig

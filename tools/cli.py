@@ -190,7 +190,8 @@ def cmd_run(args) -> int:
 
 
 def cmd_analyse(args) -> int:
-    from smarobot.analysis.report import analyse, summary_lines
+    from smarobot.analysis.report import analyse
+    from smarobot.analysis.summary import summary_lines
     from smarobot.cosim.results import prepare_folder
     from smarobot.cosim.runner import check
     from smarobot.cosim.scenario import load

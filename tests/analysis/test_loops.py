@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from smarobot.analysis import loops as an
+from smarobot.analysis import tde as tde_loop
+from smarobot.analysis.linearize import OperatingPointError, linearize, operating_point, second_order
 from smarobot.controllers import FlexSensorReader
 from smarobot.cosim.blocks import native
-from smarobot.fmu.build import build_fmu
 from smarobot.cosim.plant import FmuPlant
+from smarobot.fmu.build import build_fmu
 from smarobot.models.soft_robot import HELD_BRANCH, SoftRobot
-from smarobot.analysis import loops as an
-from smarobot.analysis.linearize import OperatingPointError, linearize, operating_point, second_order
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -36,7 +37,7 @@ def test_eq31_error_dynamics():
 
 
 def test_tde_error_recursion_condition():
-    assert [an.tde_error_recursion(g)["bounded"] for g in (0.01, 1.0, 1.99, 2.01, -0.1)] == \
+    assert [tde_loop.tde_error_recursion(g)["bounded"] for g in (0.01, 1.0, 1.99, 2.01, -0.1)] == \
         [True, True, True, False, False]
 
 
@@ -45,7 +46,7 @@ def test_tde_error_recursion_condition():
 def test_sampled_tde_stable_gamma_range(L, lo, hi):
     """docs/reading.md section 3's sampled-data check of the ZOH double integrator (the TDE law from its
     declaration)."""
-    g = an.tde_gamma_range(L, {"lam": 0.5, "zeta": 0.2})
+    g = tde_loop.tde_gamma_range(L, {"lam": 0.5, "zeta": 0.2})
     assert g[0] == pytest.approx(lo, abs=2e-3) and g[1] == pytest.approx(hi, abs=2e-3)
 
 
@@ -55,11 +56,11 @@ def test_tde_law_from_the_declaration_is_eq32(L):
     and the ZOH double-integrator polynomial z(z-1)^3 + (gamma/2)(z+1)[...]."""
     lam, zeta = 0.3, 0.7
     K_D, K_P = lam + zeta, lam * zeta
-    N, D = an.tde_law(L, {"lam": lam, "zeta": zeta})
+    N, D = tde_loop.tde_law(L, {"lam": lam, "zeta": zeta})
     closed = np.array([1.0 + K_D * L + K_P * L**2, -2.0 - K_D * L, 1.0])
     np.testing.assert_allclose(N, closed / L**2, rtol=1e-12)
     np.testing.assert_allclose(D, [1.0, -1.0, 0.0], atol=1e-15)
-    p = an.tde_characteristic_polynomial(0.8, L, {"lam": lam, "zeta": zeta})
+    p = tde_loop.tde_characteristic_polynomial(0.8, L, {"lam": lam, "zeta": zeta})
     by_hand = np.array([1.0, -3.0, 3.0, -1.0, 0.0]) + 0.8 * np.concatenate([[0.0], 0.5 * np.polymul([1, 1], closed)])
     np.testing.assert_allclose(p / p[0], by_hand, rtol=1e-9, atol=1e-12)
     # linear in B_bar: the law at 0.3 is 0.3 times the law at 1
@@ -186,14 +187,14 @@ def test_operating_point_outside_the_range(plant):
 def test_analysis_predicts_simulation(plant, points, heating):
     """B_bar at half the largest stable value converges; at twice it the loop runs away (held on its branch)."""
     P = heating
-    b_max = an.largest_stable_B(P, 0.05)
+    b_max = tde_loop.largest_stable_B(P, 0.05)
     assert 0.02 < b_max < 0.2
     pd = an.discretize(P, 0.05)
     assert an.closed_loop(pd, an.controller_tf("tde", 0.05, {"B": 0.5 * b_max}))["stable"]
     assert not an.closed_loop(pd, an.controller_tf("tde", 0.05, {"B": 2.0 * b_max}))["stable"]
     held = HELD_BRANCH
-    good = an.simulate_tde(plant, points["heating"], 0.5 * b_max, 0.05, start=held)
-    bad = an.simulate_tde(plant, points["heating"], 2.0 * b_max, 0.05, start=held)
+    good = tde_loop.simulate_tde(plant, points["heating"], 0.5 * b_max, 0.05, start=held)
+    bad = tde_loop.simulate_tde(plant, points["heating"], 2.0 * b_max, 0.05, start=held)
     assert good["tail_rms_error"] < 0.05 and good["tail_voltage_peak_to_peak"] < 0.01
     assert bad["tail_rms_error"] > 5.0 or bad["tail_voltage_peak_to_peak"] > 1.0
 
@@ -203,7 +204,7 @@ def test_characteristic_polynomial_verdicts_equal_the_transfer_function_poles(he
     P = heating
     for dt in (0.02, 0.05, 0.2):
         pd = an.discretize(P, dt)
-        fast = an.tde_loop_stability(pd, dt)
+        fast = tde_loop.tde_loop_stability(pd, dt)
         law = an.controller_tf("tde", dt, {"B": 1.0})               # linear in B (test_tde_law_from_the_declaration)
         for B in np.geomspace(1e-4, 1e-1, 121):
             loop = B * law * pd

@@ -7,7 +7,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from smarobot.analysis import loops
+from smarobot.analysis import figures, loops
 from smarobot.controllers import TimeDelayController
 
 DT = 0.05
@@ -22,7 +22,7 @@ def _loops():
 @pytest.mark.parametrize("kind", ["bode", "nyquist"])
 def test_frequency_plots_have_a_title_and_the_legend_outside_the_axes(kind):
     systems = _loops()
-    fig = loops.frequency_figure(kind, systems, DT, "the heating point")
+    fig = figures.frequency_figure(kind, systems, DT, "the heating point")
     assert f"dt = {DT:g} s" in fig._suptitle.get_text() and "heating point" in fig._suptitle.get_text()
     legend, = fig.legends
     assert [t.get_text() for t in legend.get_texts()] == list(systems)
@@ -34,11 +34,11 @@ def test_frequency_plots_have_a_title_and_the_legend_outside_the_axes(kind):
 
 def test_the_stability_map_names_table_3s_B_as_the_cli_does():
     B_table3 = TimeDelayController.printed_gains["B"]
-    assert loops.table3_B() == B_table3
+    assert figures.table3_B() == B_table3
     smap = np.random.default_rng(0).integers(0, 2, (10, 3))
     B_used = TimeDelayController.params["B"].value          # the default, not Table 3's
     assert not math.isclose(B_used, B_table3)
-    fig = loops.stability_map_figure(smap, np.geomspace(1e-4, 1e-1, 10), (0.02, 0.05, 0.1), B_used)
+    fig = figures.stability_map_figure(smap, np.geomspace(1e-4, 1e-1, 10), (0.02, 0.05, 0.1), B_used)
     texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert texts == [f"Table 3: B = {B_table3:g}", f"this analysis: B = {B_used:g}"]
     lines = {ln.get_label(): ln.get_ydata()[0] for ln in fig.axes[0].get_lines()}
@@ -57,6 +57,6 @@ def test_the_cli_prints_table_3s_B_from_the_same_place(tmp_path, monkeypatch, ca
     monkeypatch.setattr(report, "analyse", lambda *a, **k: done)
     assert main(["analyse", "-o", str(tmp_path), "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert f"Table 3: {loops.table3_B():g})" in out
+    assert f"Table 3: {figures.table3_B():g})" in out
     assert f"the scenario's B_bar: {TimeDelayController.params['B'].value:g}" in out
 
