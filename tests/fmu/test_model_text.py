@@ -8,12 +8,13 @@ import xml.etree.ElementTree as ET
 import zipfile
 
 import numpy as np
-import sympy as sp
 import pytest
+import sympy as sp
 from fmpy import read_model_description, simulate_fmu
 
 from smarobot.fmu.build import BuildError, build_fmu
-from smarobot.fmu.codegen import _c_string, generate
+from smarobot.fmu.codegen import generate
+from smarobot.fmu.cprint import c_string
 from smarobot.models import Block, Diagram, FlatModel, ModelError, Param, Port, State, Variable, When
 
 INJECTION = ('x */ extern int system(const char*); __attribute__((constructor)) static void p(void)'
@@ -208,8 +209,8 @@ NASTY = ["plain", 'quote " backslash \\ end', "??/ trigraph ??=", "*/ comment /*
 
 
 def test_c_string_literals_round_trip_through_the_compiler(tmp_path):
-    """_c_string gives the exact bytes back in C, for any text (here printed by a compiled program)."""
-    body = "\n".join(f'    fputs({_c_string(s)}, stdout); fputc(0, stdout);' for s in NASTY)
+    """c_string gives the exact bytes back in C, for any text (here printed by a compiled program)."""
+    body = "\n".join(f'    fputs({c_string(s)}, stdout); fputc(0, stdout);' for s in NASTY)
     src = tmp_path / "t.c"
     src.write_text(f"#include <stdio.h>\nint main(void) {{\n{body}\n    return 0;\n}}\n", encoding="ascii")
     exe = tmp_path / "t"
@@ -343,7 +344,6 @@ def test_an_equation_c_cannot_print_exactly_is_refused_naming_block_and_equation
 def test_the_same_equations_are_refused_as_python_blocks(case, kw):
     """The native runner (cosim/blocks.py) compiles the same declarations: the same refusal."""
     from smarobot.cosim.blocks import BlockError, native
-
     from smarobot.models import Memory, SampledBlock  # noqa: F401
     blk = equation_block(**kw)
     with pytest.raises((ModelError, BlockError)) as e:
