@@ -27,6 +27,19 @@ MEAS = " (x_meas)"          # the suffix of a metric computed on the sensor's re
 TIE_FLOOR = 0.1             # mm: the paper prints its errors to 0.1 mm
 SETTLED_FOR = 0.1           # the error must stay in its band over at least this last fraction of the window
 POSITION_KINDS = ("rms_error", "max_min_error", "settling_time")
+UNITS = {"rms_error": "mm", "max_min_error": "mm", "settling_time": "s", "stiffness_error": "1e-6 N m2"}
+
+
+def metric_units(sc) -> dict:
+    """{metric name: unit} of a scenario's metrics, the reading's twins ("<name> (x_meas)") and the
+    two columns of a [max, min] metric ("<name> max", "<name> min") included."""
+    out = {}
+    for m in sc.metrics:
+        for name in (m.name, m.name + MEAS) if m.kind in POSITION_KINDS else (m.name,):
+            out[name] = UNITS[m.kind]
+            if m.kind == "max_min_error":
+                out[f"{name} max"] = out[f"{name} min"] = UNITS[m.kind]
+    return out
 SENSOR_VARIABLES = ["flex.adc_bits", "flex.adc_ref", "flex.V_min", "flex.V_max", "flex.N1", "flex.N2", "flex.x_s"]
 
 

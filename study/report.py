@@ -193,6 +193,7 @@ def plot_margins(st: ClaimsStudy, summ: dict, path: Path, batch=None) -> Path:
         ax.set_title(f"{cid}: holds {k['holds']}, ties {k['ties']}, fails {k['fails']}/{c['n']}, "
                      f"not counted {k['unhealthy'] + k['marginal']}", fontsize=8)
         ax.set_xlabel(f"margin [{c['unit']}]", fontsize=8)
+        ax.set_ylabel("configurations", fontsize=8)
         ax.tick_params(labelsize=7)
         if not margins:
             ax.text(0.5, 0.5, "no configuration counted", ha="center", va="center", transform=ax.transAxes,
@@ -201,7 +202,7 @@ def plot_margins(st: ClaimsStudy, summ: dict, path: Path, batch=None) -> Path:
         ax.set_visible(False)
     fig.suptitle(f"Claim margins over {st.samples} configurations (counted where all compared runs are healthy)",
                  fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.97))          # the title above the first row, not over it
     out = save_figure(fig, path, batch=batch)
     plt.close(fig)
     return out

@@ -20,12 +20,14 @@ import io
 import itertools
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from smarobot.cosim.metrics import metric_units
 from smarobot.cosim.results import atomic_write, versions, write_json
+from smarobot.cosim.scenario import from_data
 
 from .engine import Task, metrics_only, run_tasks
 from .overrides import NAME_GRAMMAR, Budget, SweepError, describe, override_path, read_data, typed
@@ -133,6 +135,7 @@ class SweepResult:
     results: list                  # per configuration: {"runs": {controller: summary}} or {"error": ...}
     samples: int | None = None
     seed: int = 0
+    units: dict = field(default_factory=dict)      # column -> unit (the metrics'; cosim/metrics.py UNITS)
 
 
 def sweep(path: str | Path, params: list, samples: int | None = None, seed: int = 0, summarise=metrics_only,
@@ -146,7 +149,8 @@ def sweep(path: str | Path, params: list, samples: int | None = None, seed: int 
     budget.memory(len(configs), [data], workers or os.cpu_count() or 1, f"the sweep of {path}")
     tasks = [Task(path, data, c, label=describe(c)) for c in configs]
     results = run_tasks(tasks, summarise, scheduler=scheduler, workers=workers, progress=progress)
-    return SweepResult(path, params, configs, results, samples, seed)
+    units = {"healthy": "1", **metric_units(from_data(data, path))}
+    return SweepResult(path, params, configs, results, samples, seed, units)
 
 
 def _columns(result: SweepResult) -> tuple:
@@ -193,8 +197,8 @@ def write_sweep(result: SweepResult, out_dir: Path, stem: str, batch=None) -> li
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(header)
-    for row in table:
-        w.writerow([f"{v:.12g}" if isinstance(v, float) else v for v in row])
+    for row in table:            # numbers as every result CSV writes them (cosim/results.py csv_text: repr)
+        w.writerow([repr(v) if isinstance(v, float) else v for v in row])
     text = buf.getvalue().encode()
     csv_path = atomic_write(out_dir / f"{stem}.csv", lambda f: f.write(text), batch)
     meta = {
@@ -202,6 +206,7 @@ def write_sweep(result: SweepResult, out_dir: Path, stem: str, batch=None) -> li
         "params": [{"name": p.name, **({"values": p.values} if p.values is not None else {"lo": p.lo, "hi": p.hi})}
                    for p in result.params],
         "samples": result.samples, "seed": result.seed,
+        "units": {c: result.units[c] for c in header if c in result.units},
         "configurations": [{"index": i, "overrides": c, **r} for i, (c, r) in
                            enumerate(zip(result.configs, result.results))],
         "versions": versions(),

@@ -99,13 +99,14 @@ def plot_sweep(result, path: Path, batch=None) -> Path:
                 ax.scatter([x[k] for k in sick], [y[k] for k in sick], s=14, facecolors="none",
                            edgecolors=colours[c])
             ax.set_xlabel(name, fontsize=8)
-            ax.set_ylabel(metric, fontsize=8)
+            unit = result.units.get(metric)
+            ax.set_ylabel(f"{metric} [{unit}]" if unit else metric, fontsize=8)
             ax.tick_params(labelsize=7)
     if controllers:
         axes[0][0].legend(fontsize=7)
     fig.suptitle(f"{Path(result.scenario).name}: {len(result.configs)} configurations (hollow: unhealthy run)",
                  fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_figheight()))    # the title above the first row
     out = save_figure(fig, path, batch=batch)
     plt.close(fig)
     return out

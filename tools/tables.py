@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import math
 
-from smarobot.cosim.metrics import MEAS, POSITION_KINDS
+from smarobot.cosim.metrics import MEAS, POSITION_KINDS, UNITS
 
 
 def format_table(sc, runs: list) -> list[str]:
     """Our metrics with the paper's beside them: one row per metric (on the true position x), ours | paper
     per controller, and a row of the same metric on the sensor's reading x_meas, the paper's beside it too."""
-    unit = {"rms_error": "mm", "max_min_error": "mm", "settling_time": "s", "stiffness_error": "1e-6 N m2"}
-
     def fmt(v):
         if v is None:
             return "-"
@@ -23,7 +21,7 @@ def format_table(sc, runs: list) -> list[str]:
     rows = []                  # (metric label, [(ours, paper) per controller])
     for m in sc.metrics:
         for name in (m.name, m.name + MEAS) if m.kind in POSITION_KINDS else (m.name,):
-            rows.append((f"{name} [{unit[m.kind]}]",
+            rows.append((f"{name} [{UNITS[m.kind]}]",
                          [(fmt(r.metrics.get(name)), fmt(m.paper.get(r.controller))) for r in runs]))
     # every column as wide as its widest cell, and the "|" of a controller's column in one place in
     # every row: a long metric name or value never pushes a row out of line

@@ -223,6 +223,33 @@ def test_sweep_files(sweeps, tmp_path):
     assert [c["overrides"] for c in doc["configurations"]] == one.configs
     assert doc["configurations"][3]["runs"]["tde"]["metrics"]["e_RMS 12-24 s"] == \
         one.results[3]["runs"]["tde"]["metrics"]["e_RMS 12-24 s"]
+    # every number reads back as the same double, as in every result CSV; the units in the JSON
+    column = rows[0].index("e_RMS 12-24 s")
+    assert rows[8][3] == "tde" and float(rows[8][column]) == one.results[3]["runs"]["tde"]["metrics"]["e_RMS 12-24 s"]
+    assert doc["units"] == {"healthy": "1", "e_RMS 12-24 s": "mm", "e_RMS 12-24 s (x_meas)": "mm",
+                            "max/min 2-24 s max": "mm", "max/min 2-24 s min": "mm",
+                            "max/min 2-24 s (x_meas) max": "mm", "max/min 2-24 s (x_meas) min": "mm"}
+
+
+def test_the_sweep_figure_names_units_and_keeps_its_title_above_the_axes(sweeps, tmp_path):
+    from smarobot.cosim.results import pyplot
+    from smarobot.tools.study import plot_sweep
+
+    plt = pyplot()
+    captured = []
+    real = plt.close
+    plt.close = lambda fig=None: captured.append(fig)
+    try:
+        plot_sweep(sweeps[0], tmp_path / "s.png")
+    finally:
+        plt.close = real
+    fig = captured[0]
+    labels = [ax.get_ylabel() for ax in fig.axes if ax.get_visible()]
+    assert labels and all(label.endswith("[mm]") for label in labels)
+    fig.canvas.draw()
+    top = max(ax.get_tightbbox().y1 for ax in fig.axes)
+    assert fig._suptitle.get_window_extent().y0 >= top - 1.0       # the title does not sit on the first row
+    real(fig)
 
 
 # -- the budget: refused at once, before any configuration is made ---------------------------------------------------
