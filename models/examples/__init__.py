@@ -1,4 +1,7 @@
-"""Canonical small models in the block language; the FMU exporter is tested on them."""
+"""Canonical small models in the block language; the FMU exporter is tested on them.
+
+Each file imports only `smarobot.models` (no relative imports), so a copy of it anywhere is a
+starting point for a model of your own (`smarobot export copy.py:Class`)."""
 
 from .bouncing_ball import BouncingBall
 from .first_order_lag import FirstOrderLag

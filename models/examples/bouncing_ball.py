@@ -1,7 +1,6 @@
 """A bouncing ball: a state event that re-initialises a continuous state."""
 
-from ..block import FALLING, Block, Param, Port, State, When
-from ..diagram import Diagram
+from smarobot.models import FALLING, Block, Diagram, Param, Port, State, When
 
 
 class Ball(Block):

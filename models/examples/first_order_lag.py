@@ -1,7 +1,6 @@
 """A gain feeding a first-order lag: the smallest diagram with a connection."""
 
-from ..block import Block, Param, Port, State
-from ..diagram import Diagram
+from smarobot.models import Block, Diagram, Param, Port, State
 
 
 class Gain(Block):

@@ -1,10 +1,8 @@
 """A sampled PI controller closing the loop around a first-order lag: discrete and
 continuous blocks in one diagram (time events at every sample instant)."""
 
-from ..block import Memory, Param, Port
-from ..diagram import Diagram
-from ..sampled import SampledBlock, clip
-from .first_order_lag import Lag
+from smarobot.models import Diagram, Memory, Param, Port, SampledBlock, clip
+from smarobot.models.examples.first_order_lag import Lag
 
 
 class SampledPI(SampledBlock):

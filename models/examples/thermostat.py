@@ -1,7 +1,6 @@
 """A room heated through a relay with hysteresis: memory states switched by events."""
 
-from ..block import RISING, Block, Memory, Param, Port, State, When
-from ..diagram import Diagram
+from smarobot.models import RISING, Block, Diagram, Memory, Param, Port, State, When
 
 
 class HeatedRoom(Block):

@@ -1,7 +1,6 @@
 """The Van der Pol oscillator, forced by an input: a nonlinear, non-stiff benchmark."""
 
-from ..block import Block, Param, Port, State
-from ..diagram import Diagram
+from smarobot.models import Block, Diagram, Param, Port, State
 
 
 class VanDerPolOscillator(Block):
