@@ -17,6 +17,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -75,7 +76,9 @@ def test_every_readme_block_runs(tmp_path):
         else:
             assert name, f"README.md line {line}: a ```{lang} block that is neither run nor a named file"
             continue
+        start = time.perf_counter()
         done = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        print(f"README.md line {line} ({lang}): {time.perf_counter() - start:.1f} s")    # pytest -s shows the costs
         assert done.returncode == 0, f"README.md line {line} ({lang}) failed:\n{done.stdout[-2000:]}\n{done.stderr[-3000:]}"
         assert "Traceback" not in done.stderr, f"README.md line {line}:\n{done.stderr[-3000:]}"
         ran += 1
