@@ -19,7 +19,7 @@
     kind = "open_loop"
     pulses = [[100, 120, 1.2]]        # [start, stop, current A]; closed_loop: segments [start, stop, expr]
 
-    [controller.tde]                  # parameter overrides, per controller (also stiffness, reader,
+    [controller.tde]                  # parameter overrides, per controller (also stiffness_controller, reader,
     B = 0.02                          # estimator: start values of the controller-side SMA-3 model)
 
     [[metrics]]                       # rms_error | max_min_error | settling_time | stiffness_error
