@@ -74,10 +74,10 @@ def with_gains(data: dict, gains: str) -> dict:
 def run_claims(samples: int = DEFAULT_SAMPLES, seed: int = 0, scenarios_dir: str | Path = "scenarios",
                scheduler: str | None = None, workers: int | None = None, progress: bool = True,
                claims: tuple = CLAIMS, unknowns: tuple = UNKNOWNS, gains: str = "default",
-               budget=None) -> ClaimsStudy:
+               budget=None, fast: bool = True) -> ClaimsStudy:
     """Every study once as written (the nominal configuration) and in `samples` drawn
     configurations, on Dask; each claim evaluated per configuration, every position controller
-    under the gain set `gains`."""
+    under the gain set `gains`; each loop as its loop FMU (fast=False: on the Python master)."""
 
 
     if samples < 1:
@@ -96,13 +96,13 @@ def run_claims(samples: int = DEFAULT_SAMPLES, seed: int = 0, scenarios_dir: str
     for k, s in studies.items():
         path, data, _ = base[k]
         tasks.append(Task(str(path), data, {}, label=f"{k} nominal",
-                          summarise=functools.partial(summarise, force_window=s.force_window)))
+                          summarise=functools.partial(summarise, force_window=s.force_window), fast=fast))
     for i, config in enumerate(configs):
         for k, s in studies.items():
             path, data, _ = base[k]
             tasks.append(Task(str(path), data, overrides(data, config, nominal_start, unknowns),
                               label=f"{k} configuration {i + 1}/{samples}",
-                              summarise=functools.partial(summarise, force_window=s.force_window)))
+                              summarise=functools.partial(summarise, force_window=s.force_window), fast=fast))
     start = time.perf_counter()
     with dask_client(scheduler, workers) as client:
         n_workers = len(client.scheduler_info().get("workers", {}))

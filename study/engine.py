@@ -7,6 +7,11 @@ variant and runs one scenario for one step per distinct scenario file: that buil
 the first calibration in build/, so no worker builds an FMU; the calibration of every further
 distinct plant configuration is computed once, by one task the runs of that plant wait for
 (`plant_key`), and read from build/calibration/ by the others.
+
+Each controller's loop runs as its whole-loop FMU (cosim/loop_run.py; `Task.fast`, the default)
+or on the Python master (fast=False, `smarobot claims/sweep --master`). The loop FMUs, one per
+loop structure, are built by one task per scenario file the file's runs wait for, before any
+run: a worker never compiles while another waits for its result.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import os
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
+from smarobot.cosim.loop_run import prepare_fast, run_scenario_fast
 from smarobot.cosim.master import Progress
 from smarobot.cosim.runner import check, prepare, run_scenario
 from smarobot.cosim.scenario import from_data
@@ -35,6 +41,7 @@ class Task:
     label: str = ""
     workdir: str = ""
     summarise: object = None       # overrides run_tasks' summarise for this task (a picklable callable)
+    fast: bool = True              # each loop as its loop FMU (cosim/loop_run.py); False: the Python master
 
     def scenario(self):
         return variant(self.data, self.path, self.overrides)
@@ -54,7 +61,8 @@ def run_task(task: Task, summarise=metrics_only, *after) -> dict:
     _enter(task.workdir)
     try:
         sc = task.scenario()
-        return {"runs": (task.summarise or summarise)(sc, run_scenario(sc, progress=False))}
+        runs = run_scenario_fast(sc) if task.fast else run_scenario(sc, progress=False)
+        return {"runs": (task.summarise or summarise)(sc, runs)}
     except Exception as e:            # noqa: BLE001 - recorded per configuration, reported by the caller
         return {"error": f"{type(e).__name__}: {e}"}
 
@@ -64,6 +72,16 @@ def warm_task(task: Task) -> str:
     _enter(task.workdir)
     try:
         prepare(from_data(apply_overrides(task.data, task.overrides, task.path), task.path))
+    except Exception as e:            # noqa: BLE001 - the runs themselves will report it
+        return f"{type(e).__name__}: {e}"
+    return ""
+
+
+def build_task(task: Task) -> str:
+    """Build the loop FMUs of a task's scenario (cosim/loop_run.py prepare_fast), before its runs."""
+    _enter(task.workdir)
+    try:
+        prepare_fast(task.scenario())
     except Exception as e:            # noqa: BLE001 - the runs themselves will report it
         return f"{type(e).__name__}: {e}"
     return ""
@@ -151,7 +169,7 @@ def run_tasks(tasks: list, summarise=metrics_only, scheduler: str | None = None,
 def _submit(client, tasks, summarise, first_keys, progress, Progress) -> list:
     from distributed import as_completed
 
-    warm = {}
+    warm, built = {}, {}
     futures = []
     for i, t in enumerate(tasks):
         key = plant_key(t)
@@ -160,6 +178,10 @@ def _submit(client, tasks, summarise, first_keys, progress, Progress) -> list:
             if key not in warm:
                 warm[key] = client.submit(warm_task, t, pure=False)
             deps = (warm[key],)
+        if t.fast:
+            if t.path not in built:       # the file's loop FMUs, built once before its runs
+                built[t.path] = client.submit(build_task, t, pure=False)
+            deps += (built[t.path],)
         futures.append(client.submit(run_task, t, summarise, *deps, pure=False))
     index = {f.key: i for i, f in enumerate(futures)}
     bar = Progress(len(futures), enabled=progress)
@@ -172,5 +194,5 @@ def _submit(client, tasks, summarise, first_keys, progress, Progress) -> list:
             results.append(f.result())
         except Exception as e:        # noqa: BLE001 - a worker that died (KilledWorker) or a lost task
             results.append({"error": f"{type(e).__name__}: {e}"})
-    client.cancel(list(warm.values()) + futures)
+    client.cancel(list(warm.values()) + list(built.values()) + futures)
     return results

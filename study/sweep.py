@@ -137,14 +137,15 @@ class SweepResult:
 
 def sweep(path: str | Path, params: list, samples: int | None = None, seed: int = 0, summarise=metrics_only,
           scheduler: str | None = None, workers: int | None = None, progress: bool = True,
-          budget: Budget = Budget()) -> SweepResult:
+          budget: Budget = Budget(), fast: bool = True) -> SweepResult:
     """Run the scenario's controllers in every configuration of `params` (Param objects); the
-    configuration count and the estimated memory are checked against `budget` first."""
+    configuration count and the estimated memory are checked against `budget` first. Each loop
+    runs as its loop FMU (fast=False: on the Python master)."""
     path = str(path)
     data = read_data(path)
     configs = configurations(params, samples, seed, budget)
     budget.memory(len(configs), [data], workers or os.cpu_count() or 1, f"the sweep of {path}")
-    tasks = [Task(path, data, c, label=describe(c)) for c in configs]
+    tasks = [Task(path, data, c, label=describe(c), fast=fast) for c in configs]
     results = run_tasks(tasks, summarise, scheduler=scheduler, workers=workers, progress=progress)
     return SweepResult(path, params, configs, results, samples, seed)
 

@@ -334,6 +334,8 @@ def parser() -> argparse.ArgumentParser:
         q.add_argument("--workers", type=int, help="local cluster size (default: the number of cores)")
         q.add_argument("-o", "--output", default=out, help=f"output folder (default: {out})")
         q.add_argument("--quiet", action="store_true", help="no progress bar")
+        q.add_argument("--master", action="store_true", help="run every loop on the Python master (default: each "
+                       "loop as its whole-loop FMU where it can be one, docs/claims.md \"Speed\")")
         q.add_argument("--max-configurations", type=int, default=MAX_CONFIGURATIONS, metavar="N",
                        help=f"refuse more configurations than this (default {MAX_CONFIGURATIONS})")
         q.add_argument("--max-memory", type=_positive, default=MAX_MEMORY_GIB, metavar="GIB",

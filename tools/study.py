@@ -22,7 +22,8 @@ def cmd_sweep(args) -> int:
     budget.memory(n, [read_data(args.scenario)], args.workers or os.cpu_count() or 1, f"the sweep of {args.scenario}")
     out = prepare_folder(args.output)
     result = sweep(args.scenario, params, samples=args.samples, seed=args.seed, summarise=summarise,
-                   scheduler=args.scheduler, workers=args.workers, progress=not args.quiet, budget=budget)
+                   scheduler=args.scheduler, workers=args.workers, progress=not args.quiet, budget=budget,
+                   fast=not args.master)
     stem = f"{Path(args.scenario).stem}_sweep"
     with Batch() as batch:                          # CSV, JSON and PNG appear together or not at all
         paths = write_sweep(result, out, stem, batch)
@@ -121,7 +122,7 @@ def cmd_claims(args) -> int:
     out = prepare_folder(args.output)
     st = run_claims(samples=args.samples, seed=args.seed, scenarios_dir=args.scenarios_dir,
                     scheduler=args.scheduler, workers=args.workers, progress=not args.quiet, gains=args.gains,
-                    budget=budget)
+                    budget=budget, fast=not args.master)
     paths = write_report(st, out)
     summ = summary(st)
     print(f"{st.samples} configurations (seed {st.seed}, {st.gains} gains), {st.wall_time:.0f} s on "
