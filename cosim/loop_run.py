@@ -77,7 +77,8 @@ def _class_key(cls: type) -> list:
     file's contents (it is not among the sources _sources_mtime watches)."""
     chain = [f"{c.__module__}.{c.__qualname__}" for c in cls.__mro__ if issubclass(c, Block)]
     decl = [repr(getattr(cls, g)) for g in ("params", "inputs", "outputs", "states", "memories")]
-    data = [repr(getattr(cls, a, None)) for a in ("formula", "formulas", "shape")]
+    data = [repr(v) for v in (getattr(cls, a, None) for a in ("formula", "formulas", "lifted_shape"))
+            if isinstance(v, (str, tuple))]
     own = []
     if not cls.__module__.startswith("smarobot."):
         try:
@@ -171,7 +172,7 @@ def _lifted_class(shape: str, n: int, base: sp.Expr) -> type:
                                                                                           True))
                     for j, name in enumerate(POSITION_OUTPUTS)}
 
-    LiftedExprReference.shape = shape
+    LiftedExprReference.lifted_shape = shape
     return LiftedExprReference
 
 
