@@ -97,10 +97,10 @@ def _moved(decl: Param) -> float:
     return decl.value
 
 
-def _equations(blk: Block) -> str:
+def _equations(blk: Block) -> tuple:
+    """A block's equations, compared structurally (==; srepr would take seconds on the plant's)."""
     eq = block_equations(blk)
-    return sp.srepr([sorted(eq[k].items()) for k in ("deriv", "out")] + [eq["events"], sorted((eq["sample"] or
-                                                                                              {}).items())])
+    return eq["deriv"], eq["out"], eq["events"], eq["sample"]
 
 
 @functools.lru_cache(maxsize=None)
