@@ -265,7 +265,9 @@ def run_loop(sc: Scenario, ls, loops: Loops, progress: bool = False) -> Run:
     fmu, name = instance(ld, key), ls.name
     try:
         result = _run(fmu, start_values(ld), cosim.signals, sc.dt, sc.duration, progress)
-    except FmuError as e:
+    except FmuError as e:            # an instance in the error state is not reset: the next run opens a new one
+        _instances.pop(key, None)
+        fmu.close()
         raise FmuError(f"{sc.key(f'the run with {name}')}: {e}") from None
     result.units.update({s: cosim.units.get(s, "") for s in cosim.signals})
     try:
