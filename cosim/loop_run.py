@@ -50,17 +50,15 @@ from smarobot.fmu.build import build_fmu
 from smarobot.models.block import Block, ModelError, Param
 from smarobot.models.diagram import block_equations
 
-from . import loop
 from .ablations import ABLATIONS, applies, variant
 from .assembly import Loops, open_loops
 from .cache import BUILD
 from .checks import budget
 from .loop_fmu import LoopFmuError, translate
 from .master import Result
-from .metrics import compute_metrics, tie_bands
 from .plant import FmuError, FmuPlant
-from .runner import Run, run_scenario
-from .scenario import Scenario, ScenarioError
+from .runner import Run, finished, run_scenario
+from .scenario import Scenario
 
 LOOP_BUILD = "loops"          # build/loops/<model>-<key>.fmu
 _instances: dict = {}         # structure key -> FmuPlant: one per structure in this process
@@ -269,12 +267,7 @@ def run_loop(sc: Scenario, ls, loops: Loops, progress: bool = False) -> Run:
         fmu.close()
         raise FmuError(f"{sc.key(f'the run with {name}')}: {e}") from None
     result.units.update({s: cosim.units.get(s, "") for s in cosim.signals})
-    try:
-        shown = loop.plot_scales(ls.cls, sc.plant.parameters)
-    except loop.ControllerFailure as e:
-        raise ScenarioError(f"{sc.key(f'the run with {name}')}: {e}") from None
-    return Run(name, result, compute_metrics(sc, result, fmu), fmu.path, fmu.md.guid, shown,
-               tie_bands(sc, result, fmu))
+    return finished(sc, ls, result, fmu)
 
 
 def _run(fmu: FmuPlant, start: dict, signals: list, dt: float, duration: float, progress: bool) -> Result:

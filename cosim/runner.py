@@ -102,12 +102,18 @@ def _run(sc: Scenario, ls: LoopSpec, loops: Loops, progress: bool) -> Run:
         raise _block_failure(sc, ls, e) from None
     except loop.ControllerFailure as e:
         raise ScenarioError(f"{sc.key(f'the run with {name}')}: {e}") from None
+    return finished(sc, ls, result, plant)
+
+
+def finished(sc: Scenario, ls: LoopSpec, result, plant) -> Run:
+    """The Run of a loop's result: its metrics and tie bands (`plant`: the FMU whose parameters they
+    read, the plant's or the loop FMU's) and what the controller declares to plot."""
     try:
         shown = loop.plot_scales(ls.cls, sc.plant.parameters)
     except loop.ControllerFailure as e:
-        raise ScenarioError(f"{sc.key(f'the run with {name}')}: {e}") from None
-    return Run(name, result, compute_metrics(sc, result, plant), plant.path, plant.md.guid, shown,
+        raise ScenarioError(f"{sc.key(f'the run with {ls.name}')}: {e}") from None
+    return Run(ls.name, result, compute_metrics(sc, result, plant), plant.path, plant.md.guid, shown,
                tie_bands(sc, result, plant))
 
 
-__all__ = ["Run", "check", "prepare", "run_scenario"]     # check: cosim/checks.py's, here for callers of run
+__all__ = ["Run", "check", "finished", "prepare", "run_scenario"]     # check: cosim/checks.py's, here for callers of run
