@@ -114,6 +114,27 @@ def check_text(text, what: str, limit: int = MAX_DESCRIPTION) -> str:
     return text
 
 
+EXPERIMENT_KEYS = ("start_time", "stop_time", "step_size", "tolerance")
+
+
+def check_experiment(exp: dict, where: str) -> None:
+    """A diagram's default experiment: known keys, finite numbers, a tolerance in (0, 1), a positive
+    step and a stop not before the start."""
+    def fail(msg):
+        raise ModelError(f"{where}: {msg}")
+    for key, value in exp.items():
+        if key not in EXPERIMENT_KEYS:
+            fail(f"experiment: unknown key {key!r} (known: {', '.join(EXPERIMENT_KEYS)})")
+        if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)):
+            fail(f"experiment[{key!r}]: expected a finite number, got {value!r}")
+    if not 0 < exp.get("tolerance", 1e-6) < 1:
+        fail(f"experiment['tolerance']: must lie in (0, 1), got {exp['tolerance']}")
+    if exp.get("step_size", 1.0) <= 0:
+        fail(f"experiment['step_size']: must be positive, got {exp['step_size']}")
+    if "stop_time" in exp and exp["stop_time"] < exp.get("start_time", 0.0):
+        fail(f"experiment: stop_time {exp['stop_time']} is before start_time {exp.get('start_time', 0.0)}")
+
+
 def check_unit_text(unit, what: str) -> str:
     """The text rule for a unit string: printable, at most MAX_UNIT characters, no spaces."""
     check_text(unit, what, MAX_UNIT)

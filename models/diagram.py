@@ -19,16 +19,14 @@ of the flat model with a counter memory.
 
 from __future__ import annotations
 
+import warnings
+
 import sympy as sp
 from sympy.core.relational import Relational
 from sympy.logic.boolalg import BooleanAtom, BooleanFunction
 
-import math
-import numbers
-import warnings
-
-from .block import (RESERVED_NAMES, TIME, Block, ModelError, Namespace, When, shown_name, check_model_name, check_name,
-                    check_text, symbol)
+from .block import (RESERVED_NAMES, TIME, Block, ModelError, Namespace, When, check_experiment, check_model_name,
+                    check_name, check_text, shown_name, symbol)
 from .equations import NotAnExpression, as_expression, problem, replace_literally
 from .errors import describe
 from .flat import Clock, Event, FlatModel, Variable
@@ -80,9 +78,6 @@ def _first_line(doc: str | None) -> str:
     return (doc or "").strip().splitlines()[0].strip() if (doc or "").strip() else ""
 
 
-EXPERIMENT_KEYS = ("start_time", "stop_time", "step_size", "tolerance")
-
-
 class _Compiler:
     def __init__(self, diagram: Diagram):
         self.d = diagram
@@ -96,18 +91,7 @@ class _Compiler:
         """The diagram's own name, description and default experiment."""
         check_model_name(self.d.name, "diagram name")
         check_text(self.d.description, f"{self.where}: description")
-        exp = self.d.experiment
-        for key, value in exp.items():
-            if key not in EXPERIMENT_KEYS:
-                self.fail(f"experiment: unknown key {key!r} (known: {', '.join(EXPERIMENT_KEYS)})")
-            if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)):
-                self.fail(f"experiment[{key!r}]: expected a finite number, got {value!r}")
-        if not 0 < exp.get("tolerance", 1e-6) < 1:
-            self.fail(f"experiment['tolerance']: must lie in (0, 1), got {exp['tolerance']}")
-        if exp.get("step_size", 1.0) <= 0:
-            self.fail(f"experiment['step_size']: must be positive, got {exp['step_size']}")
-        if "stop_time" in exp and exp["stop_time"] < exp.get("start_time", 0.0):
-            self.fail(f"experiment: stop_time {exp['stop_time']} is before start_time {exp.get('start_time', 0.0)}")
+        check_experiment(self.d.experiment, self.where)
 
     # -- step 1: each block's own equations, in its own symbols --------------------
     def run(self) -> FlatModel:
