@@ -333,8 +333,10 @@ def test_an_unknown_without_its_variable_is_an_error():
 @pytest.fixture(scope="module")
 def claims_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("claims")
+    # --master: the engine end to end without compiling the 14 loop FMUs (tests/study/test_fast_runs.py's)
     p = subprocess.run([sys.executable, "-m", "smarobot.tools.cli", "claims", "--samples", "2", "--seed", "1",
-                        "--workers", "2", "--quiet", "-o", str(out), "--scenarios-dir", str(ROOT / "scenarios")],
+                        "--master", "--workers", "2", "--quiet", "-o", str(out),
+                        "--scenarios-dir", str(ROOT / "scenarios")],
                        capture_output=True, text=True, cwd=ROOT)
     return p, out
 

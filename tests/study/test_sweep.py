@@ -174,11 +174,11 @@ def test_a_failing_configuration_is_recorded_not_raised(tiny):
 def sweeps(tiny):
     from distributed import LocalCluster
 
-    params = [parse_param(p) for p in PARAMS]
-    one = sweep(tiny, params, workers=1, progress=False)
-    two = sweep(tiny, params, workers=2, progress=False)
+    params = [parse_param(p) for p in PARAMS]      # on the master: the engine, not the loop FMUs (test_fast_runs.py)
+    one = sweep(tiny, params, workers=1, progress=False, fast=False)
+    two = sweep(tiny, params, workers=2, progress=False, fast=False)
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        remote = sweep(tiny, params, scheduler=cluster.scheduler_address, progress=False)
+        remote = sweep(tiny, params, scheduler=cluster.scheduler_address, progress=False, fast=False)
     return one, two, remote
 
 
