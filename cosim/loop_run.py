@@ -50,14 +50,13 @@ from smarobot.fmu.build import build_fmu
 from smarobot.models.block import Block, ModelError, Param
 from smarobot.models.diagram import block_equations
 
-from .ablations import ABLATIONS, applies, variant
 from .assembly import Loops, open_loops
 from .cache import BUILD
 from .checks import budget
 from .loop_fmu import LoopFmuError, translate
 from .master import Result
 from .plant import FmuError, FmuPlant
-from .runner import Run, finished, run_scenario
+from .runner import Run, ablation_runs, finished, run_scenario
 from .scenario import Scenario
 
 LOOP_BUILD = "loops"          # build/loops/<model>-<key>.fmu
@@ -294,12 +293,7 @@ def run_scenario_fast(sc: Scenario, progress: bool = False) -> list:
     ablations on the master."""
     with open_loops(sc) as loops:
         runs = [run_loop(sc, ls, loops, progress) for ls in sc.loops]
-    for a in sc.ablations:
-        for ls in sc.loops:
-            if applies(ABLATIONS[a], ls.reads_estimate, ls.closed_loop):
-                run = run_scenario(variant(sc, ls.controller, ABLATIONS[a]), progress)[0]
-                runs.append(dataclasses.replace(run, controller=f"{run.controller}+{a}"))
-    return runs
+    return runs + ablation_runs(sc, progress)
 
 
 def prepare_fast(sc: Scenario) -> None:

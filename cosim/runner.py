@@ -65,7 +65,8 @@ def _formula_key(sc: Scenario, text) -> str:
 def prepare(sc: Scenario) -> None:
     """Build (or find in build/) everything the scenario's runs share: its FMUs and the plant's
     calibration; a sweep does this once per plant configuration before its runs."""
-    open_loops(sc).close()
+    with open_loops(sc) as loops:
+        loops.cal                             # noqa: B018 - computed (or read) now: Loops computes it lazily
 
 
 def run_scenario(sc: Scenario, progress: bool = True, loops: Loops | None = None) -> list:
@@ -77,6 +78,13 @@ def run_scenario(sc: Scenario, progress: bool = True, loops: Loops | None = None
             runs = [_run(sc, ls, own, progress) for ls in sc.loops]
     else:
         runs = [_run(sc, ls, loops, progress) for ls in sc.loops]
+    return runs + ablation_runs(sc, progress)
+
+
+def ablation_runs(sc: Scenario, progress: bool = True) -> list:
+    """Each of the scenario's ablations (cosim/ablations.py) run on the master for every controller
+    it applies to, named "<controller>+<ablation>"."""
+    runs = []
     for a in sc.ablations:
         ablation = ABLATIONS[a]
         for ls in sc.loops:
@@ -116,4 +124,4 @@ def finished(sc: Scenario, ls: LoopSpec, result, plant) -> Run:
                tie_bands(sc, result, plant))
 
 
-__all__ = ["Run", "check", "finished", "prepare", "run_scenario"]     # check: cosim/checks.py's, here for callers of run
+__all__ = ["Run", "ablation_runs", "check", "finished", "prepare", "run_scenario"]     # check: cosim/checks.py's, here for callers of run

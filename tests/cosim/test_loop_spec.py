@@ -99,3 +99,16 @@ def test_the_loop_spec_names_each_node_once(tmp_path):
     assert not sc.loop("estimated_force").estimator          # closed loop: S_b_est is the self-sensing's S_a
     with pytest.raises(KeyError):
         sc.loop("tde")
+
+
+def test_prepare_computes_the_calibration_a_sweep_warms(tmp_path, monkeypatch):
+    """Loops calibrate on first use; a sweep's warm-up (runner.prepare) must still compute it."""
+    from smarobot.cosim import runner
+
+    calls = []
+    real = assembly.plant_calibration
+    monkeypatch.setattr(assembly, "plant_calibration", lambda sc, plant: calls.append(sc) or real(sc, plant))
+    (tmp_path / "mine.py").write_text(CONTROLLER_FILE)
+    (tmp_path / "s.toml").write_text(SCENARIO)
+    runner.prepare(load(tmp_path / "s.toml"))
+    assert len(calls) == 1
