@@ -105,10 +105,12 @@ def _read_fmu(c: Component) -> _Fmu:
         with zipfile.ZipFile(c.fmu) as z:
             root = ET.fromstring(z.read("modelDescription.xml"))
     except (OSError, zipfile.BadZipFile, KeyError, ET.ParseError) as e:
-        raise SspError(f"{where}: expected an FMU archive with a modelDescription.xml ({type(e).__name__}: {e})") from None
-    if root.get("fmiVersion") != "2.0" or root.find("CoSimulation") is None:
+        raise SspError(f"{where}: expected an FMU archive with a modelDescription.xml "
+                       f"({type(e).__name__}: {e})") from None
+    cs = root.find("CoSimulation") is not None
+    if root.get("fmiVersion") != "2.0" or not cs:
         raise SspError(f"{where}: expected an FMI 2.0 CoSimulation FMU, got fmiVersion "
-                       f"{root.get('fmiVersion')!r}{'' if root.find('CoSimulation') is not None else ' without CoSimulation'}")
+                       f"{root.get('fmiVersion')!r}{'' if cs else ' without CoSimulation'}")
     variables = {}
     for sv in root.iter("ScalarVariable"):
         kind = next(iter(sv), None)
@@ -228,8 +230,8 @@ def _ssd(name, description, components, fmus, connections, start_time, stop_time
                 # a unit is referenced only where it can also be defined (ssd:Units needs its base units)
                 if v.type == "Real" and v.unit is not None and v.unit in fmu.units:
                     if used_units.setdefault(v.unit, fmu.units[v.unit]) != fmu.units[v.unit]:
-                        raise SspError(f"component {c.name!r}: unit {v.unit!r} of {n!r}: expected the same "
-                                       f"definition as in the other FMUs, got {fmu.units[v.unit]} vs {used_units[v.unit]}")
+                        raise SspError(f"component {c.name!r}: unit {v.unit!r} of {n!r}: expected the same definition "
+                                       f"as in the other FMUs, got {fmu.units[v.unit]} vs {used_units[v.unit]}")
                     kind.set("unit", v.unit)
         if c.parameters:
             bindings = ET.SubElement(comp, _tag(SSD, "ParameterBindings"))
@@ -257,7 +259,8 @@ def _ssv(c: Component) -> ET.Element:
     root = ET.Element(_tag(SSV, "ParameterSet"), version="1.0", name=c.name)   # libcosim requires the name
     params = ET.SubElement(root, _tag(SSV, "Parameters"))
     for p, value in c.parameters.items():
-        ET.SubElement(ET.SubElement(params, _tag(SSV, "Parameter"), name=p), _tag(SSV, "Real"), value=repr(float(value)))
+        parameter = ET.SubElement(params, _tag(SSV, "Parameter"), name=p)
+        ET.SubElement(parameter, _tag(SSV, "Real"), value=repr(float(value)))
     return root
 
 
@@ -276,7 +279,8 @@ def write_ssp(path, name: str, components, connections, start_time: float, stop_
         raise SspError(f"path {str(path)!r}: expected a file name ending in .ssp")
     components, connections = list(components), [tuple(c) if isinstance(c, list) else c for c in connections]
     if not isinstance(description, str) or not description.replace("\n", " ").isprintable():
-        raise SspError(f"description {shown(description)}: expected printable text")   # XML 1.0 holds no control characters
+        # XML 1.0 cannot hold control characters
+        raise SspError(f"description {shown(description)}: expected printable text")
     fmus = _check(name, components, connections, start_time, stop_time, step_size)
     ssd = _xml(_ssd(name, description, components, fmus, connections, start_time, stop_time, step_size))
     if not path.parent.is_dir() or path.is_dir():

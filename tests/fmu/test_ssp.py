@@ -43,8 +43,9 @@ def loop_ssp(fmus, path, params=PARAMS, **kw):
 
 
 def libcosim(path, steps, zero_first=True):
-    """{"ns": libcosim's time at the end, "pi.u", "plant.y", "pi.Kp", "lag.T"} after each of `steps` steps of libcosim's execution of
-    the archive. zero_first: the connected inputs are 0 in the first step, as fmpy has them."""
+    """{"ns": libcosim's time at the end, "pi.u", "plant.y", "pi.Kp", "lag.T": after each of `steps` steps}
+    of libcosim's execution of the archive. zero_first: the connected inputs are 0 in the first step, as in
+    fmpy (libcosim would give them the initial outputs: 1.0 for pi.u, its sample at t = 0)."""
     log_output_level(CosimLogLevel.ERROR)
     ex = CosimExecution.from_ssp_file(str(path))          # the .ssp itself: libcosim unzips it
     slave = {s.name.decode(): s.index for s in ex.slave_infos()}
@@ -86,7 +87,8 @@ def test_archive_holds_the_system(fmus, tmp_path):
     assert [(c.name, c.kind) for c in pi.connectors] == [("y", "input"), ("u", "output")]   # r: not connected
     assert [(c.name, c.kind) for c in plant.connectors] == [("u", "input"), ("y", "output")]
     assert [b.source for b in plant.parameterBindings] == ["resources/plant.ssv"]
-    assert [(p.name, float(p.value)) for p in plant.parameterBindings[0].parameterValues[0].parameters] == [("lag.T", 0.3)]
+    bound = plant.parameterBindings[0].parameterValues[0].parameters
+    assert [(p.name, float(p.value)) for p in bound] == [("lag.T", 0.3)]
     assert [(u.name, u.kg, u.m, u.s, u.A) for u in ssd.units] == [("V", 1, 2, -3, -1)]
     root = ET.fromstring(z.read("SystemStructure.ssd"))
     assert root.find(f"{{{SSD}}}System//{{{SSD}}}Connector/{{{SSC}}}Real").get("unit") == "V"
