@@ -316,9 +316,13 @@ int instance_do_step(ModelInstance *c, double t_end) {
     if (event_instant(c)) return -1;
     while (c->d.time < t_end) {
         /* One stretch per sample instant: the solver lands on it exactly. An instant within
-         * SAMPLE_TOL of t_end is taken at t_end, so the outputs there are those after it. */
+         * SAMPLE_TOL of t_end ends the step, so the outputs at t_end are those after it; it is
+         * taken at the instant's own time, not at t_end: an importer that sums its steps (fmpy's
+         * simulate_ssp) ends a step some ulps off the instant, and a block evaluated there would
+         * read a reference or schedule on the wrong side of its edge. */
         double t_stop = t_end, tn = next_sample_time(c);
-        if (tn < t_end - sample_tol(t_end)) t_stop = tn;
+        int ends_on_instant = N_CLOCKS > 0 && fabs(tn - t_end) <= sample_tol(t_end);
+        if (tn < t_end - sample_tol(t_end) || ends_on_instant) t_stop = tn;
         while (c->d.time < t_stop) {
             SolverResult res = solver_advance(&run, &c->d.solver, &c->d.time, t_stop, r, c->d.cond, c->d.band);
             c->dirty = 1;
@@ -331,6 +335,7 @@ int instance_do_step(ModelInstance *c, double t_end) {
         }
         c->d.time = t_stop;
         if (N_CLOCKS > 0 && event_instant(c)) return -1;
+        if (ends_on_instant) return 0;    /* the FMU's time is the instant's, within SAMPLE_TOL of t_end */
     }
     c->d.time = t_end;
     return 0;
