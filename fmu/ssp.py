@@ -131,8 +131,8 @@ def _nanoseconds(value: float, what: str) -> tuple[int, str]:
     if abs(value * NS - n) > max(1e-3, 8 * math.ulp(value * NS)):
         raise SspError(f"{what} {shown(value)}: expected a whole number of nanoseconds (libcosim's time unit)")
     x = value
-    while math.trunc(x * NS) < n:          # a few ulps at most
-        x = math.nextafter(x, math.inf)
+    while math.trunc(x * NS) != n:         # a few ulps at most, away from zero
+        x = math.nextafter(x, math.copysign(math.inf, value))
     return n, repr(x)
 
 
@@ -143,8 +143,8 @@ def _check(name, components, connections, start_time, stop_time, step_size) -> d
     for what, v in (("start_time", start_time), ("stop_time", stop_time), ("step_size", step_size)):
         if not finite(v):
             raise SspError(f"{what} {shown(v)}: expected a finite number")
-    if not 0 <= start_time < stop_time:
-        raise SspError(f"start_time {start_time!r}, stop_time {stop_time!r}: expected 0 <= start_time < stop_time")
+    if not start_time < stop_time:        # a negative start is a pre-roll (cosim/ssp.py)
+        raise SspError(f"start_time {start_time!r}, stop_time {stop_time!r}: expected start_time < stop_time")
     if not step_size > 0:
         raise SspError(f"step_size {step_size!r}: expected a positive number")
     steps = (stop_time - start_time) / step_size

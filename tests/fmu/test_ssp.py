@@ -158,7 +158,7 @@ REFUSALS = {
     "nan parameter": (dict(components=lambda c, f: [Component("pi", f["pi"], {"pi.Kp": math.nan}), c[1]]), "'pi.Kp'"),
     "step not dividing": (dict(step_size=0.03), "step_size 0.03"),
     "zero step": (dict(step_size=0.0), "step_size 0.0"),
-    "negative start": (dict(start_time=-1.0), "start_time -1.0"),
+    "infinite start": (dict(start_time=-math.inf), "start_time"),
     "stop before start": (dict(start_time=6.0), "stop_time 5.0"),
     "not an FMU": (dict(components=lambda c, f: [Component("pi", f["pi"].with_suffix(".xml"), {}), c[1]]), "'pi'"),
 }
