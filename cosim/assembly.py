@@ -251,7 +251,7 @@ def assemble(ls: LoopSpec, sc: Scenario, plant: FmuPlant, plant_start: dict, cal
                    sensing_wiring=measured_r3(plant))
     fmus = [fmu_node("plant", plant, start=plant_start)]
     fmus[0].outputs.update({v: v for v in sc.record if v in plant.vr})
-    return CoSimulation(sc.dt, fmus + list(extras), nodes)
+    return CoSimulation(sc.dt, fmus + list(extras), nodes, delay=sc.delay)
 
 
 __all__ = ["ESTIMATOR_FMU", "Loops", "assemble", "blocks", "estimator_start", "open_extras", "open_fmu",

@@ -19,6 +19,9 @@ MAX_ROWS = 200                # rows of [reference] and [stiffness] together (se
 MAX_ITEMS = {"controllers": 32, "metrics": 100, "fmus": 16, "record": 1000}   # each costs a run, a metric, an FMU
 MAX_VALUES = 50_000_000
 DIVIDES_RTOL = 1e-9
+# The command delay (s): the microcontroller's read, compute and PWM update after a sample (assumed;
+# docs/model.md). Not zero: a fixed-step master over the loop's FMUs needs two communication steps.
+DELAY = 0.002
 PARAMETER_SCALE = 1e6
 
 # The keys each kind takes besides `kind` (the one list of the kinds), and the columns of its rows.
@@ -29,7 +32,7 @@ STIFFNESS_KEYS = {"none": (), "open_loop": ("pulses",), "closed_loop": ("segment
 STIFFNESS_ROWS = {"open_loop": ("start", "stop", "current"), "closed_loop": ("start", "stop", "expr")}
 METRIC_KINDS = ("rms_error", "max_min_error", "settling_time", "stiffness_error")
 REFERENCE_KINDS, STIFFNESS_KINDS = tuple(REFERENCE_KEYS), tuple(STIFFNESS_KEYS)
-TOP_KEYS = ("title", "figure", "duration", "dt", "seed", "controllers", "plant", "reference", "stiffness",
+TOP_KEYS = ("title", "figure", "duration", "dt", "delay", "seed", "controllers", "plant", "reference", "stiffness",
             "controller", "metrics", "fmus", "wiring", "record", "ablations")
 
 

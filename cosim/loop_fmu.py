@@ -79,11 +79,12 @@ class LoopDiagram:
 
 # --- the blocks the translation adds -------------------------------------------------------------
 @functools.lru_cache(maxsize=None)
-def _hold_class(unit: str) -> type:
+def hold_class(unit: str) -> type:
     class Hold(SampledBlock):
         """y = u at the last sample instant: the master's hold of an FMU input over a step (and, read
         before the instant's updates, its reading of an FMU output at t_k)."""
-        params = {"period": Param(0.05, "s", "sample period (the scenario's dt)", min=1e-9)}
+        params = {"period": Param(0.05, "s", "sample period (the scenario's dt)", min=1e-9),
+                  "offset": Param(0.0, "s", "first sample instant (a command's: the scenario's delay)", min=0.0)}
         inputs = {"u": Port(unit, "the held signal")}
         outputs = {"y": Port(unit, "the signal at the last sample")}
         memories = {"v": Memory(0.0, unit, "value at the last sample")}
@@ -98,7 +99,7 @@ def _hold_class(unit: str) -> type:
 
 
 @functools.lru_cache(maxsize=None)
-def _constant_class(unit: str) -> type:
+def constant_class(unit: str) -> type:
     class Constant(Block):
         """y = value: a plant input that nothing in the loop drives, at its start value."""
         params = {"value": Param(0.0, unit, "the constant value")}
@@ -146,7 +147,7 @@ class _Loop(Diagram):
     literal_substitution = True       # models/diagram.py: the loop's Piecewise trees printed to C unchanged
 
 
-def _copy(blk: Block, cls: type | None = None, params: dict | None = None, start: dict | None = None) -> Block:
+def copy_block(blk: Block, cls: type | None = None, params: dict | None = None, start: dict | None = None) -> Block:
     cls = cls or type(blk)
     try:
         return cls(start={**blk.start_values, **(start or {})}, **{**blk.param_values, **(params or {})})
@@ -195,25 +196,11 @@ def translate(sc, controller: str, cosim) -> LoopDiagram:
         blocks[name] = blk
 
     for node in cosim.fmus:
-        sub = _fmu_diagram(sc, node)
-        prefix = "" if node.name == "plant" else f"{node.name}_"
-        own_start, values = {}, {}
-        for var, value in node.start.items():
-            if var.startswith(SOLVER):
-                start[var] = float(value)
-                continue
-            b, _, part = var.partition(".")
-            if var in sub.inputs:
-                values[var] = float(value)
-            elif b in sub.blocks and (part in sub.blocks[b].params or part in sub.blocks[b].states
-                                      or part in sub.blocks[b].memories):
-                own_start.setdefault(b, ({}, {}))[0 if part in sub.blocks[b].params else 1][part] = float(value)
-            else:
-                raise LoopFmuError(f"{node.name}: start value for {var!r}, which is no parameter, state, memory "
-                                   f"or input of the {sub.name} diagram")
-        for b, blk in sub.blocks.items():
-            params, starts = own_start.get(b, ({}, {}))
-            add(prefix + b, _copy(blk, params=params, start=starts))
+        parts = fmu_parts(sc, node)
+        sub, prefix = parts.diagram, "" if node.name == "plant" else f"{node.name}_"
+        start |= parts.solver
+        for b, blk in parts.blocks.items():
+            add(prefix + b, blk)
         connections += [(prefix + a, prefix + c) for a, c in sub.connections]
         deps = _input_dependencies(node)
         for var, sig in node.outputs.items():
@@ -223,16 +210,13 @@ def translate(sc, controller: str, cosim) -> LoopDiagram:
                     feedthrough.add(sig)
             else:
                 internal.append((sig, prefix + var if prefix else var))
-        for top, targets in sub.inputs.items():
-            targets = [targets] if isinstance(targets, str) else list(targets)
+        for top, (targets, initial, unit) in parts.inputs.items():
             refs = [prefix + t for t in targets]
-            if top in node.inputs:
-                fmu_inputs.append((node.inputs[top], refs))
+            if top in node.inputs:                   # with its start value: what it holds before a command
+                fmu_inputs.append((node.inputs[top], refs, initial))
             else:                                    # nothing drives it: its start value, constant
-                b, port = targets[0].split(".")
-                decl = sub.blocks[b].input_ports()[port]
                 const = f"{prefix}const_{top}"
-                add(const, _constant_class(decl.unit)(value=values.get(top, decl.start)))
+                add(const, constant_class(unit)(value=initial))
                 connections += [(f"{const}.y", r) for r in refs]
 
     natives = {}
@@ -264,7 +248,7 @@ def translate(sc, controller: str, cosim) -> LoopDiagram:
                                    f"block: the loop FMU cannot order that instant as the master does")
     for name, b in natives.items():
         blk = b.block.block
-        add(name, _copy(blk, cls=with_next(type(blk))) if name in nexts else blk)
+        add(name, copy_block(blk, cls=with_next(type(blk))) if name in nexts else blk)
         for port, sig in b.inputs.items():
             ref = source(sig, f"{name}.{port}")
             src = ref.split(".")[0]
@@ -272,16 +256,19 @@ def translate(sc, controller: str, cosim) -> LoopDiagram:
                 ref += NEXT
             connections.append((ref, f"{name}.{port}"))
 
-    # FMU inputs: from a sampled block's memory directly, from an algebraic block through a hold
+    # FMU inputs: from a sampled block's memory directly, from an algebraic block through a hold; a
+    # command (from a block that reads signals) through a second hold that samples at t_k + delay
     holds = {}
-    for sig, refs in fmu_inputs:
-        ref = source(sig, f"the FMU input {sig!r}")
-        src = ref.split(".")[0]
-        if src not in sampled:
-            if sig not in holds:
-                holds[sig] = _hold(add, blocks, ref, sc.dt, f"hold_{sig}", connections)
-            ref = holds[sig]
-        connections += [(ref, r) for r in refs]
+    commands = {sig for b in natives.values() if b.inputs for sig in b.outputs.values()}
+    for sig, refs, initial in fmu_inputs:
+        if sig not in holds:
+            ref = source(sig, f"the FMU input {sig!r}")
+            if ref.split(".")[0] not in sampled:
+                ref = _hold(add, blocks, ref, sc.dt, f"hold_{sig}", connections)
+            if sig in commands and cosim.delay > 0:
+                ref = _hold(add, blocks, ref, sc.dt, f"delay_{sig}", connections, offset=cosim.delay, initial=initial)
+            holds[sig] = ref
+        connections += [(holds[sig], r) for r in refs]
 
     outputs, names = {}, []
     for sig in cosim.signals:
@@ -300,10 +287,50 @@ def translate(sc, controller: str, cosim) -> LoopDiagram:
     return LoopDiagram(d, names, variables, start, float(sc.dt), float(sc.duration))
 
 
-def _hold(add, blocks, ref, dt, name, connections) -> str:
+@dataclass
+class FmuParts:
+    """An FMU node of the master's loop as the blocks of its diagram, with the node's start values."""
+    diagram: Diagram               # the catalog diagram it was built from
+    blocks: dict                   # name -> a copy of the diagram's block with the node's values
+    inputs: dict                   # top-level input -> ([block.port targets], start value, unit)
+    solver: dict                   # the solver.* start values (FMU parameters the exporter adds)
+
+
+def fmu_parts(sc, node) -> FmuParts:
+    """The blocks of an FMU node (a catalog diagram's FMU) carrying the start values the master
+    gives it: parameters, states and memories into the blocks, inputs' into `inputs`."""
+    sub = _fmu_diagram(sc, node)
+    own_start, values, solver = {}, {}, {}
+    for var, value in node.start.items():
+        if var.startswith(SOLVER):
+            solver[var] = float(value)
+            continue
+        b, _, part = var.partition(".")
+        if var in sub.inputs:
+            values[var] = float(value)
+        elif b in sub.blocks and (part in sub.blocks[b].params or part in sub.blocks[b].states
+                                  or part in sub.blocks[b].memories):
+            own_start.setdefault(b, ({}, {}))[0 if part in sub.blocks[b].params else 1][part] = float(value)
+        else:
+            raise LoopFmuError(f"{node.name}: start value for {var!r}, which is no parameter, state, memory "
+                               f"or input of the {sub.name} diagram")
+    blocks = {}
+    for b, blk in sub.blocks.items():
+        params, starts = own_start.get(b, ({}, {}))
+        blocks[b] = copy_block(blk, params=params, start=starts)
+    inputs = {}
+    for top, targets in sub.inputs.items():
+        targets = [targets] if isinstance(targets, str) else list(targets)
+        b, port = targets[0].split(".")
+        decl = sub.blocks[b].input_ports()[port]
+        inputs[top] = (targets, values.get(top, decl.start), decl.unit)
+    return FmuParts(sub, blocks, inputs, solver)
+
+
+def _hold(add, blocks, ref, dt, name, connections, offset=0.0, initial=0.0) -> str:
     b, port = ref.split(".")
     unit = blocks[b].output_ports()[port].unit
-    add(name, _hold_class(unit)(period=dt))
+    add(name, hold_class(unit)(period=dt, offset=offset, start={"v": float(initial)}))
     connections.append((ref, f"{name}.u"))
     return f"{name}.y"
 
@@ -342,4 +369,5 @@ def export_loop(sc, controller: str | None = None, path=None, fmi_version: int =
     return Path(out), loop, model
 
 
-__all__ = ["LoopDiagram", "LoopFmuError", "export_loop", "loop_diagram", "model_name", "translate", "with_next"]
+__all__ = ["FmuParts", "LoopDiagram", "LoopFmuError", "assembled", "constant_class", "copy_block", "export_loop", "fmu_parts",
+           "hold_class", "loop_diagram", "model_name", "translate", "with_next"]

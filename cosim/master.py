@@ -6,11 +6,15 @@ maps its ports to signals. At each communication point t_k:
 
   1. the bus holds the FMU outputs at t_k;
   2. the Python blocks run in dependency order and put their outputs on the bus;
-  3. every FMU gets its inputs from the bus; the row of t_k is recorded;
-  4. every FMU steps to t_k + dt (Jacobi: all with the inputs of t_k); outputs are read.
+  3. every FMU gets the inputs that the source blocks (no inputs: schedules of time) drive;
+     the row of t_k is recorded;
+  4. every FMU steps to t_k + delay; then it gets the commands (the inputs driven by blocks that
+     read signals) and steps on to t_k + dt (Jacobi: all FMUs with the same inputs); outputs are read.
 
-So a controller sees the plant's outputs of the same instant and acts on the next step:
-the one-step delay inherent in co-simulation (FMPy #401).
+So a controller samples the plant's outputs at t_k and its command reaches the plant at
+t_k + delay (the loop's timing, docs/fmu.md "The loop's timing": what the loop FMU and any
+fixed-step FMI master running the loop's SSP export give too). delay = 0 is the plain master
+(one step, the command acts from t_k); delay = dt applies it at the next sample.
 """
 
 from __future__ import annotations
@@ -87,10 +91,13 @@ class Result:
 
 
 class CoSimulation:
-    def __init__(self, dt: float, fmus: list, blocks: list, record: list | None = None, units: dict | None = None):
+    def __init__(self, dt: float, fmus: list, blocks: list, record: list | None = None, units: dict | None = None,
+                 delay: float = 0.0):
         if not dt > 0:
             raise WiringError(f"the communication step must be positive, got {dt}")
-        self.dt, self.fmus = dt, fmus
+        if not 0 <= delay <= dt:
+            raise WiringError(f"the command delay must lie in [0, dt = {dt:g}] s, got {delay}")
+        self.dt, self.fmus, self.delay = dt, fmus, float(delay)
         produced = {}
         for f in fmus:
             for sig in f.outputs.values():
@@ -107,6 +114,8 @@ class CoSimulation:
                     raise WiringError(f"block {b.name!r} input {port!r} reads signal {sig!r}, which nothing produces "
                                       f"(signals: {', '.join(sorted(produced))})")
         self.blocks = self._order(blocks, produced)
+        commands = {sig for b in blocks if b.inputs for sig in b.outputs.values()}
+        self.commands = {f.name: [var for var, sig in f.inputs.items() if sig in commands] for f in fmus}
         self.signals = sorted(produced) if record is None else list(record)
         for sig in self.signals:
             if sig not in produced:
@@ -151,11 +160,17 @@ class CoSimulation:
     def run(self, duration: float, progress: bool = True) -> Result:
         dt, n = self.dt, int(round(duration / self.dt))
         io = []
+        split = self.delay > 0
         for f in self.fmus:
             f.plant.reset(f.start)
             get = f.plant.getter(list(f.outputs))
-            put = f.plant.setter(list(f.inputs)) if f.inputs else None
-            io.append((f, get, put, f.plant.stepper(), list(f.outputs.values()), list(f.inputs.values())))
+            # with a delay, the sources' inputs are set at t_k and the commands at t_k + delay
+            late = self.commands[f.name] if split else []
+            early = [var for var in f.inputs if var not in late]
+            put = f.plant.setter(early) if early else None
+            put_late = f.plant.setter(late) if late else None
+            io.append((f, get, put, f.plant.stepper(), list(f.outputs.values()), [f.inputs[v] for v in early],
+                       put_late, [f.inputs[v] for v in late]))
         for b in self.blocks:
             b.block.reset()
         plan = [(b.block.step, list(b.inputs.items()), list(b.outputs.items())) for b in self.blocks]
@@ -182,25 +197,37 @@ class CoSimulation:
         rec = np.empty((n + 1, len(self.signals)))
         signals = self.signals
         bar = Progress(n, enabled=progress)
-        for _, get, _, _, out_sigs, _ in io:
+        for _, get, _, _, out_sigs, *_ in io:
             bus.update(zip(out_sigs, get()))
+        delay = self.delay if any(late for *_, late in io) else 0.0
         for k in range(n + 1):
             t = k * dt      # never a sum of steps: t_k exactly as fmpy's simulate_fmu and the loop FMU's clocks
             for step, ins, outs in plan:
                 y = step(t, {port: bus[sig] for port, sig in ins})
                 for port, sig in outs:
                     bus[sig] = y[port]
-            for f, _, put, _, _, in_sigs in io:
+            for f, _, put, _, _, in_sigs, *_ in io:
                 if put:
                     put([bus[s] for s in in_sigs])
             rec[k] = [bus[s] for s in signals]
             if k == n:
                 break
-            h = (k + 1) * dt - t            # exact (Sterbenz), so the FMUs end the step exactly on t_k+1
-            for f, _, _, do_step, _, _ in io:
-                f.plant.time = t
-                do_step(h)
-            for _, get, _, _, out_sigs, _ in io:
+            t_next = (k + 1) * dt
+            if delay:
+                t_cmd = t_next if delay >= dt else t + delay
+                for f, _, _, do_step, *_ in io:
+                    f.plant.time = t
+                    do_step(t_cmd - t)
+                for *_, put_late, late_sigs in io:
+                    if put_late:
+                        put_late([bus[s] for s in late_sigs])
+                t = t_cmd
+            if t_next > t:
+                h = t_next - t              # exact (Sterbenz) for t >= t_next/2, so the FMUs end the step on t_k+1
+                for f, _, _, do_step, *_ in io:
+                    f.plant.time = t
+                    do_step(h)
+            for _, get, _, _, out_sigs, *_ in io:
                 bus.update(zip(out_sigs, get()))
             bar.update(k)
         bar.close()

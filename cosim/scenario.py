@@ -3,6 +3,7 @@
     title = "Fig. 7: square wave without stiffness change"
     duration = 400.0                  # s; dt must divide it
     dt = 0.05                         # s, the controller sample time = communication step
+    delay = 0.002                     # s, optional: sample at t_k -> command at the plant at t_k + delay
     seed = 1                          # the sensor-noise seed
     controllers = ["estimated_force", "tde", "pi"]   # registry names, or "path/to/file.py:Class"
 
@@ -40,6 +41,8 @@ Rules (`load` checks the file alone, `cosim.runner.check` what needs the FMUs):
 * The file is a regular UTF-8 TOML file of at most MAX_FILE_BYTES (1 MiB).
 * dt divides duration: duration/dt is an integer within 1e-9 relative (DIVIDES_RTOL); the run
   has duration/dt steps and ends exactly at `duration`.
+* 0 <= delay <= dt (default DELAY, 2 ms): the time from the sample at t_k to the command
+  reaching the plant, the loop's timing (docs/fmu.md).
 * Budget: a run records (duration/dt + 1) samples of every signal for every controller, kept
   in memory until written; samples x signals x controllers is at most MAX_VALUES (5e7 values,
   400 MB). `load` counts the signals every loop has (reference and reader); `check` counts
@@ -79,12 +82,12 @@ from smarobot.cosim.spec import LoopSpec, loop_spec
 from smarobot.models.errors import MAX_INT_DIGITS, SmarobotError
 
 # re-exported: the scenario's vocabulary is imported from here (cosim/checker.py holds it)
-from .checker import (MAX_FILE_BYTES, MAX_ITEMS, MAX_ROWS, MAX_VALUES, METRIC_KINDS, REFERENCE_KEYS,  # noqa: F401
+from .checker import (DELAY, MAX_FILE_BYTES, MAX_ITEMS, MAX_ROWS, MAX_VALUES, METRIC_KINDS, REFERENCE_KEYS,  # noqa: F401
                       REFERENCE_KINDS, STIFFNESS_KEYS, STIFFNESS_KINDS, TOP_KEYS, Checker, ExtraFmu, Metric, Plant,
                       Reference, ScenarioError, Stiffness, join, key_part, show)
-from .sections import (check_budget, parse_ablations, parse_controller_parameters, parse_controllers, parse_fmus,
-                       parse_metrics, parse_plant, parse_record, parse_reference, parse_seed, parse_stiffness,
-                       parse_timing, parse_wiring)
+from .sections import (check_budget, parse_ablations, parse_controller_parameters, parse_controllers, parse_delay,
+                       parse_fmus, parse_metrics, parse_plant, parse_record, parse_reference, parse_seed,
+                       parse_stiffness, parse_timing, parse_wiring)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -94,6 +97,7 @@ class Scenario:
     figure: str = ""
     duration: float
     dt: float
+    delay: float = DELAY
     seed: int = 1
     controllers: tuple
     plant: Plant = field(default_factory=Plant)
@@ -229,6 +233,7 @@ def from_data(data: dict, path: str | Path, sha256: str = "") -> Scenario:
     sc = Scenario(
         path=path, title=ck.string(data.get("title", path.stem), "title", line=True),
         figure=ck.string(data.get("figure", ""), "figure", line=True), duration=duration, dt=dt,
+        delay=parse_delay(ck, data.get("delay", DELAY), dt),
         seed=parse_seed(ck, data.get("seed", 1)), controllers=controllers, plant=parse_plant(ck, data.get("plant", {})),
         reference=reference, stiffness=stiffness,
         controller_parameters=parse_controller_parameters(ck, data.get("controller", {}), classes, dt),

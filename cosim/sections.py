@@ -24,6 +24,14 @@ from .checker import (DIVIDES_RTOL, MAX_VALUES, METRIC_KINDS, PARAMETER_SCALE, R
 from .gains import SETS, GainsError, free_gains, gain_set
 
 
+def parse_delay(ck, delay, dt) -> float:
+    """The command delay (docs/fmu.md "The loop's timing"): 0 <= delay <= dt."""
+    delay = ck.number(delay, "delay")
+    if not 0 <= delay <= dt:
+        ck.fail("delay", f"a time in [0, dt = {dt:g}] s from the sample at t_k to the command reaching the plant", delay)
+    return delay
+
+
 def parse_timing(ck, duration, dt) -> tuple:
     duration = ck.number(duration, "duration", positive=True)
     dt = ck.number(dt, "dt", positive=True)

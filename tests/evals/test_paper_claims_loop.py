@@ -36,13 +36,14 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 def results():
     cache = {}
 
-    def get(name, plant=IDEAL_INSTRUMENTS, controller=None):
-        key = (name, tuple(sorted(plant.items())), repr(controller))
+    def get(name, plant=IDEAL_INSTRUMENTS, controller=None, seed=None):
+        key = (name, tuple(sorted(plant.items())), repr(controller), seed)
         if key not in cache:
             sc = load(SCENARIOS / f"{name}.toml")
             sc = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, parameters={**sc.plant.parameters,
                                                                                          **plant}),
-                                     controller_parameters={**sc.controller_parameters, **(controller or {})})
+                                     controller_parameters={**sc.controller_parameters, **(controller or {})},
+                                     seed=sc.seed if seed is None else seed)
             cache[key] = (sc, {r.controller: r for r in run_scenario(sc, progress=False)})
         return cache[key]
     return get
@@ -124,8 +125,8 @@ def test_pi_with_table3_gains_as_counts_per_mm_never_heats_the_wire(results):
 @pytest.mark.parametrize("instruments", ["rig", "ideal"])
 def test_fig07_proposed_beats_pi_which_beats_tde_the_paper_has_tde_before_pi(results, instruments):
     """Table 4 (Fig. 7): e_RMS proposed < TDE < PI (3.12 < 3.32 < 10.23 mm). The proposed
-    controller is ahead of both (2.9 mm on the rig), but the SIMC-tuned PI (3.9 mm) is ahead of TDE
-    (8.0 mm), whose Table 3 reaching law (lambda = 0.5, zeta = 0.2 1/s: a 5 s time constant) is
+    controller is ahead of both (3.2 mm on the rig), but the SIMC-tuned PI (3.9 mm) is ahead of TDE
+    (7.8 mm), whose Table 3 reaching law (lambda = 0.5, zeta = 0.2 1/s: a 5 s time constant) is
     slower than the PI's closed loop (0.8 s): proposed < TDE holds, TDE < PI does not."""
     sc, runs = results("fig07_square", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
     ef, tde, pi = healthy(runs, "estimated_force", "tde", "pi")
@@ -137,17 +138,19 @@ def test_fig07_proposed_beats_pi_which_beats_tde_the_paper_has_tde_before_pi(res
 @pytest.mark.parametrize("instruments", ["rig", "ideal"])
 def test_fig07_proposed_settles_first(results, instruments):
     """Section 3.3: after the step down at 80 s the proposed method settles first (12 s vs 30 s).
-    On the calibrated plant it does: the force feed-forward puts the tip within 1 mm at once (1.5 s
-    with ideal instruments), while TDE's slow reaching law takes 21 s with ideal instruments and on
-    the rig never holds the 1 mm band through the window's last tenth ("never", not the window's
-    length). On the rig the proposed method's own time moves with the noise draw, because the 1 mm
-    band is a few ADC steps wide: 49.95, 1.45 and 6.05 s for seeds 1-3 (TDE: never, 53.6 s, never)."""
+    On the calibrated plant it does: the force feed-forward puts the tip near x_d at once (6.3 s to
+    the 1 mm band with ideal instruments; 1.5 s with the command at t_k, before the loop's 2 ms
+    delay: the delayed command overshoots the band once), while TDE's slow reaching law takes 21 s
+    with ideal instruments and on the rig rarely holds the 1 mm band through the window's last tenth
+    ("never", not the window's length). On the rig both times move with the noise draw, because the
+    1 mm band is a few ADC steps wide: 1.35, 6.45 and 5.75 s for seeds 1-3 (TDE: 62.5 s, never,
+    never; with the command at t_k 49.95, 1.45, 6.05 s against never, 53.6 s, never)."""
     m = "settling after 80 s"
     sc, runs = results("fig07_square", RIG if instruments == "rig" else IDEAL_INSTRUMENTS)
     ef, tde = healthy(runs, "estimated_force", "tde")
     assert ef.metrics[m] < tde.metrics[m] and tde.metrics[m] > 15.0
     if instruments == "ideal":
-        assert ef.metrics[m] < 5.0
+        assert ef.metrics[m] < 0.5 * tde.metrics[m]
     assert claim("fig07.settling", sc, runs)["outcome"] == "holds"
 
 
@@ -161,15 +164,21 @@ def test_fig08_proposed_has_the_smallest_peak_error_with_ideal_instruments(resul
     assert peak(runs["estimated_force"], m) < peak(tde, m) < peak(pi, m)
 
 
-def test_fig08_on_the_rig_the_proposed_and_tde_peaks_are_not_told_apart(results):
-    """On the rig's instruments the proposed method's and TDE's largest errors are within a few
-    tenths of a millimetre of each other, and which is smaller moves with the noise draw (seeds
-    1-3: 3.01/2.82, 2.68/2.85, 2.63/2.53 mm): the sine's peaks are set by the wire's lag, which
-    neither controller removes, and the ADC's steps decide the last tenths."""
-    _, runs = results("fig08_sine", RIG)
-    ef, tde = healthy(runs, "estimated_force", "tde")
+def test_fig08_on_the_rig_which_peak_is_smaller_moves_with_the_noise_draw(results):
+    """On the rig's instruments which of the proposed method's and TDE's largest errors is the
+    smaller moves with the noise draw (seeds 1-3: 3.14/2.00, 3.16/2.03, 3.24/3.89 mm; with the
+    command at t_k, before the loop's 2 ms delay, 3.01/2.82, 2.68/2.85, 2.63/2.53 mm): the sine's
+    peaks are set by the wire's lag, which neither controller removes, and where an ADC step falls
+    decides by how much TDE's chattering command overshoots. The paper's "smallest" does not hold on
+    the rig for every draw."""
     m = "max/min error, 1/120 Hz"
-    assert abs(peak(ef, m) - peak(tde, m)) < 0.3
+    signs = set()
+    for seed in (1, 2, 3):
+        _, runs = results("fig08_sine", RIG, seed=seed)
+        ef, tde = healthy(runs, "estimated_force", "tde")
+        assert peak(ef, m) < 4.0 and peak(tde, m) < 4.5                 # both track: the paper's 2.8-4.8 mm
+        signs.add(peak(ef, m) < peak(tde, m))
+    assert signs == {True, False}
 
 
 # --- Fig. 9: step and open-loop stiffness pulses ---------------------------------------------------
@@ -214,15 +223,21 @@ def test_fig09_estimated_force_tracks_the_measured_bending_force(results):
 # --- Fig. 10: sine and stiffness pulses -------------------------------------------------------------
 def test_fig10_tde_is_ahead_on_the_rig_the_proposed_with_ideal_instruments(results):
     """Table 4 (Fig. 10): the paper has the proposed method ahead in every window. On the rig's
-    instruments TDE's largest error is the smaller in every window (2.9, 1.3, 2.1 against 3.0, 1.9,
-    2.9 mm) and its max error beyond the ADC step in the first: the claim fails. With ideal instruments
+    instruments it never is: over seeds 1-3 TDE's largest error is the smaller in 5 of the 9 windows
+    (seed 1: 1.51/1.22, 1.80/2.23, 1.38/3.02 mm proposed/TDE; seed 2: 2.90/2.63, 1.88/1.11,
+    2.80/1.28; seed 3: 1.65/1.81, 2.65/1.13, 1.45/2.19) and the claim ties once and fails twice
+    (with the command at t_k, before the loop's 2 ms delay, seed 1 had TDE ahead in all three
+    windows). With ideal instruments
     the proposed method's largest |error| is the smaller in two windows of three, but the claim
     compares max and min apart and TDE's max error is the smaller in the first and last windows by
     about 1 mm: it fails there too."""
-    sc, rig = results("fig10_sine_stiffness", RIG)
-    ef, tde = healthy(rig, "estimated_force", "tde")
-    assert sum(peak(tde, m.name) < peak(ef, m.name) for m in sc.metrics) >= 2
-    assert claim("fig10.windows", sc, rig)["outcome"] == "fails"
+    ahead, outcomes = 0, []
+    for seed in (1, 2, 3):
+        sc, rig = results("fig10_sine_stiffness", RIG, seed=seed)
+        ef, tde = healthy(rig, "estimated_force", "tde")
+        ahead += sum(peak(tde, m.name) < peak(ef, m.name) for m in sc.metrics)
+        outcomes.append(claim("fig10.windows", sc, rig)["outcome"])
+    assert ahead >= 4 and "holds" not in outcomes and "fails" in outcomes, (ahead, outcomes)
     sc, ideal = results("fig10_sine_stiffness")
     ef, tde = healthy(ideal, "estimated_force", "tde")
     assert sum(peak(ef, m.name) < peak(tde, m.name) for m in sc.metrics) >= 2

@@ -2,8 +2,10 @@
 next_step and rejected_step): the plant FMU built as it is and with -DSMAROBOT_SOLVER_LEGACY_STEP (the
 plain err^-0.2 rule), each the plant of the Python master on Fig. 9 cut to 20 s (the step at 1 s, a 1.2 A
 pulse from 8 to 14 s) with the estimated-force controller; the counts are the FMU's own, logged at
-fmi2Terminate. Measured: 871 of 5574 attempts rejected (15.6 %) with the plain rule, 667 of 5418 (12.3 %)
-now, 169 events in both (Fig. 9 whole: 23.0 % and 17.7 %, 1.05x fewer attempts; docs/fmu.md, "Integrator")."""
+fmi2Terminate. Measured with the loop's 2 ms command delay (docs/fmu.md, "The loop's timing": the plant
+steps to t_k + delay, takes the command, steps on): 15.0 % of the attempts rejected with the plain rule,
+11.5 % now; with the command at t_k, as before the delay, 15.6 % and 12.3 % (Fig. 9 whole: 23.0 % and
+17.7 %, 1.05x fewer attempts; docs/fmu.md, "Integrator")."""
 
 import re
 from pathlib import Path
@@ -64,11 +66,11 @@ def runs(tmp_path_factory):
 
 @pytest.mark.slow
 def test_fewer_rejected_steps_than_the_plain_rule(runs):
-    """Below 14 % of the attempts rejected, where the plain rule rejects more (both computed
+    """Below 13 % of the attempts rejected, where the plain rule rejects more (both computed
     here), with no more attempts in all; the same closed loop (the tip within 0.5 mm of each other
     over the run: the ADC's 0.25 mm steps part the two runs only where a reading sits on one)."""
     fraction = {k: r / (a + r) for k, (a, r, _, _) in runs.items()}
-    assert fraction["new"] < 0.14 < fraction["legacy"], fraction
+    assert fraction["new"] < 0.13 < fraction["legacy"], fraction
     attempts = {k: a + r for k, (a, r, _, _) in runs.items()}
     assert attempts["new"] <= attempts["legacy"], attempts
     assert runs["new"][2] > 100 and runs["legacy"][2] > 100                # the SMA-2 hysteresis at work
