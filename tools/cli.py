@@ -2,6 +2,7 @@
 
     smarobot export [DIAGRAM] [--fmi 3] [-o FILE.fmu]     build an FMU (FMI 2.0, or 3.0); its path is the last line printed
     smarobot export SCENARIO.toml --controller NAME [--fmi 3] [-o FILE.fmu]   the scenario's whole loop as one FMU
+    smarobot export SCENARIO.toml --controller NAME -o FILE.ssp   the loop as SSP: one FMU per node, wired
     smarobot simulate FMU [-o DIR] [...]         simulate an FMU with fmpy, write CSV/JSON/PNG
         [--input-file CSV] [--output-variables NAME,...]   inputs over time, the variables to record
     smarobot figure NAME [-o DIR] [--fmu FILE]   a figure of the plant alone (stiffness: Fig. 3,
@@ -104,12 +105,29 @@ def _export_loop(args) -> int:
         except LoopError as e:
             raise _CliError(f"smarobot export --controller: {e}", 2) from None
     check(sc)
+    if args.output and Path(args.output).suffix == ".ssp":
+        return _export_ssp(sc, args)
     path, loop, model = export_loop(sc, args.controller, args.output, fmi_version=args.fmi)
     print(f"compiled {model.name}: the loop of {sc.name} with {args.controller or sc.controllers[0]}: "
           f"{len(model.states)} states, {len(model.clocks)} sampled blocks, {len(model.outputs)} outputs "
           f"(the recorded signals), {len(model.params)} parameters; communication step {loop.dt:g} s")
     if loop.start:
         print("set at run time: " + ", ".join(f"{k} = {v:g}" for k, v in loop.start.items()))
+    print(path)
+    return 0
+
+
+def _export_ssp(sc, args) -> int:
+    from smarobot.cosim.ssp import export_ssp
+
+    if args.fmi != 2:
+        raise _CliError("smarobot export: an SSP holds FMI 2.0 FMUs (libcosim and fmpy's SSP run FMI 1/2 only); "
+                        "drop --fmi 3", 2)
+    controller = args.controller or sc.controllers[0]
+    path, loop = export_ssp(sc, controller, args.output)
+    print(f"wrote {sc.name} with {controller} as SSP: {len(loop.diagrams)} FMUs ({', '.join(loop.diagrams)}), "
+          f"{len(loop.connections)} connections; communication step {loop.step:g} s (delay / 2) from "
+          f"{-loop.step:g} s to {loop.stop:g} s (docs/fmu.md, \"The loop as SSP\")")
     print(path)
     return 0
 
@@ -280,7 +298,8 @@ def parser() -> argparse.ArgumentParser:
                                               "(default: the demonstration model)")
     e.add_argument("--controller", help="with SCENARIO.toml: the controller of the loop (default: the "
                                         "scenario's first)")
-    e.add_argument("-o", "--output", help="FMU file to write (default: build/<Model>.fmu)")
+    e.add_argument("-o", "--output", help="FMU file to write (default: build/<Model>.fmu); with SCENARIO.toml, "
+                                          "FILE.ssp writes the loop as SSP 1.0, one FMU per node")
     e.add_argument("--fmi", type=int, choices=(2, 3), default=2,
                    help="FMI version of the FMU: 2 (FMI 2.0, the default) or 3 (FMI 3.0); ME and CS either way")
     e.set_defaults(func=cmd_export)
