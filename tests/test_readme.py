@@ -1,6 +1,8 @@
 """README.md runs as written: every fenced code block is run in order in a fresh folder set up as
-the repository's (a copy of scenarios/, .venv pointing at this interpreter's environment), and
-the command list names exactly the CLI's subcommands, options and choices.
+the repository is after `make run`, the README's first step (a copy of scenarios/, .venv pointing at
+this interpreter's environment, and the plant FMUs and calibrations `make run` leaves in build/,
+copied with their times when the suite has built them; the blocks rebuild them if not), and the
+command list names exactly the CLI's subcommands, options and choices.
 
 Blocks: a block whose first line is `# NAME.ext` is saved as NAME.ext first; ```python blocks
 are then run with this interpreter, ```sh / ```bash / ```console blocks with bash -e, the
@@ -22,6 +24,7 @@ from pathlib import Path
 
 import pytest
 
+from smarobot.cosim.cache import BUILD
 from smarobot.cosim.scenario import TOP_KEYS
 from smarobot.tools.cli import parser
 
@@ -56,6 +59,13 @@ def test_the_readme_has_blocks_and_few_are_skipped():
 @pytest.mark.slow
 def test_every_readme_block_runs(tmp_path):
     shutil.copytree(ROOT / "scenarios", tmp_path / "scenarios")
+    build = BUILD                              # the suite's own build folder
+    for name in ("SoftRobot.fmu", "StiffnessModel.fmu"):
+        if (build / name).is_file():
+            (tmp_path / "build").mkdir(exist_ok=True)
+            shutil.copy2(build / name, tmp_path / "build" / name)     # its time kept: fresh if the sources are older
+    if (build / "calibration").is_dir():
+        shutil.copytree(build / "calibration", tmp_path / "build" / "calibration")
     (tmp_path / ".venv").symlink_to(BIN.parent, target_is_directory=True)
     env = {**os.environ, "PATH": f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}", "MPLBACKEND": "Agg"}
     env.pop("PYTHONPATH", None)                # the installed package only, as a user has it
