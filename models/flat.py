@@ -12,6 +12,9 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import sympy as sp
+from sympy.core.basic import Basic
+from sympy.core.containers import Tuple
+from sympy.functions.elementary.piecewise import ExprCondPair
 
 from .block import TIME, symbol
 
@@ -95,9 +98,40 @@ class FlatModel:
         return [v.expr for v in self.states]
 
     def jacobian(self):
-        """Symbolic d(derivatives, outputs)/d(states, inputs): rows, columns, matrix."""
+        """Symbolic d(derivatives, outputs)/d(states, inputs): rows, columns, matrix. A Piecewise is
+        differentiated branch by branch, its conditions kept as they are (`_BranchWise`)."""
         rows = [v.expr for v in self.states] + [v.expr for v in self.outputs]
         cols = [v.symbol for v in self.states] + [v.symbol for v in self.inputs]
         if not rows or not cols:
             return rows, cols, sp.zeros(len(rows), len(cols))
-        return rows, cols, sp.Matrix(rows).jacobian(cols)
+        jac = sp.Matrix([_branchwise(e) for e in rows]).jacobian(cols)
+        return rows, cols, jac.applyfunc(lambda e: _branchwise(e, sp.Piecewise))
+
+
+class _BranchWise(sp.Piecewise):
+    """A Piecewise whose derivative is taken branch by branch, d/dx Piecewise((e_i, c_i)) =
+    Piecewise((de_i/dx, c_i)), as sympy's own, without rebuilding the pairs: sympy re-folds every
+    condition that contains a Piecewise (the loop's clips and stops) each time it makes a pair,
+    which made the loop FMU's Jacobian 14 s of SymPy instead of 0.5 s. Only `jacobian` sees it: the
+    matrix it returns holds plain Piecewise."""
+
+    def _eval_derivative(self, x):
+        pairs = [Tuple.__new__(ExprCondPair, sp.diff(e, x), c) for e, c in self.args]
+        if all(p.expr == pairs[0].expr for p in pairs):
+            return pairs[0].expr                  # the branches agree (often all 0): no Piecewise
+        return Basic.__new__(_BranchWise, *pairs)
+
+
+def _branchwise(expr, cls=_BranchWise):
+    """`expr` with every Piecewise a `cls` (_BranchWise, or back to Piecewise), its pairs and
+    conditions reused as they are."""
+    if not expr.args:
+        return expr
+    args = tuple(_branchwise(a, cls) for a in expr.args)
+    if isinstance(expr, sp.Piecewise):
+        return Basic.__new__(cls, *(Tuple.__new__(ExprCondPair, *a.args) for a in args))
+    if isinstance(expr, ExprCondPair):
+        return Tuple.__new__(ExprCondPair, *args)
+    if all(a is b for a, b in zip(args, expr.args)):
+        return expr
+    return expr.func(*args)
