@@ -22,7 +22,7 @@ run: $(STAMP)
 	$(BIN)/smarobot run scenarios/fig09_step_stiffness.toml -o $(OUT)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist worksteal   # one worker per core (pytest-xdist)
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_step.py
