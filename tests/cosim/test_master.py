@@ -131,3 +131,30 @@ def test_the_same_scenario_twice_gives_identical_csvs(tmp_path):
         outputs.append({f.name: f.read_bytes() for f in sorted((tmp_path / f"run{k}").glob("*.csv"))})
     assert outputs[0].keys() == {"twice_estimated_force.csv", "twice_tde.csv"}
     assert outputs[0] == outputs[1]
+
+
+def test_a_command_reaches_the_fmu_delay_after_its_sample_a_source_at_once(fmu_path):
+    """The loop's timing (docs/fmu.md): u_k = -0.5 y(t_k) acts from t_k + delay, the plant holding
+    u_k-1 (at first its start value 0) before; with the same delay a source's output acts from t_k."""
+    delay, dt, k, T = 0.03, 0.1, 2.0, 0.5
+    with FmuPlant(fmu_path("FirstOrderLag")) as lag:
+        cosim = CoSimulation(dt, [fmu_node("lag", lag, start={"lag.y": 1.0, "u": 0.0})],
+                             [block_node("scale", Scale(dt=dt, k=-0.5))], delay=delay)
+        r = cosim.run(2.0, progress=False)
+    y, u_prev = [1.0], 0.0
+    for _ in range(20):
+        uk = -0.5 * y[-1]
+        mid = k * u_prev + (y[-1] - k * u_prev) * np.exp(-delay / T)        # u_k-1 over [t_k, t_k + delay]
+        y.append(k * uk + (mid - k * uk) * np.exp(-(dt - delay) / T))      # u_k over the rest of the step
+        u_prev = uk
+    np.testing.assert_allclose(r["y"], y, rtol=1e-5)
+    with FmuPlant(fmu_path("FirstOrderLag")) as lag:                         # a source: no delay
+        src = CoSimulation(0.05, [fmu_node("lag", lag)], [block_node("source", Source(dt=0.05))], delay=0.02)
+        r = src.run(1.0, progress=False)
+    assert r["y"][10] == 0.0 and r["y"][11] == pytest.approx(2.0 * (1 - np.exp(-0.05 / 0.5)), rel=1e-5)
+
+
+@pytest.mark.parametrize("delay", [-0.01, 0.2, float("nan")])
+def test_a_delay_outside_zero_to_dt_is_refused(fmu_path, delay):
+    with FmuPlant(fmu_path("FirstOrderLag")) as lag, pytest.raises(WiringError, match="delay"):
+        CoSimulation(0.1, [fmu_node("lag", lag)], [block_node("scale", Scale(dt=0.1))], delay=delay)

@@ -30,6 +30,10 @@ def cli(*args):
     (lambda s: s.replace("dt = 0.05", 'dt = "fast"'), "dt: expected a finite number, got 'fast'"),
     (lambda s: s.replace("dt = 0.05", "dt = 0"), "dt: expected a positive number, got 0"),
     (lambda s: s.replace("dt = 0.05", "dt = -1.0"), "dt: expected a positive number, got -1.0"),
+    (lambda s: s.replace("dt = 0.05", "dt = 0.05\ndelay = 0.06"),
+     "delay: expected a time in [0, dt = 0.05] s from the sample at t_k to the command reaching the plant, got 0.06"),
+    (lambda s: s.replace("dt = 0.05", "dt = 0.05\ndelay = -0.001"), "delay: expected a time in [0, dt = 0.05] s"),
+    (lambda s: s.replace("dt = 0.05", 'dt = 0.05\ndelay = "2 ms"'), "delay: expected a finite number, got '2 ms'"),
     (lambda s: s.replace("window = [5, 20]", "window = [5, 900]"),
      "metrics[0].window: expected a window inside the run [0, 20] s with start < stop, got [5, 900]"),
     (lambda s: s.replace('["tde"]', '["lqr"]'), f"controllers[0]: expected one of {', '.join(REGISTRY)} or a "
