@@ -99,7 +99,7 @@ def hold_class(unit: str) -> type:
 
 
 @functools.lru_cache(maxsize=None)
-def constant_class(unit: str) -> type:
+def _constant_class(unit: str) -> type:
     class Constant(Block):
         """y = value: a plant input that nothing in the loop drives, at its start value."""
         params = {"value": Param(0.0, unit, "the constant value")}
@@ -210,14 +210,9 @@ def translate(sc, controller: str, cosim) -> LoopDiagram:
                     feedthrough.add(sig)
             else:
                 internal.append((sig, prefix + var if prefix else var))
-        for top, (targets, initial, unit) in parts.inputs.items():
-            refs = [prefix + t for t in targets]
-            if top in node.inputs:                   # with its start value: what it holds before a command
-                fmu_inputs.append((node.inputs[top], refs, initial))
-            else:                                    # nothing drives it: its start value, constant
-                const = f"{prefix}const_{top}"
-                add(const, constant_class(unit)(value=initial))
-                connections += [(f"{const}.y", r) for r in refs]
+        connections += [(prefix + a, prefix + c) for a, c in parts.connections]
+        for top, (targets, initial) in parts.inputs.items():   # with its start value: what it holds before a command
+            fmu_inputs.append((node.inputs[top], [prefix + t for t in targets], initial))
 
     natives = {}
     for b in cosim.blocks:
@@ -259,13 +254,12 @@ def translate(sc, controller: str, cosim) -> LoopDiagram:
     # FMU inputs: from a sampled block's memory directly, from an algebraic block through a hold; a
     # command (from a block that reads signals) through a second hold that samples at t_k + delay
     holds = {}
-    commands = {sig for b in natives.values() if b.inputs for sig in b.outputs.values()}
     for sig, refs, initial in fmu_inputs:
         if sig not in holds:
             ref = source(sig, f"the FMU input {sig!r}")
             if ref.split(".")[0] not in sampled:
                 ref = _hold(add, blocks, ref, sc.dt, f"hold_{sig}", connections)
-            if sig in commands and cosim.delay > 0:
+            if sig in cosim.command_signals and cosim.delay > 0:
                 ref = _hold(add, blocks, ref, sc.dt, f"delay_{sig}", connections, offset=cosim.delay, initial=initial)
             holds[sig] = ref
         connections += [(holds[sig], r) for r in refs]
@@ -291,14 +285,17 @@ def translate(sc, controller: str, cosim) -> LoopDiagram:
 class FmuParts:
     """An FMU node of the master's loop as the blocks of its diagram, with the node's start values."""
     diagram: Diagram               # the catalog diagram it was built from
-    blocks: dict                   # name -> a copy of the diagram's block with the node's values
-    inputs: dict                   # top-level input -> ([block.port targets], start value, unit)
+    blocks: dict                   # name -> a copy of the diagram's block with the node's values, and a
+                                   # constant (const_<input>) for each input nothing drives
+    connections: list              # those of the constants (the diagram's own: diagram.connections)
+    inputs: dict                   # driven top-level input -> ([block.port targets], start value)
     solver: dict                   # the solver.* start values (FMU parameters the exporter adds)
 
 
 def fmu_parts(sc, node) -> FmuParts:
     """The blocks of an FMU node (a catalog diagram's FMU) carrying the start values the master
-    gives it: parameters, states and memories into the blocks, inputs' into `inputs`."""
+    gives it: parameters, states and memories into the blocks; a driven input's into `inputs`, an
+    undriven one's into a constant block, as the master leaves it at its start value."""
     sub = _fmu_diagram(sc, node)
     own_start, values, solver = {}, {}, {}
     for var, value in node.start.items():
@@ -318,13 +315,18 @@ def fmu_parts(sc, node) -> FmuParts:
     for b, blk in sub.blocks.items():
         params, starts = own_start.get(b, ({}, {}))
         blocks[b] = copy_block(blk, params=params, start=starts)
-    inputs = {}
+    inputs, connections = {}, []
     for top, targets in sub.inputs.items():
         targets = [targets] if isinstance(targets, str) else list(targets)
         b, port = targets[0].split(".")
         decl = sub.blocks[b].input_ports()[port]
-        inputs[top] = (targets, values.get(top, decl.start), decl.unit)
-    return FmuParts(sub, blocks, inputs, solver)
+        initial = values.get(top, decl.start)
+        if top in node.inputs:
+            inputs[top] = (targets, initial)
+        else:
+            blocks[f"const_{top}"] = _constant_class(decl.unit)(value=initial)
+            connections += [(f"const_{top}.y", t) for t in targets]
+    return FmuParts(sub, blocks, connections, inputs, solver)
 
 
 def _hold(add, blocks, ref, dt, name, connections, offset=0.0, initial=0.0) -> str:
@@ -369,5 +371,5 @@ def export_loop(sc, controller: str | None = None, path=None, fmi_version: int =
     return Path(out), loop, model
 
 
-__all__ = ["FmuParts", "LoopDiagram", "LoopFmuError", "assembled", "constant_class", "copy_block", "export_loop", "fmu_parts",
+__all__ = ["FmuParts", "LoopDiagram", "LoopFmuError", "assembled", "copy_block", "export_loop", "fmu_parts",
            "hold_class", "loop_diagram", "model_name", "translate", "with_next"]

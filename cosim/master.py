@@ -114,8 +114,9 @@ class CoSimulation:
                     raise WiringError(f"block {b.name!r} input {port!r} reads signal {sig!r}, which nothing produces "
                                       f"(signals: {', '.join(sorted(produced))})")
         self.blocks = self._order(blocks, produced)
-        commands = {sig for b in blocks if b.inputs for sig in b.outputs.values()}
-        self.commands = {f.name: [var for var, sig in f.inputs.items() if sig in commands] for f in fmus}
+        # the commands: what blocks that read signals put out (a source's output acts at once)
+        self.command_signals = {sig for b in blocks if b.inputs for sig in b.outputs.values()}
+        self.commands = {f.name: [var for var, sig in f.inputs.items() if sig in self.command_signals] for f in fmus}
         self.signals = sorted(produced) if record is None else list(record)
         for sig in self.signals:
             if sig not in produced:

@@ -43,7 +43,7 @@ from smarobot.models.errors import SmarobotError
 from smarobot.models.sampled import OFFSET, SampledBlock
 
 from .blocks import NativeBlock
-from .loop_fmu import LoopFmuError, assembled, constant_class, copy_block, fmu_parts, hold_class, model_name
+from .loop_fmu import LoopFmuError, assembled, copy_block, fmu_parts, hold_class, model_name
 
 HELD = "_held"                 # suffix of an output sampled at t_k for the controllers
 
@@ -160,23 +160,10 @@ def _fmu_node(sc, node, held: set, dt: float, name: str) -> Diagram:
     except LoopFmuError as e:
         raise SspExportError(str(e)) from None
     sub, blocks = parts.diagram, dict(parts.blocks)
-    connections = list(sub.connections)
-    inputs = {}
-    for top, (targets, initial, unit) in parts.inputs.items():
-        if top in node.inputs:
-            inputs[top] = targets if len(targets) > 1 else targets[0]
-        else:                                   # nothing drives it: its start value, as the master leaves it
-            const = f"const_{top}"
-            blocks[const] = constant_class(unit)(value=initial)
-            connections += [(f"{const}.y", t) for t in targets]
-    outputs = {var: sub.outputs[var] for var in node.outputs if var in sub.outputs}
-    for var in sorted(held):
-        ref = sub.outputs[var]
-        b, port = ref.split(".")
-        hold = f"held_{var}"
-        blocks[hold] = hold_class(blocks[b].output_ports()[port].unit)(period=dt)
-        connections.append((ref, f"{hold}.u"))
-        outputs[var + HELD] = f"{hold}.y"
+    connections = list(sub.connections) + parts.connections
+    inputs = {top: targets if len(targets) > 1 else targets[0] for top, (targets, _) in parts.inputs.items()}
+    outputs = _with_held({var: sub.outputs[var] for var in node.outputs if var in sub.outputs}, held, blocks,
+                         connections, dt)
     return Diagram(name=name, blocks=blocks, connections=connections, inputs=inputs, outputs=outputs,
                    experiment={**sub.experiment}, description=f"{node.name} of the loop ({sub.name})")
 
@@ -187,19 +174,27 @@ def _block_node(name: str, blk, held: set, dt: float, offset, model: str) -> Dia
         own = blk.param_value(OFFSET) if OFFSET in cls.params else 0.0
         blk = copy_block(blk, cls=with_offset(cls), params={OFFSET: own + offset})
     blocks, connections = {name: blk}, []
-    outputs = {}
-    for port in cls.output_ports():
-        if port in held:
-            hold = f"held_{port}"
-            blocks[hold] = hold_class(cls.output_ports()[port].unit)(period=dt)
-            connections.append((f"{name}.{port}", f"{hold}.u"))
-            outputs[port + HELD] = f"{hold}.y"
-        else:
-            outputs[port] = f"{name}.{port}"
+    outputs = _with_held({port: f"{name}.{port}" for port in cls.output_ports()}, held, blocks, connections, dt,
+                         keep=False)
     doc = (cls.__doc__ or "").strip().splitlines()
     return Diagram(name=model, blocks=blocks, connections=connections,
                    inputs={p: f"{name}.{p}" for p in cls.input_ports()}, outputs=outputs,
                    experiment={"step_size": dt}, description=f"{name} of the loop: {doc[0] if doc else cls.__name__}")
+
+
+def _with_held(outputs: dict, held: set, blocks: dict, connections: list, dt: float, keep: bool = True) -> dict:
+    """`outputs` (name -> block.port) with, for each name in `held`, `<name>_held`: a sample-and-hold
+    at t_k (offset 0) added to `blocks` and `connections`; `keep=False` drops the unheld output."""
+    out = dict(outputs)
+    for var in sorted(held):
+        b, port = outputs[var].split(".")
+        hold = f"held_{var}"
+        blocks[hold] = hold_class(blocks[b].output_ports()[port].unit)(period=dt)
+        connections.append((outputs[var], f"{hold}.u"))
+        out[var + HELD] = f"{hold}.y"
+        if not keep:
+            del out[var]
+    return out
 
 
 def parameters(fmu: Path) -> dict:
