@@ -75,6 +75,10 @@ def with_offset(cls) -> type:
 
 def ssp_loop(sc, controller: str) -> SspLoop:
     """The SSP layout of `controller`'s loop as `smarobot run` assembles it (see the module docstring)."""
+    if sc.fmus:     # each node's FMU is built from its diagram, with the loop's holds inside it
+        raise SspExportError(f"{sc.key('fmus')}: the SSP builds each node's FMU from its diagram, with the holds "
+                             f"the loop's timing needs inside it; an [[fmus]] node ({sc.fmus[0].fmu}) is a built "
+                             f"FMU: export the loop without it, or wire that FMU in your SSP tool")
     with assembled(sc, controller) as cosim:
         return layout(sc, controller, cosim)
 

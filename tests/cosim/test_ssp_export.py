@@ -101,3 +101,10 @@ def test_the_cli_refuses_fmi3_for_an_ssp(tmp_path):
                            "-o", str(tmp_path / "x.ssp")], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "FMI 2.0" in done.stderr
     assert not (tmp_path / "x.ssp").exists()
+
+
+def test_a_loop_with_an_fmus_node_is_refused_naming_the_key():
+    fmus = [{"name": "filter", "fmu": "FirstOrderLag", "inputs": {"u": "V_sensor"}, "outputs": {"y": "V_filtered"}}]
+    sc = fig09_cut(fmus=fmus, wiring={"reader.V_sensor": "V_filtered"})
+    with pytest.raises(SspExportError, match=r"fmus.*SSP builds each node's FMU from its diagram.*FirstOrderLag"):
+        ssp_loop(sc, "tde")
