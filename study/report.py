@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,9 @@ def summary(st: ClaimsStudy) -> dict:
     for c in st.claims:
         evals = [evaluate(c, r[c.study]) for r in st.results]
         counts = {o: sum(e["outcome"] == o for e in evals) for o in OUTCOMES}
+        # who keeps it from being counted: each baseline, in how many configurations it was unhealthy or marginal
+        by = Counter(ctrl for e in evals if e["outcome"] in ("unhealthy", "marginal")
+                     for ctrl in e["unhealthy"] + e.get("marginal", []))
         counted = sum(counts[o] for o in COUNTED)
         sick_proposed = {o: sum(e["outcome"] == o and e["proposed_healthy"] is False for e in evals)
                          for o in COUNTED}
@@ -46,6 +50,7 @@ def summary(st: ClaimsStudy) -> dict:
         claims[c.id] = {
             "figure": c.figure, "statement": c.statement, "study": c.study, "controllers": list(c.controllers),
             "unit": c.unit, "counts": counts, "n": len(evals), "proposed_unhealthy": sick_proposed,
+            "not_counted_by": {ctrl: by[ctrl] for ctrl in c.controllers if by[ctrl]},
             "fraction_holds": counts["holds"] / len(evals) if evals else math.nan,
             "fraction_holds_where_counted": counts["holds"] / counted if counted else math.nan,
             "margin": _quantiles([e["margin"] for e in evals if e["outcome"] in COUNTED]),
@@ -70,6 +75,13 @@ def summary(st: ClaimsStudy) -> dict:
         errors = sum("error" in r[k] for r in st.results)
         health_table[k] = {"controllers": rows, "errors": errors}
     return {"claims": claims, "health": health_table}
+
+
+def not_counted_by(claim_summary: dict) -> str:
+    """': tde 162, pi 3': the baselines that kept a claim from being counted, with the number of
+    configurations in which each was unhealthy or marginal ('' when every configuration counted)."""
+    by = claim_summary["not_counted_by"]
+    return (": " + ", ".join(f"{ctrl} {n}" for ctrl, n in by.items())) if by else ""
 
 
 def _fmt(v, unit="") -> str:
@@ -109,7 +121,7 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
         "A comparison whose margin is inside its tie band (one ADC step of the reading where the metric is "
         "read, at least 0.1 mm) is a tie, counted apart from holds and fails.", "",
         "## Claims", "",
-        "| claim | figure | statement | holds | ties | fails | not counted: a baseline unhealthy (marginal) | errors | "
+        "| claim | figure | statement | holds | ties | fails | not counted: a baseline unhealthy (marginal): by baseline | errors | "
         "holds where counted | proposed unhealthy (holds, ties, fails) | margin median [5 %, 95 %] |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -120,7 +132,8 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
         if m["n_infinite"]:
             margin += f" ({m['n_infinite']} infinite)"
         lines.append(f"| {cid} | {c['figure']} | {c['statement']} | {k['holds']}/{n} ({100 * k['holds'] / n:.0f} %) | "
-                     f"{k['ties']}/{n} | {k['fails']}/{n} | {k['unhealthy'] + k['marginal']}/{n} ({k['marginal']}) | "
+                     f"{k['ties']}/{n} | {k['fails']}/{n} | {k['unhealthy'] + k['marginal']}/{n} ({k['marginal']})"
+                     f"{not_counted_by(c)} | "
                      f"{k['error']}/{n} | {where} | "
                      f"{', '.join(str(c['proposed_unhealthy'][o]) for o in COUNTED)} | {margin} |")
     lines += ["", "Per comparison (holds / ties / fails where counted):", ""]

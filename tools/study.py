@@ -116,7 +116,7 @@ def plot_sweep(result, path: Path, batch=None) -> Path:
 def cmd_claims(args) -> int:
     from smarobot.study.claims import ClaimsError
     from smarobot.study.claims_study import run_claims
-    from smarobot.study.report import summary, write_report
+    from smarobot.study.report import not_counted_by, summary, write_report
     from smarobot.cosim.results import prepare_folder
 
     if args.samples < 1:
@@ -134,7 +134,8 @@ def cmd_claims(args) -> int:
     for cid, c in summ["claims"].items():
         k, n = c["counts"], c["n"]
         print(f"  {cid:16s} holds {k['holds']:4d}/{n}  ties {k['ties']:4d}  fails {k['fails']:4d}  "
-              f"not counted {k['unhealthy'] + k['marginal']:4d} ({k['marginal']} marginal)  errors {k['error']:3d}")
+              f"not counted {k['unhealthy'] + k['marginal']:4d} ({k['marginal']} marginal)  errors {k['error']:3d}"
+              f"{'  unhealthy or marginal' + not_counted_by(c) if c['not_counted_by'] else ''}")
     for p in paths:
         print(p)
     return 0

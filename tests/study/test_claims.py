@@ -361,7 +361,16 @@ def test_claims_writes_markdown_png_and_strict_json(claims_run):
             if e["outcome"] in expected:
                 assert verdicts <= expected[e["outcome"]] and e["outcome"].rstrip("s") in \
                     {v.rstrip("s") for v in verdicts}, (cid, e)
-    assert "| holds | ties | fails | not counted: a baseline unhealthy (marginal) |" in md
+    assert "| holds | ties | fails | not counted: a baseline unhealthy (marginal): by baseline |" in md
+    lines = {ln.split()[0]: ln for ln in p.stdout.splitlines() if ln.startswith("  ")}
+    for cid, c in doc["claims"].items():          # who kept each claim from being counted, counted per baseline
+        sick = [e for e in c["per_configuration"] if e["outcome"] in ("unhealthy", "marginal")]
+        by = {k: sum(k in e["unhealthy"] + e["marginal"] for e in sick) for k in c["controllers"]}
+        assert c["not_counted_by"] == {k: n for k, n in by.items() if n}, cid
+        assert all(1 <= n <= len(sick) for n in c["not_counted_by"].values())
+        assert bool(sick) == bool(c["not_counted_by"])
+        shown = ", ".join(f"{k} {n}" for k, n in c["not_counted_by"].items())
+        assert lines[cid].endswith(f"unhealthy or marginal: {shown}" if sick else f"errors {c['counts']['error']:3d}")
 
 
 @pytest.mark.slow
