@@ -121,7 +121,8 @@ def report_markdown(st: ClaimsStudy, summ: dict) -> str:
         "A comparison whose margin is inside its tie band (one ADC step of the reading where the metric is "
         "read, at least 0.1 mm) is a tie, counted apart from holds and fails.", "",
         "## Claims", "",
-        "| claim | figure | statement | holds | ties | fails | not counted: a baseline unhealthy (marginal): by baseline | errors | "
+        "| claim | figure | statement | holds | ties | fails | "
+        "not counted: a baseline unhealthy (marginal): by baseline | errors | "
         "holds where counted | proposed unhealthy (holds, ties, fails) | margin median [5 %, 95 %] |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
