@@ -3,9 +3,15 @@
 estimator FMU where the controller reads it, the native blocks), recording every signal. The
 loop FMU (smarobot export SCENARIO --controller NAME): a bare fmpy loop of fmi2DoStep and
 fmi2GetReal of every output per step, the same recording work, on the master's grid
-(doStep(k dt, (k + 1) dt - k dt)). A C loop of the same work measured 2.4-3x faster than the
-master. Prints the ratio, the internal steps of each (the master's plant FMU and the loop FMU,
-their own counts logged at fmi2Terminate) and how far the two runs are apart; asserts nothing.
+(doStep(k dt, (k + 1) dt - k dt)). The loop's two ctypes calls per step are not what costs: the
+same loop in C, tried on 2026-12-25, took as long (0.50 s against 0.46 s); the FMU's own
+integration is the run. Prints the ratio, the internal steps of each (the master's plant FMU and the loop FMU,
+their own counts logged at fmi2Terminate) and how far the two runs are apart. Then the same loop
+FMU built with -DSMAROBOT_SOLVER_LEGACY_EVAL (every part of the model evaluated in every call, as
+before the solver held what reads only parameters, inputs and memories, and evaluated one indicator
+alone where one is needed; fmu/runtime/solver.c) against it, interleaved: their ratio, and whether
+the two runs agree bit for bit (they must); and the master with its FMUs built so, the path
+before that change, against the loop FMU. Asserts nothing.
 
     python bench/bench_loop_fmu.py [--controller estimated_force] [--repeat 3]
 """
@@ -25,6 +31,8 @@ from fmpy.fmi2 import FMU2Slave
 from smarobot.cosim.loop_fmu import assembled, export_loop
 from smarobot.cosim.plant import callbacks
 from smarobot.cosim.scenario import load
+from smarobot.fmu.build import build_fmu
+from smarobot.models.catalog import resolve
 
 from bench_integrator import SUMMARY, CountingPlant
 
@@ -95,13 +103,39 @@ def main(argv=None):
                 counting.fmu.terminate()
                 plant_steps = counting.summary
             cosim.fmus[0].plant = original
+            # the path before the evaluation in parts: the master, its FMUs built with the legacy evaluation
+            originals = [f.plant for f in cosim.fmus]
+            legacy_fmus = [FmuPlant(build_fmu(resolve(p.md.modelName).compile(), Path(tmp) / "master" / p.path.name,
+                                              extra_flags=("-DSMAROBOT_SOLVER_LEGACY_EVAL",)), p.instance_name)
+                           for p in originals]
+            for f, p in zip(cosim.fmus, legacy_fmus):
+                f.plant = p
+            master_legacy = float("inf")
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                same_master = bool(np.array_equal(cosim.run(sc.duration, progress=False)["x"], result["x"]))
+                master_legacy = min(master_legacy, time.perf_counter() - t0)
+            for f, p, q in zip(cosim.fmus, originals, legacy_fmus):
+                f.plant = p
+                q.close()
         fmu, rec, loop_steps = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, args.repeat)
+        legacy_path = build_fmu(model, Path(tmp) / "legacy.fmu", extra_flags=("-DSMAROBOT_SOLVER_LEGACY_EVAL",))
+        legacy, now, same_eval = float("inf"), fmu, True
+        for _ in range(args.repeat):                              # interleaved: the machine's drift hits both
+            t_legacy, rec_legacy, _ = _fmu_loop(legacy_path, loop.outputs, loop.start, sc.dt, steps, 1)
+            t_now, _, _ = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, 1)
+            legacy, now = min(legacy, t_legacy), min(now, t_now)
+            same_eval &= bool(np.array_equal(rec_legacy, rec))
     x = rec[:, loop.outputs.index("x_meas")]
     print(f"{sc.name}, {args.controller}: {steps} steps of {sc.dt * 1e3:.0f} ms, {len(loop.outputs)} signals recorded")
     print(f"  loop FMU build:              {build:8.1f} s (once)")
     print(f"  Python master:               {master:8.3f} s  ({master / steps * 1e6:6.1f} us/step)")
     print(f"  loop FMU, bare fmpy loop:    {fmu:8.3f} s  ({fmu / steps * 1e6:6.1f} us/step)")
-    print(f"  ratio master/loop FMU:       {master / fmu:8.2f}x   (a C loop of the same work: 2.4-3x)")
+    print(f"  ratio master/loop FMU:       {master / fmu:8.2f}x")
+    print(f"  loop FMU, legacy evaluation: {legacy:8.3f} s against {now:.3f} s: {legacy / now:.2f}x "
+          f"({'bit for bit' if same_eval else 'RESULTS DIFFER'})")
+    print(f"  master, legacy evaluation:   {master_legacy:8.3f} s ({'bit for bit' if same_master else 'RESULTS DIFFER'}"
+          f"): the path before, {master_legacy / fmu:.2f}x the loop FMU's time")
     for who, (a, r, e) in (("master's plant FMU", plant_steps), ("loop FMU", loop_steps)):
         print(f"  {who + ':':27s} {a:8d} steps accepted, {r} rejected ({100 * r / (a + r):.1f} %), {e} events")
     dx = x - result["x_meas"]

@@ -360,9 +360,7 @@ def _input_dependencies(node) -> dict:
 
 def export_loop(sc, controller: str | None = None, path=None, fmi_version: int = 2):
     """Build the loop FMU (default path build/<scenario>_<controller>.fmu; FMI 2.0, or 3.0 with
-    fmi_version=3); returns (path, LoopDiagram)."""
-
-
+    fmi_version=3); returns (path, LoopDiagram, its flat model)."""
     if path is not None and Path(path).suffix != ".fmu":      # before the compile, not after it
         raise LoopFmuError(f"output file {str(path)!r} must end in .fmu")
     loop = loop_diagram(sc, controller)

@@ -30,7 +30,7 @@ from smarobot.models.block import ModelError
 from smarobot.models.equations import NotAnExpression, as_expression, problem
 from smarobot.models.flat import FlatModel
 
-from .cprint import CPrinter, c_double, c_statements, c_string, xml_number
+from .cprint import CPrinter, c_double, c_hoisted, c_statements, c_string, xml_number
 from .layout import SOLVER_PARAMS, FmuLayout, check_model  # noqa: F401 (SOLVER_PARAMS, check_model: re-exported)
 from .runtime import sources
 
@@ -150,15 +150,24 @@ def generate(model: FlatModel, fmi_version: int = 2) -> Generated:
                            for v in layout.outputs + layout.derivatives]),
     }
 
+    # the parameters, inputs and memories: held while the solver integrates (model_constants)
+    fixed = {v.symbol for v in layout.variables if v.kind in ("parameter", "input", "memory")}
+    derivative_constants, derivatives_code, _, n_derivative_constants = c_hoisted(
+        p, [f"dx[{i}]" for i in range(len(layout.states))], [v.expr for v in layout.derivatives], fixed, "k->der")
+    indicator_constants, indicators_code, indicator_code, n_indicator_constants = c_hoisted(
+        p, [f"z[{i}]" for i in range(len(model.events))], [e.indicator for e in model.events], fixed, "k->ind")
     ctx = {
         "layout": layout, "model": model, "version": smarobot_version(), "identifier": layout.identifier,
         "n_states": len(layout.states), "n_inputs": len(layout.inputs), "n_events": len(model.events),
         "n_rows": len(rows), "n_cols": ncols,
         "vr_state0": len(layout.params) + len(layout.inputs),
-        "derivatives_code": c_statements(p, [f"dx[{i}]" for i in range(len(layout.states))],
-                                         [v.expr for v in layout.derivatives]),
-        "indicators_code": c_statements(p, [f"z[{i}]" for i in range(len(model.events))],
-                                        [e.indicator for e in model.events]),
+        "derivative_constants_code": derivative_constants, "derivatives_code": derivatives_code,
+        "indicator_constants_code": indicator_constants,
+        "n_derivative_constants": n_derivative_constants, "n_indicator_constants": n_indicator_constants,
+        # all indicators at once (model_indicators_with) and each alone (model_indicator_with)
+        "indicators_code": indicators_code, "indicator_code": indicator_code,
+        "indicator_states": [[int(v.symbol in e.indicator.free_symbols) for v in layout.states]
+                             for e in model.events],
         "computed_code": c_statements(p, [f"r[{v.c_name}]" for v in computed], [v.expr for v in computed]),
         "jacobian_code": c_statements(p, [f"J[{k}]" for k, _ in jac_entries], [e for _, e in jac_entries]),
         "updates": updates,

@@ -20,6 +20,10 @@ class CPrinter(C99CodePrinter):
         super().__init__()
         self._names = names
 
+    def with_names(self, extra: dict) -> "CPrinter":
+        """This printer with more symbols mapped (the hoisted subexpressions' slots)."""
+        return type(self)({**self._names, **extra})
+
     def _print_Symbol(self, expr):
         return self._names.get(expr) or super()._print_Symbol(expr)
 
@@ -122,6 +126,46 @@ def c_statements_of(printer: CPrinter, targets: list, exprs: list, indent: str =
     lines = [f"{indent}const double {s} = {printer.doprint(e)};" for s, e in subs]
     lines += [f"{indent}{t} = {printer.doprint(e)};" for t, e in zip(targets, reduced)]
     return "\n".join(lines)
+
+
+def c_hoisted(printer: CPrinter, targets: list, exprs: list, fixed: set, slot: str, indent: str = "    ",
+              each_indent: str = "        ") -> tuple:
+    """c_statements in parts: (the common subexpressions that read only `fixed` symbols, as
+    `slot[j] = ...;` lines; the statements of every target, reading those from slot; for each
+    target the lines that compute it alone, `return ...;` last; the number of slots).
+
+    With `fixed` the parameters, inputs and memories, the first part is constant while the solver
+    integrates (it holds them), so it is computed once per solver call instead of at every stage;
+    the third is what locating one indicator's crossing needs. The same subexpressions, printed
+    alike, in the same order: every part gives the values c_statements gives, bit for bit."""
+    try:
+        if not exprs:
+            return "", "", [], 0
+        subs, reduced = sp.cse([prepared(e) for e in exprs], symbols=sp.numbered_symbols("s"), order="none")
+        constant, names = set(), {}
+        for sym, e in subs:
+            if e.free_symbols <= (fixed | constant):
+                constant.add(sym)
+                names[sym] = f"{slot}[{len(names)}]"
+        p = printer.with_names(names)
+        first = [f"{indent}{names[sym]} = {p.doprint(e)};" for sym, e in subs if sym in constant]
+        rest = [(sym, e, p.doprint(e)) for sym, e in subs if sym not in constant]
+        results = [p.doprint(e) for e in reduced]
+        statements = [f"{indent}const double {sym} = {text};" for sym, _, text in rest]
+        statements += [f"{indent}{t} = {text};" for t, text in zip(targets, results)]
+        each = []
+        for e, text in zip(reduced, results):
+            need = set(e.free_symbols)
+            for sym, se, _ in reversed(rest):       # a temporary reads only earlier ones
+                if sym in need:
+                    need |= se.free_symbols
+            lines = [f"{each_indent}const double {sym} = {t};" for sym, _, t in rest if sym in need]
+            each.append("\n".join(lines + [f"{each_indent}return {text};"]))
+        return "\n".join(first), "\n".join(statements), each, len(names)
+    except ModelError as e:
+        raise ModelError(f"{c_targets(targets)}: {e}") from None
+    except Exception as e:                 # noqa: BLE001 - as c_statements
+        raise ModelError(f"{c_targets(targets)}: cannot be printed as C ({' '.join(str(e).split())[:200]})") from None
 
 
 def c_double(x, missing: str = "0.0") -> str:

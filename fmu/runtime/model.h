@@ -66,12 +66,32 @@ typedef struct {
 SMAROBOT_INTERNAL extern const VarInfo MODEL_VARS[N_REALS];
 SMAROBOT_INTERNAL extern const char *const EVENT_NAMES[ALLOC_SIZE(N_EVENTS)];
 SMAROBOT_INTERNAL extern const int EVENT_DIRECTION[ALLOC_SIZE(N_EVENTS)];
+/* 1 where event indicator i reads continuous state j (its expression holds the symbol): a state
+ * it does not read cannot change its value, bit for bit (the solver skips such perturbations). */
+SMAROBOT_INTERNAL extern const unsigned char INDICATOR_STATES[ALLOC_SIZE(N_EVENTS)][ALLOC_SIZE(N_STATES)];
 SMAROBOT_INTERNAL extern const int JAC_ROW_VR[ALLOC_SIZE(N_JAC_ROWS)];   /* der(x)..., outputs... */
 SMAROBOT_INTERNAL extern const int JAC_COL_VR[ALLOC_SIZE(N_JAC_COLS)];   /* x..., inputs... */
 
 /* x are the continuous states, r all reals by value reference (parameters, inputs, memories). */
 SMAROBOT_INTERNAL void model_derivatives(double time, const double *x, const double *r, double *dx);
+/* The subexpressions of the derivatives and of the indicators that read only parameters, inputs
+ * and memories: constant while the solver integrates (it holds them), so it computes them once
+ * per call (model_constants) and evaluates the rest at every stage (the *_with functions). The
+ * values are those of model_derivatives and model_indicators, bit for bit. */
+typedef struct {
+    double der[ALLOC_SIZE(N_DERIVATIVE_CONSTANTS)];
+    double ind[ALLOC_SIZE(N_INDICATOR_CONSTANTS)];
+} ModelConstants;
+SMAROBOT_INTERNAL void model_constants(const double *r, ModelConstants *k);
+SMAROBOT_INTERNAL void model_derivatives_with(double time, const double *x, const double *r, const ModelConstants *k,
+                                              double *dx);
+SMAROBOT_INTERNAL void model_indicators_with(double time, const double *x, const double *r, const ModelConstants *k,
+                                             double *z);
 SMAROBOT_INTERNAL void model_indicators(double time, const double *x, const double *r, double *z);
+/* Indicator i alone, the same value as model_indicators' z[i], bit for bit (its own share of the
+ * common subexpressions): what locating one crossing needs. */
+SMAROBOT_INTERNAL double model_indicator_with(int i, double time, const double *x, const double *r,
+                                             const ModelConstants *k);
 SMAROBOT_INTERNAL void model_computed(double time, const double *x, double *r);   /* outputs and locals into r */
 /* 1 if a state was re-initialised */
 SMAROBOT_INTERNAL int model_event_update(double time, double *x, double *r, const int *fired);

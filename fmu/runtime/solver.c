@@ -79,6 +79,34 @@ static void dense_eval(const Dense *dn, double t, double *y) {
         y[i] = dn->c1[i] + th * (dn->c2[i] + th1 * (dn->c3[i] + th * (dn->c4[i] + th1 * dn->c5[i])));
 }
 
+/* How the model is evaluated (model.h): the parts that read only r once per solver_advance
+ * (ModelConstants; r is held while integrating), one indicator alone where one is needed. Built
+ * with -DSMAROBOT_SOLVER_LEGACY_EVAL everything is evaluated in every call, as in earlier
+ * versions, for the benchmark's comparison (bench/bench_loop_fmu.py); the values are the same,
+ * bit for bit, either way. */
+#ifdef SMAROBOT_SOLVER_LEGACY_EVAL
+static void derivatives(double t, const double *x, const double *r, const ModelConstants *k, double *dx) {
+    (void)k;
+    model_derivatives(t, x, r, dx);
+}
+static void indicators(double t, const double *x, const double *r, const ModelConstants *k, double *z) {
+    (void)k;
+    model_indicators(t, x, r, z);
+}
+static double indicator(int i, double t, const double *x, const double *r, const ModelConstants *k) {
+    double z[ALLOC_SIZE(N_EVENTS)];
+    (void)k;
+    model_indicators(t, x, r, z);
+    return z[i];
+}
+#define READS(i, j) 1
+#else
+#define derivatives model_derivatives_with
+#define indicators model_indicators_with
+#define indicator model_indicator_with
+#define READS(i, j) INDICATOR_STATES[i][j]
+#endif
+
 int solver_project(double *x) {
     int moved = 0;
     for (int i = 0; i < N_STATES; i++) {
@@ -152,14 +180,14 @@ static double rejected_step(double h, double err, double prev_h, double prev_err
 #define STEP_UNDERFLOW "the step size fell below 1e-14 (stiff, discontinuous or non-finite derivatives)"
 
 /* Hairer's starting step estimate. */
-static double initial_step(double t, const double *x, const double *f0, const double *r, double rtol,
-                           double atol, double hmax) {
+static double initial_step(double t, const double *x, const double *f0, const double *r, const ModelConstants *fixed,
+                           double rtol, double atol, double hmax) {
     double y1[NX], f1[NX], diff[NX];
     double d0 = wrms(x, x, NULL, rtol, atol), d1 = wrms(f0, x, NULL, rtol, atol);
     double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
     h0 = fmin(h0, hmax);
     for (int i = 0; i < N_STATES; i++) y1[i] = x[i] + h0 * f0[i];
-    model_derivatives(t + h0, y1, r, f1);
+    derivatives(t + h0, y1, r, fixed, f1);
     for (int i = 0; i < N_STATES; i++) diff[i] = f1[i] - f0[i];
     double d2 = wrms(diff, x, NULL, rtol, atol) / h0, dm = fmax(d1, d2);
     double h1 = dm <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 0.2);
@@ -169,24 +197,24 @@ static double initial_step(double t, const double *x, const double *f0, const do
 
 /* One Dormand-Prince step of size h from (t, x) with k1 = f(t, x): the solution y1, its
  * derivative k7 (FSAL), the dense output over [t, t + h] and the weighted error. */
-static double dopri5_step(double t, double h, const double *x, const double *k1, const double *r, double rtol,
-                          double atol, double *y1, double *k7, Dense *dn) {
+static double dopri5_step(double t, double h, const double *x, const double *k1, const double *r, const ModelConstants *fixed,
+                          double rtol, double atol, double *y1, double *k7, Dense *dn) {
     double k2[NX], k3[NX], k4[NX], k5[NX], k6[NX], yt[NX], err_v[NX];
     for (int i = 0; i < N_STATES; i++) yt[i] = x[i] + h * A21 * k1[i];
-    model_derivatives(t + C2 * h, yt, r, k2);
+    derivatives(t + C2 * h, yt, r, fixed, k2);
     for (int i = 0; i < N_STATES; i++) yt[i] = x[i] + h * (A31 * k1[i] + A32 * k2[i]);
-    model_derivatives(t + C3 * h, yt, r, k3);
+    derivatives(t + C3 * h, yt, r, fixed, k3);
     for (int i = 0; i < N_STATES; i++) yt[i] = x[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
-    model_derivatives(t + C4 * h, yt, r, k4);
+    derivatives(t + C4 * h, yt, r, fixed, k4);
     for (int i = 0; i < N_STATES; i++)
         yt[i] = x[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
-    model_derivatives(t + C5 * h, yt, r, k5);
+    derivatives(t + C5 * h, yt, r, fixed, k5);
     for (int i = 0; i < N_STATES; i++)
         yt[i] = x[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
-    model_derivatives(t + h, yt, r, k6);
+    derivatives(t + h, yt, r, fixed, k6);
     for (int i = 0; i < N_STATES; i++)
         y1[i] = x[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
-    model_derivatives(t + h, y1, r, k7);
+    derivatives(t + h, y1, r, fixed, k7);
     for (int i = 0; i < N_STATES; i++)
         err_v[i] = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
     dn->t0 = t, dn->h = h;
@@ -208,44 +236,53 @@ static double threshold(int cond, double band) { return band > 0 ? (cond ? -band
 
 int solver_relation_changed(int cond, double band, double z) { return (z - threshold(cond, band) > 0) != cond; }
 
-/* acc[i]: the largest change of indicator i when the states move by their tolerance
- * (atol + rtol |x|) one at a time, summed (finite differences at (t, x)). */
-static void tolerance_change(double rtol, double atol, double t, const double *x0, const double *r, double *acc) {
-    double x[NX], z0[NZ], zp[NZ], zm[NZ];
+/* acc[i] for every indicator i with need[i]: the largest change of indicator i when the states
+ * move by their tolerance (atol + rtol |x|) one at a time, summed (finite differences at (t, x)).
+ * Only the states it reads are moved (INDICATOR_STATES: the others do not change it, bit for
+ * bit), and it is evaluated alone (model_indicator_with): an event usually needs one indicator of
+ * a few states. The acc of an indicator not needed is 0. */
+static void tolerance_change(double rtol, double atol, double t, const double *x0, const double *r,
+                             const ModelConstants *fixed, const int *need, double *acc) {
+    double x[NX];
     memcpy(x, x0, sizeof(double) * N_STATES);
-    model_indicators(t, x, r, z0);
-    for (int i = 0; i < N_EVENTS; i++) acc[i] = 0.0;
-    for (int j = 0; j < N_STATES; j++) {
-        double save = x[j], d = atol + rtol * fabs(save);
-        x[j] = save + d;
-        model_indicators(t, x, r, zp);
-        x[j] = save - d;
-        model_indicators(t, x, r, zm);
-        x[j] = save;
-        for (int i = 0; i < N_EVENTS; i++) acc[i] += fmax(fabs(zp[i] - z0[i]), fabs(zm[i] - z0[i]));
+    for (int i = 0; i < N_EVENTS; i++) {
+        acc[i] = 0.0;
+        if (!need[i]) continue;
+        double z0 = indicator(i, t, x, r, fixed);
+        for (int j = 0; j < N_STATES; j++) {
+            if (!READS(i, j)) continue;
+            double save = x[j], d = atol + rtol * fabs(save);
+            x[j] = save + d;
+            double zp = indicator(i, t, x, r, fixed);
+            x[j] = save - d;
+            double zm = indicator(i, t, x, r, fixed);
+            x[j] = save;
+            acc[i] += fmax(fabs(zp - z0), fabs(zm - z0));
+        }
     }
 }
 
 void solver_set_bands(double rtol, double atol, double t, const double *r, const int *changed, double *band) {
     double acc[NZ];
-    tolerance_change(rtol, atol, t, r + VR_STATE0, r, acc);
+    ModelConstants fixed;
+    model_constants(r, &fixed);
+    tolerance_change(rtol, atol, t, r + VR_STATE0, r, &fixed, changed, acc);
     for (int i = 0; i < N_EVENTS; i++)
         if (changed[i]) band[i] = isfinite(acc[i]) ? BAND_FACTOR * acc[i] : 0.0;
 }
 
 /* Earliest time in (a, b] at which indicator i has crossed its threshold (Illinois on the
  * dense output; the right end of the final bracket, so the relation has changed there). */
-static double locate_crossing(const Dense *dn, const double *r, int i, int cond, double thr, double a, double b,
+static double locate_crossing(const Dense *dn, const double *r, const ModelConstants *fixed, int i, int cond, double thr, double a, double b,
                               double ga, double gb) {
-    double y[NX], z[NZ];
+    double y[NX];
     double tol = 1e-13 * fmax(1.0, fabs(b));
     int side = 0;
     for (int it = 0; it < 200 && b - a > tol; it++) {
         double tm = gb != ga ? a - ga * (b - a) / (gb - ga) : 0.5 * (a + b);
         if (!(tm > a && tm < b)) tm = 0.5 * (a + b);
         dense_state(dn, tm, y);
-        model_indicators(tm, y, r, z);
-        double g = z[i] - thr;
+        double g = indicator(i, tm, y, r, fixed) - thr;
         if ((g > 0) != cond) {
             b = tm, gb = g;
             if (side == 1) ga *= 0.5;
@@ -260,13 +297,13 @@ static double locate_crossing(const Dense *dn, const double *r, int i, int cond,
 }
 
 /* Locate every indicator whose relation changed between (ta, za) and (tb, zb); the earliest time. */
-static double earliest(const Dense *dn, const double *r, const int *cond, const double *band, double ta,
+static double earliest(const Dense *dn, const double *r, const ModelConstants *fixed, const int *cond, const double *band, double ta,
                        const double *za, double tb, const double *zb) {
     double te = HUGE_VAL;
     for (int i = 0; i < N_EVENTS; i++)
         if (solver_relation_changed(cond[i], band[i], zb[i])) {
             double thr = threshold(cond[i], band[i]);
-            double ti = locate_crossing(dn, r, i, cond[i], thr, ta, tb, za[i] - thr, zb[i] - thr);
+            double ti = locate_crossing(dn, r, fixed, i, cond[i], thr, ta, tb, za[i] - thr, zb[i] - thr);
             if (ti < te) te = ti;
         }
     return te;
@@ -274,12 +311,13 @@ static double earliest(const Dense *dn, const double *r, const int *cond, const 
 
 /* d/dt of the indicators along the solution at (t, x) with dx/dt = f: one evaluation at
  * a point a small way along f (a secant, good enough to predict a bounce). */
-static void indicator_rates(double t, const double *x, const double *f, const double *r, const double *z,
+static void indicator_rates(double t, const double *x, const double *f, const double *r, const ModelConstants *fixed,
+                            const double *z,
                             double h, double *zdot) {
     double y[NX], zd[NZ];
     double dt = 1e-6 * h;
     for (int i = 0; i < N_STATES; i++) y[i] = x[i] + dt * f[i];
-    model_indicators(t + dt, y, r, zd);
+    indicators(t + dt, y, r, fixed, zd);
     for (int i = 0; i < N_EVENTS; i++) zdot[i] = (zd[i] - z[i]) / dt;
 }
 
@@ -313,7 +351,7 @@ static double hermite_bounce(double g0, double g1, double d0, double d1) {
  * and return inside the step (a bounce): only if the cubic Hermite interpolant of the
  * indicator predicts one is the dense output evaluated, at the predicted extremum; if the
  * relation has changed there, the crossing is located before it. */
-static double first_event(const Dense *dn, const double *r, const int *cond, const double *band, const double *z0,
+static double first_event(const Dense *dn, const double *r, const ModelConstants *fixed, const int *cond, const double *band, const double *z0,
                           const double *zend, const double *zd0, const double *zd1) {
     double t = dn->t0, h = dn->h, th_min = 2;
     double zb[NZ], y[NX], te;
@@ -327,12 +365,12 @@ static double first_event(const Dense *dn, const double *r, const int *cond, con
         double th = hermite_bounce(z0[i] - thr, zend[i] - thr, zd0[i] * h, zd1[i] * h);
         if (th > 0 && th < th_min) th_min = th;
     }
-    te = at_end ? earliest(dn, r, cond, band, t, z0, t + h, zend) : HUGE_VAL;
+    te = at_end ? earliest(dn, r, fixed, cond, band, t, z0, t + h, zend) : HUGE_VAL;
     if (th_min < 1) {
         double tb = t + th_min * h;
         dense_state(dn, tb, y);
-        model_indicators(tb, y, r, zb);
-        double tm = earliest(dn, r, cond, band, t, z0, tb, zb);
+        indicators(tb, y, r, fixed, zb);
+        double tm = earliest(dn, r, fixed, cond, band, t, z0, tb, zb);
         if (tm < te) te = tm;
     }
     return te;
@@ -362,25 +400,26 @@ static double first_event(const Dense *dn, const double *r, const int *cond, con
  * would only move the noise. */
 #define REFINE 2
 static int event_state(SolverRun *run, SolverMemory *m, double t, double *te, const double *x, const double *k1,
-                       const double *r, const int *cond, const double *band, const double *z0, const Dense *dn,
+                       const double *r, const ModelConstants *fixed, const int *cond, const double *band, const double *z0, const Dense *dn,
                        double *y, double *k7) {
     double yt[NX], kt[NX], z[NZ], acc[NZ], t_try = *te;
-    int resolved = 0;
+    int resolved = 0, at_te[NZ];
     Dense d2;
     dense_state(dn, *te, y);
-    model_indicators(*te, y, r, z);
-    tolerance_change(run->rtol, run->atol, *te, y, r, acc);
+    indicators(*te, y, r, fixed, z);
+    for (int i = 0; i < N_EVENTS; i++) at_te[i] = solver_relation_changed(cond[i], band[i], z[i]);
+    tolerance_change(run->rtol, run->atol, *te, y, r, fixed, at_te, acc);
     for (int i = 0; i < N_EVENTS; i++)
-        if (solver_relation_changed(cond[i], band[i], z[i]) && fabs(z[i] - z0[i]) > acc[i]) resolved = 1;
+        if (at_te[i] && fabs(z[i] - z0[i]) > acc[i]) resolved = 1;
     for (int pass = 0; resolved && pass <= REFINE && t_try > t && !too_small(t_try - t, t); pass++) {
         run->attempts++;
-        if (dopri5_step(t, t_try - t, x, k1, r, run->rtol, run->atol, yt, kt, &d2) > 1.0) {
+        if (dopri5_step(t, t_try - t, x, k1, r, fixed, run->rtol, run->atol, yt, kt, &d2) > 1.0) {
             m->n_rejected++;
             break;
         }
         m->n_steps++;
-        if (solver_project(yt)) model_derivatives(t_try, yt, r, kt);
-        model_indicators(t_try, yt, r, z);
+        if (solver_project(yt)) derivatives(t_try, yt, r, fixed, kt);
+        indicators(t_try, yt, r, fixed, z);
         int changed = 0;
         for (int i = 0; i < N_EVENTS; i++) changed |= solver_relation_changed(cond[i], band[i], z[i]);
         if (!changed) {                      /* an ordinary step end just before the crossing */
@@ -391,7 +430,7 @@ static int event_state(SolverRun *run, SolverMemory *m, double t, double *te, co
         }
         memcpy(y, yt, sizeof(double) * N_STATES);
         *te = t_try;
-        double earlier = earliest(&d2, r, cond, band, t, z0, t_try, z);
+        double earlier = earliest(&d2, r, fixed, cond, band, t, z0, t_try, z);
         if (!(earlier < t_try - 1e-9 * (t_try - t))) break;
         t_try = earlier;
     }
@@ -430,22 +469,25 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
     double k1[NX], k7[NX], y1[NX], z0[NZ], zend[NZ], zd0[NZ], zd1[NZ];
     Dense dn;
 
-    model_derivatives(*t, x, r, k1);
+    ModelConstants held;              /* r is held while integrating: what reads only r, computed once */
+    model_constants(r, &held);
+    const ModelConstants *fixed = &held;
+    derivatives(*t, x, r, fixed, k1);
     for (int i = 0; i < N_STATES; i++)
         if (!isfinite(k1[i])) {
             snprintf(run->why, sizeof run->why, "%s is not finite (%g)", MODEL_VARS[VR_DER0 + i].name, k1[i]);
             return SOLVER_FAILED;
         }
     if (m->h <= 0)
-        m->h = N_STATES ? initial_step(*t, x, k1, r, run->rtol, run->atol, fmin(run->hmax, t_end - *t)) : t_end - *t;
+        m->h = N_STATES ? initial_step(*t, x, k1, r, fixed, run->rtol, run->atol, fmin(run->hmax, t_end - *t)) : t_end - *t;
     if (too_small(m->h, *t)) {
         if (!(m->h > 0)) return fail(run, "no usable starting step size (derivatives too large)");
         snprintf(run->why, sizeof run->why, "the starting step of %g s is below the time resolution here (1e-14 |t|)",
                  m->h);
         return SOLVER_FAILED;
     }
-    model_indicators(*t, x, r, z0);
-    if (N_EVENTS > 0) indicator_rates(*t, x, k1, r, z0, fmin(m->h, t_end - *t), zd0);
+    indicators(*t, x, r, fixed, z0);
+    if (N_EVENTS > 0) indicator_rates(*t, x, k1, r, fixed, z0, fmin(m->h, t_end - *t), zd0);
 
     double prev_h = 0.0, prev_err = 0.0;          /* the last rejected attempt from the present *t */
     while (*t < t_end) {
@@ -457,7 +499,7 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
             truncated = h > t_end - *t || N_STATES == 0;
             h = t_end - *t;
         }
-        double err = dopri5_step(*t, h, x, k1, r, run->rtol, run->atol, y1, k7, &dn);
+        double err = dopri5_step(*t, h, x, k1, r, fixed, run->rtol, run->atol, y1, k7, &dn);
         if (err > 1.0) { /* reject */
             m->n_rejected++;
             m->h = rejected_step(h, err, prev_h, prev_err);
@@ -472,23 +514,23 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
         m->rejected = 0;
         if (N_STATES > 0 && too_small(m->h, *t)) return fail(run, STEP_UNDERFLOW);
 
-        if (solver_project(y1)) model_derivatives(*t + h, y1, r, k7);   /* FSAL held for the unprojected y1 */
+        if (solver_project(y1)) derivatives(*t + h, y1, r, fixed, k7);   /* FSAL held for the unprojected y1 */
         double te = HUGE_VAL;
         if (N_EVENTS > 0) {
-            model_indicators(*t + h, y1, r, zend);
-            indicator_rates(*t + h, y1, k7, r, zend, h, zd1);
-            te = first_event(&dn, r, cond, band, z0, zend, zd0, zd1);
+            indicators(*t + h, y1, r, fixed, zend);
+            indicator_rates(*t + h, y1, k7, r, fixed, zend, h, zd1);
+            te = first_event(&dn, r, fixed, cond, band, z0, zend, zd0, zd1);
         }
         double t_next = *t + h >= t_end ? t_end : *t + h;
         if (te < HUGE_VAL) {
             te = te > t_end ? t_end : te;
-            if (event_state(run, m, *t, &te, x, k1, r, cond, band, z0, &dn, y1, k7)) {
+            if (event_state(run, m, *t, &te, x, k1, r, fixed, cond, band, z0, &dn, y1, k7)) {
                 memcpy(x, y1, sizeof(double) * N_STATES);
                 *t = te;
                 return SOLVER_EVENT;
             }
-            model_indicators(te, y1, r, zend);          /* an ordinary step to te: the crossing is just ahead */
-            indicator_rates(te, y1, k7, r, zend, te - *t, zd1);
+            indicators(te, y1, r, fixed, zend);          /* an ordinary step to te: the crossing is just ahead */
+            indicator_rates(te, y1, k7, r, fixed, zend, te - *t, zd1);
             t_next = te;
         }
         *t = t_next;
