@@ -29,7 +29,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from smarobot.cosim.loop_fmu import assembled, export_loop
-from smarobot.cosim.plant import callbacks
+from smarobot.cosim.plant import FmuPlant, callbacks
 from smarobot.cosim.scenario import load
 from smarobot.fmu.build import build_fmu
 from smarobot.models.catalog import resolve
