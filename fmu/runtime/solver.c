@@ -197,8 +197,8 @@ static double initial_step(double t, const double *x, const double *f0, const do
 
 /* One Dormand-Prince step of size h from (t, x) with k1 = f(t, x): the solution y1, its
  * derivative k7 (FSAL), the dense output over [t, t + h] and the weighted error. */
-static double dopri5_step(double t, double h, const double *x, const double *k1, const double *r, const ModelConstants *fixed,
-                          double rtol, double atol, double *y1, double *k7, Dense *dn) {
+static double dopri5_step(double t, double h, const double *x, const double *k1, const double *r,
+                          const ModelConstants *fixed, double rtol, double atol, double *y1, double *k7, Dense *dn) {
     double k2[NX], k3[NX], k4[NX], k5[NX], k6[NX], yt[NX], err_v[NX];
     for (int i = 0; i < N_STATES; i++) yt[i] = x[i] + h * A21 * k1[i];
     derivatives(t + C2 * h, yt, r, fixed, k2);
@@ -273,8 +273,8 @@ void solver_set_bands(double rtol, double atol, double t, const double *r, const
 
 /* Earliest time in (a, b] at which indicator i has crossed its threshold (Illinois on the
  * dense output; the right end of the final bracket, so the relation has changed there). */
-static double locate_crossing(const Dense *dn, const double *r, const ModelConstants *fixed, int i, int cond, double thr, double a, double b,
-                              double ga, double gb) {
+static double locate_crossing(const Dense *dn, const double *r, const ModelConstants *fixed, int i, int cond,
+                              double thr, double a, double b, double ga, double gb) {
     double y[NX];
     double tol = 1e-13 * fmax(1.0, fabs(b));
     int side = 0;
@@ -297,8 +297,8 @@ static double locate_crossing(const Dense *dn, const double *r, const ModelConst
 }
 
 /* Locate every indicator whose relation changed between (ta, za) and (tb, zb); the earliest time. */
-static double earliest(const Dense *dn, const double *r, const ModelConstants *fixed, const int *cond, const double *band, double ta,
-                       const double *za, double tb, const double *zb) {
+static double earliest(const Dense *dn, const double *r, const ModelConstants *fixed, const int *cond,
+                       const double *band, double ta, const double *za, double tb, const double *zb) {
     double te = HUGE_VAL;
     for (int i = 0; i < N_EVENTS; i++)
         if (solver_relation_changed(cond[i], band[i], zb[i])) {
@@ -351,8 +351,9 @@ static double hermite_bounce(double g0, double g1, double d0, double d1) {
  * and return inside the step (a bounce): only if the cubic Hermite interpolant of the
  * indicator predicts one is the dense output evaluated, at the predicted extremum; if the
  * relation has changed there, the crossing is located before it. */
-static double first_event(const Dense *dn, const double *r, const ModelConstants *fixed, const int *cond, const double *band, const double *z0,
-                          const double *zend, const double *zd0, const double *zd1) {
+static double first_event(const Dense *dn, const double *r, const ModelConstants *fixed, const int *cond,
+                          const double *band, const double *z0, const double *zend, const double *zd0,
+                          const double *zd1) {
     double t = dn->t0, h = dn->h, th_min = 2;
     double zb[NZ], y[NX], te;
     int at_end = 0;
@@ -400,8 +401,8 @@ static double first_event(const Dense *dn, const double *r, const ModelConstants
  * would only move the noise. */
 #define REFINE 2
 static int event_state(SolverRun *run, SolverMemory *m, double t, double *te, const double *x, const double *k1,
-                       const double *r, const ModelConstants *fixed, const int *cond, const double *band, const double *z0, const Dense *dn,
-                       double *y, double *k7) {
+                       const double *r, const ModelConstants *fixed, const int *cond, const double *band,
+                       const double *z0, const Dense *dn, double *y, double *k7) {
     double yt[NX], kt[NX], z[NZ], acc[NZ], t_try = *te;
     int resolved = 0, at_te[NZ];
     Dense d2;
@@ -479,7 +480,8 @@ SolverResult solver_advance(SolverRun *run, SolverMemory *m, double *t, double t
             return SOLVER_FAILED;
         }
     if (m->h <= 0)
-        m->h = N_STATES ? initial_step(*t, x, k1, r, fixed, run->rtol, run->atol, fmin(run->hmax, t_end - *t)) : t_end - *t;
+        m->h = N_STATES ? initial_step(*t, x, k1, r, fixed, run->rtol, run->atol, fmin(run->hmax, t_end - *t))
+                        : t_end - *t;
     if (too_small(m->h, *t)) {
         if (!(m->h > 0)) return fail(run, "no usable starting step size (derivatives too large)");
         snprintf(run->why, sizeof run->why, "the starting step of %g s is below the time resolution here (1e-14 |t|)",
