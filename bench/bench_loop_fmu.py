@@ -110,11 +110,12 @@ def main(argv=None):
                            for p in originals]
             for f, p in zip(cosim.fmus, legacy_fmus):
                 f.plant = p
-            master_legacy = float("inf")
+            master_legacy, same_master = float("inf"), True
             for _ in range(args.repeat):
                 t0 = time.perf_counter()
-                same_master = bool(np.array_equal(cosim.run(sc.duration, progress=False)["x"], result["x"]))
+                run = cosim.run(sc.duration, progress=False)
                 master_legacy = min(master_legacy, time.perf_counter() - t0)
+                same_master &= bool(np.array_equal(run["x"], result["x"]))
             for f, p, q in zip(cosim.fmus, originals, legacy_fmus):
                 f.plant = p
                 q.close()

@@ -4,6 +4,7 @@ the templates)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import sympy as sp
@@ -102,16 +103,22 @@ def prepared(expr: sp.Expr) -> sp.Expr:
     return expr
 
 
-def c_statements(printer: CPrinter, targets: list, exprs: list, indent: str = "    ") -> str:
-    """`target = expr;` lines, sharing common subexpressions as local constants. What cannot be printed
-    (models/equations.py refuses it in a declaration; a derivative taken for the Jacobian may still hold
-    it) is a one-line ModelError naming the targets."""
+@contextlib.contextmanager
+def printing(targets: list):
+    """What cannot be printed (models/equations.py refuses it in a declaration; a derivative taken for
+    the Jacobian may still hold it) as a one-line ModelError naming the targets."""
     try:
-        return c_statements_of(printer, targets, exprs, indent)
+        yield
     except ModelError as e:
         raise ModelError(f"{c_targets(targets)}: {e}") from None
     except Exception as e:                 # noqa: BLE001 - SymPy's printer errors (PrintMethodNotImplementedError)
         raise ModelError(f"{c_targets(targets)}: cannot be printed as C ({' '.join(str(e).split())[:200]})") from None
+
+
+def c_statements(printer: CPrinter, targets: list, exprs: list, indent: str = "    ") -> str:
+    """`target = expr;` lines, sharing common subexpressions as local constants (errors: `printing`)."""
+    with printing(targets):
+        return c_statements_of(printer, targets, exprs, indent)
 
 
 def c_targets(targets) -> str:
@@ -119,10 +126,15 @@ def c_targets(targets) -> str:
     return f"the C of {shown}"
 
 
+def _cse(exprs: list) -> tuple:
+    """SymPy's common subexpressions of the prepared expressions: (temporaries, reduced expressions)."""
+    return sp.cse([prepared(e) for e in exprs], symbols=sp.numbered_symbols("s"), order="none")
+
+
 def c_statements_of(printer: CPrinter, targets: list, exprs: list, indent: str = "    ") -> str:
     if not exprs:
         return ""
-    subs, reduced = sp.cse([prepared(e) for e in exprs], symbols=sp.numbered_symbols("s"), order="none")
+    subs, reduced = _cse(exprs)
     lines = [f"{indent}const double {s} = {printer.doprint(e)};" for s, e in subs]
     lines += [f"{indent}{t} = {printer.doprint(e)};" for t, e in zip(targets, reduced)]
     return "\n".join(lines)
@@ -138,10 +150,10 @@ def c_hoisted(printer: CPrinter, targets: list, exprs: list, fixed: set, slot: s
     integrates (it holds them), so it is computed once per solver call instead of at every stage;
     the third is what locating one indicator's crossing needs. The same subexpressions, printed
     alike, in the same order: every part gives the values c_statements gives, bit for bit."""
-    try:
-        if not exprs:
-            return "", "", [], 0
-        subs, reduced = sp.cse([prepared(e) for e in exprs], symbols=sp.numbered_symbols("s"), order="none")
+    if not exprs:
+        return "", "", [], 0
+    with printing(targets):
+        subs, reduced = _cse(exprs)
         constant, names = set(), {}
         for sym, e in subs:
             if e.free_symbols <= (fixed | constant):
@@ -162,10 +174,6 @@ def c_hoisted(printer: CPrinter, targets: list, exprs: list, fixed: set, slot: s
             lines = [f"{each_indent}const double {sym} = {t};" for sym, _, t in rest if sym in need]
             each.append("\n".join(lines + [f"{each_indent}return {text};"]))
         return "\n".join(first), "\n".join(statements), each, len(names)
-    except ModelError as e:
-        raise ModelError(f"{c_targets(targets)}: {e}") from None
-    except Exception as e:                 # noqa: BLE001 - as c_statements
-        raise ModelError(f"{c_targets(targets)}: cannot be printed as C ({' '.join(str(e).split())[:200]})") from None
 
 
 def c_double(x, missing: str = "0.0") -> str:
