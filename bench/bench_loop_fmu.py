@@ -10,8 +10,10 @@ their own counts logged at fmi2Terminate) and how far the two runs are apart. Th
 FMU built with -DSMAROBOT_SOLVER_LEGACY_EVAL (every part of the model evaluated in every call, as
 before the solver held what reads only parameters, inputs and memories, and evaluated one indicator
 alone where one is needed; fmu/runtime/solver.c) against it, interleaved: their ratio, and whether
-the two runs agree bit for bit (they must); and the master with its FMUs built so, the path
-before that change, against the loop FMU. Asserts nothing.
+the two runs agree bit for bit (they must); the loop FMU with the SMA-3 fraction blended from both
+branches, as before models/sma.py's on_branch took only the branch in use (the model's only change
+for speed), against it; and the master with its FMUs built with both, the path before these
+changes, against the loop FMU. Asserts nothing.
 
     python bench/bench_loop_fmu.py [--controller estimated_force] [--repeat 3]
 """
@@ -19,6 +21,7 @@ before that change, against the loop FMU. Asserts nothing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import tempfile
 import time
@@ -32,11 +35,25 @@ from smarobot.cosim.loop_fmu import assembled, export_loop
 from smarobot.cosim.plant import FmuPlant, callbacks
 from smarobot.cosim.scenario import load
 from smarobot.fmu.build import build_fmu
+import smarobot.models.stiffness as stiffness
 from smarobot.models.catalog import resolve
 
 from bench_integrator import SUMMARY, CountingPlant
 
 ROOT = Path(__file__).resolve().parents[1]
+LEGACY_EVAL = ("-DSMAROBOT_SOLVER_LEGACY_EVAL",)
+
+
+@contextlib.contextmanager
+def blended_branches():
+    """The SMA-3 fraction as before on_branch: branch heating + (1 - branch) cooling, both evaluated
+    (the same values, bit for bit, as the branch memory is 0 or 1)."""
+    taken = stiffness.on_branch
+    stiffness.on_branch = lambda branch, heating, cooling: branch * heating + (1 - branch) * cooling
+    try:
+        yield
+    finally:
+        stiffness.on_branch = taken
 
 
 def _fmu_loop(path: Path, outputs: list, start: dict, dt: float, steps: int, repeat: int) -> tuple:
@@ -103,11 +120,12 @@ def main(argv=None):
                 counting.fmu.terminate()
                 plant_steps = counting.summary
             cosim.fmus[0].plant = original
-            # the path before the evaluation in parts: the master, its FMUs built with the legacy evaluation
+            # the path before: the master, its FMUs built with the legacy evaluation and both branches blended
             originals = [f.plant for f in cosim.fmus]
-            legacy_fmus = [FmuPlant(build_fmu(resolve(p.md.modelName).compile(), Path(tmp) / "master" / p.path.name,
-                                              extra_flags=("-DSMAROBOT_SOLVER_LEGACY_EVAL",)), p.instance_name)
-                           for p in originals]
+            with blended_branches():
+                legacy_models = [resolve(p.md.modelName).compile() for p in originals]
+            legacy_fmus = [FmuPlant(build_fmu(m, Path(tmp) / "master" / p.path.name, extra_flags=LEGACY_EVAL),
+                                    p.instance_name) for m, p in zip(legacy_models, originals)]
             for f, p in zip(cosim.fmus, legacy_fmus):
                 f.plant = p
             master_legacy, same_master = float("inf"), True
@@ -120,13 +138,18 @@ def main(argv=None):
                 f.plant = p
                 q.close()
         fmu, rec, loop_steps = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, args.repeat)
-        legacy_path = build_fmu(model, Path(tmp) / "legacy.fmu", extra_flags=("-DSMAROBOT_SOLVER_LEGACY_EVAL",))
-        legacy, now, same_eval = float("inf"), fmu, True
-        for _ in range(args.repeat):                              # interleaved: the machine's drift hits both
+        legacy_path = build_fmu(model, Path(tmp) / "legacy.fmu", extra_flags=LEGACY_EVAL)
+        with blended_branches():
+            blended_path, blended_loop, _ = export_loop(sc, args.controller, Path(tmp) / "blended.fmu")
+        legacy, blended, now, same_eval, same_blend = float("inf"), float("inf"), fmu, True, True
+        for _ in range(args.repeat):                              # interleaved: the machine's drift hits all three
             t_legacy, rec_legacy, _ = _fmu_loop(legacy_path, loop.outputs, loop.start, sc.dt, steps, 1)
+            t_blended, rec_blended, _ = _fmu_loop(blended_path, blended_loop.outputs, blended_loop.start, sc.dt,
+                                                  steps, 1)
             t_now, _, _ = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, 1)
-            legacy, now = min(legacy, t_legacy), min(now, t_now)
+            legacy, blended, now = min(legacy, t_legacy), min(blended, t_blended), min(now, t_now)
             same_eval &= bool(np.array_equal(rec_legacy, rec))
+            same_blend &= blended_loop.outputs == loop.outputs and bool(np.array_equal(rec_blended, rec))
     x = rec[:, loop.outputs.index("x_meas")]
     print(f"{sc.name}, {args.controller}: {steps} steps of {sc.dt * 1e3:.0f} ms, {len(loop.outputs)} signals recorded")
     print(f"  loop FMU build:              {build:8.1f} s (once)")
@@ -135,7 +158,9 @@ def main(argv=None):
     print(f"  ratio master/loop FMU:       {master / fmu:8.2f}x")
     print(f"  loop FMU, legacy evaluation: {legacy:8.3f} s against {now:.3f} s: {legacy / now:.2f}x "
           f"({'bit for bit' if same_eval else 'RESULTS DIFFER'})")
-    print(f"  master, legacy evaluation:   {master_legacy:8.3f} s ({'bit for bit' if same_master else 'RESULTS DIFFER'}"
+    print(f"  loop FMU, branches blended:  {blended:8.3f} s against {now:.3f} s: {blended / now:.2f}x "
+          f"({'bit for bit' if same_blend else 'RESULTS DIFFER'})")
+    print(f"  master, both before:         {master_legacy:8.3f} s ({'bit for bit' if same_master else 'RESULTS DIFFER'}"
           f"): the path before, {master_legacy / fmu:.2f}x the loop FMU's time")
     for who, (a, r, e) in (("master's plant FMU", plant_steps), ("loop FMU", loop_steps)):
         print(f"  {who + ':':27s} {a:8d} steps accepted, {r} rejected ({100 * r / (a + r):.1f} %), {e} events")

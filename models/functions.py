@@ -96,7 +96,34 @@ class minimum(sp.Function):  # noqa: N801
         return unit_step(b - a) if argindex == 1 else 1 - unit_step(b - a)
 
 
-CUSTOM_FUNCTIONS = {"gauss_noise": gauss_noise, "unit_step": unit_step, "maximum": maximum, "minimum": minimum}
+class on_branch(sp.Function):  # noqa: N801
+    """`heating` where the branch memory is 1 (> 1/2), `cooling` where it is 0: the value of
+    branch heating + (1 - branch) cooling at both, with only the branch taken evaluated (each is
+    a cosine, evaluated in every stage of every step). A function, not a Piecewise: SymPy folds a
+    Piecewise that lands in another's condition (the SMA-3 heat's branch rates read R3(xi)) into
+    both branches, which evaluates both again. Its C twin is a macro, so C evaluates one argument."""
+
+    nargs = 3
+    c_name = "smarobot_on_branch"
+
+    @classmethod
+    def eval(cls, branch, heating, cooling):
+        if branch.is_number:
+            return heating if branch > sp.Rational(1, 2) else cooling
+
+    def fdiff(self, argindex=1):
+        branch = self.args[0]
+        if argindex == 1:                 # a memory: constant between events
+            return sp.S.Zero
+        return on_branch(branch, 1, 0) if argindex == 2 else on_branch(branch, 0, 1)
+
+    @staticmethod
+    def python(branch, heating, cooling) -> float:
+        return heating if branch > 0.5 else cooling
+
+
+CUSTOM_FUNCTIONS = {"gauss_noise": gauss_noise, "unit_step": unit_step, "maximum": maximum, "minimum": minimum,
+                    "on_branch": on_branch}
 
 
 def python_namespace() -> dict:

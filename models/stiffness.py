@@ -13,7 +13,7 @@ from __future__ import annotations
 import sympy as sp
 
 from .block import RISING, Block, Memory, Param, Port, State, When
-from .functions import maximum, minimum
+from .functions import maximum, minimum, on_branch
 from .sma import anchor_cooling, anchor_heating, clip, xi_cooling, xi_heating
 
 N_WIRES = 4   # the robot has four SMA-3 wires (paper section 1); structure, not a parameter
@@ -140,7 +140,7 @@ class StiffnessPhase(Block):
     def fraction(self, x, u, p):
         heating = xi_heating(u.T, x.xi_M, p.A_s, p.A_f)
         cooling = xi_cooling(u.T, x.xi_A, self.m_s_minor(x.xi_r, p), p.M_f)
-        return x.branch * heating + (1 - x.branch) * cooling
+        return on_branch(x.branch, heating, cooling)
 
     def output(self, t, x, u, p):
         return {"xi": self.fraction(x, u, p), "M_s_minor": self.m_s_minor(x.xi_r, p)}

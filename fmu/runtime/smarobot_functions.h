@@ -33,4 +33,8 @@ static inline double smarobot_gauss_noise(double seed, double k) {
 
 /* 1 for x >= 0, else 0: the derivative of maximum/minimum. */
 static inline double smarobot_step(double x) { return x >= 0 ? 1.0 : 0.0; }
+
+/* heating where the branch memory is 1 (> 0.5), else cooling. A macro, so that only the branch
+ * taken is evaluated (a function's arguments are all evaluated before the call). */
+#define smarobot_on_branch(branch, heating, cooling) ((branch) > 0.5 ? (heating) : (cooling))
 #endif
