@@ -29,6 +29,7 @@
 #define EVENT_EPSILON 1e-9
 
 #define ERR(...) (log_message(c, fmi2Error, LOG_ERROR, __VA_ARGS__), fmi2Error)
+#define STATUS(failed) ((failed) ? fmi2Error : fmi2OK)   /* of a call into the instance: 0 or -1 */
 
 static int allowed(ModelInstance *c, const char *fn, unsigned mask) {
     if (c->state & mask) return 1;
@@ -213,137 +214,46 @@ NO_VARIABLES(fmi2SetInteger, "Integer", MASK_SET_REAL, const fmi2Integer)
 NO_VARIABLES(fmi2SetBoolean, "Boolean", MASK_SET_REAL, const fmi2Boolean)
 NO_VARIABLES(fmi2SetString, "String", MASK_SET_REAL, const fmi2String)
 
-/* --- FMU state ------------------------------------------------------------------------ */
-#define NOT_OURS(fn) #fn ": FMUstate %p was not made by this instance (%s): a state is used only by the instance " \
-    "that made it, another instance's or FMU's passes through fmi2SerializeFMUstate and fmi2DeSerializeFMUstate"
-
+/* --- FMU state (fmu_state.c) -------------------------------------------------------- */
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     BEGIN(fmi2GetFMUstate, MASK_FMU_STATE);
-    NEED(FMUstate, "fmi2GetFMUstate: FMUstate is NULL");
-    ModelData *d;
-    if (*FMUstate) {
-        d = instance_state_data(c, *FMUstate);
-        NEED(d, NOT_OURS(fmi2GetFMUstate), *FMUstate, c->name);
-    } else {
-        void *made = instance_state_new(c);
-        NEED(made, "fmi2GetFMUstate: out of memory");
-        *FMUstate = made;
-        d = instance_state_data(c, made);
-    }
-    memcpy(d, &c->d, sizeof(ModelData));
-    return fmi2OK;
+    return STATUS(fmu_state_get(c, "fmi2GetFMUstate", FMUstate));
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     BEGIN(fmi2SetFMUstate, MASK_FMU_STATE);
-    NEED(FMUstate, "fmi2SetFMUstate: FMUstate is NULL");
-    const ModelData *d = instance_state_data(c, FMUstate);
-    NEED(d, NOT_OURS(fmi2SetFMUstate), FMUstate, c->name);
-    memcpy(&c->d, d, sizeof(ModelData));
-    if (c->state == S_ERROR && !c->d.failed) c->state = c->type == fmi2CoSimulation ? S_STEP_COMPLETE : S_EVENT_MODE;
-    c->dirty = 1;
-    return fmi2OK;
+    return STATUS(fmu_state_set(c, "fmi2SetFMUstate", FMUstate));
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     BEGIN(fmi2FreeFMUstate, MASK_FMU_STATE);
-    NEED(FMUstate, "fmi2FreeFMUstate: FMUstate is NULL");
-    if (*FMUstate) NEED(instance_state_free(c, *FMUstate) == 0, NOT_OURS(fmi2FreeFMUstate), *FMUstate, c->name);
-    *FMUstate = NULL;
-    return fmi2OK;
+    return STATUS(fmu_state_free(c, "fmi2FreeFMUstate", FMUstate));
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
     BEGIN(fmi2SerializedFMUstateSize, MASK_FMU_STATE);
-    NEED(FMUstate && size, "fmi2SerializedFMUstateSize: FMUstate or size is NULL");
-    NEED(instance_state_data(c, FMUstate), NOT_OURS(fmi2SerializedFMUstateSize), FMUstate, c->name);
-    *size = instance_serialized_size();
-    return fmi2OK;
+    return STATUS(fmu_state_size(c, "fmi2SerializedFMUstateSize", FMUstate, size));
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                  size_t size) {
     BEGIN(fmi2SerializeFMUstate, MASK_FMU_STATE);
-    NEED(FMUstate && serializedState, "fmi2SerializeFMUstate: FMUstate or serializedState is NULL");
-    const ModelData *d = instance_state_data(c, FMUstate);
-    NEED(d, NOT_OURS(fmi2SerializeFMUstate), FMUstate, c->name);
-    NEED(size >= instance_serialized_size(), "fmi2SerializeFMUstate: buffer of %zu bytes is too small (%zu needed)",
-         size, instance_serialized_size());
-    instance_serialize(d, serializedState);
-    return fmi2OK;
+    return STATUS(fmu_state_serialize(c, "fmi2SerializeFMUstate", FMUstate, serializedState, size));
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
     BEGIN(fmi2DeSerializeFMUstate, MASK_FMU_STATE);
-    NEED(serializedState && FMUstate, "fmi2DeSerializeFMUstate: serializedState or FMUstate is NULL");
-    if (instance_check_serialized(c, serializedState, size)) return fmi2Error;
-    ModelData *tmp = (ModelData *)instance_alloc(c, sizeof(ModelData));
-    NEED(tmp, "fmi2DeSerializeFMUstate: out of memory");
-    instance_deserialize(serializedState, tmp);
-    if (instance_check_values(c, tmp, "fmi2DeSerializeFMUstate")) {
-        instance_release(c, tmp);
-        return fmi2Error;
-    }
-    ModelData *d = NULL;
-    if (*FMUstate) {
-        d = instance_state_data(c, *FMUstate);
-        if (!d) instance_release(c, tmp);
-        NEED(d, NOT_OURS(fmi2DeSerializeFMUstate), *FMUstate, c->name);
-    } else {
-        void *made = instance_state_new(c);
-        if (!made) instance_release(c, tmp);
-        NEED(made, "fmi2DeSerializeFMUstate: out of memory");
-        *FMUstate = made;
-        d = instance_state_data(c, made);
-    }
-    memcpy(d, tmp, sizeof(ModelData));
-    instance_release(c, tmp);
-    return fmi2OK;
+    return STATUS(fmu_state_deserialize(c, "fmi2DeSerializeFMUstate", serializedState, size, FMUstate));
 }
 
-/* --- directional derivatives ----------------------------------------------------------- */
-static const char *vr_name(fmi2ValueReference vr) {
-    return vr < N_REALS ? MODEL_VARS[vr].name : "no such variable";
-}
-
-static int index_of(const int *table, int n, fmi2ValueReference vr) {
-    for (int i = 0; i < n; i++)
-        if ((fmi2ValueReference)table[i] == vr) return i;
-    return -1;
-}
-
+/* --- directional derivatives (instance.c) --------------------------------------------- */
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
     BEGIN(fmi2GetDirectionalDerivative, AFTER_INIT);
-    double J[ALLOC_SIZE(N_JAC_ROWS * N_JAC_COLS)];
-    int rows[ALLOC_SIZE(N_JAC_ROWS)], cols[ALLOC_SIZE(N_JAC_COLS)];
-    if (nUnknown == 0) return fmi2OK;
-    NEED(vUnknown_ref && dvUnknown && (nKnown == 0 || (vKnown_ref && dvKnown)),
-         "fmi2GetDirectionalDerivative: a NULL array with nUnknown = %zu, nKnown = %zu", nUnknown, nKnown);
-    NEED(nUnknown <= N_JAC_ROWS && nKnown <= N_JAC_COLS,
-         "fmi2GetDirectionalDerivative: %zu unknowns and %zu knowns exceed the %d derivatives/outputs and %d states/inputs",
-         nUnknown, nKnown, N_JAC_ROWS, N_JAC_COLS);
-    for (size_t i = 0; i < nUnknown; i++) {
-        rows[i] = index_of(JAC_ROW_VR, N_JAC_ROWS, vUnknown_ref[i]);
-        NEED(rows[i] >= 0, "fmi2GetDirectionalDerivative: unknown %u (%s) is not a state derivative or an output",
-             vUnknown_ref[i], vr_name(vUnknown_ref[i]));
-    }
-    for (size_t j = 0; j < nKnown; j++) {
-        cols[j] = index_of(JAC_COL_VR, N_JAC_COLS, vKnown_ref[j]);
-        NEED(cols[j] >= 0, "fmi2GetDirectionalDerivative: known %u (%s) is not a continuous state or an input",
-             vKnown_ref[j], vr_name(vKnown_ref[j]));
-        NEED(isfinite(dvKnown[j]), "fmi2GetDirectionalDerivative: seed %g for %s is not finite", dvKnown[j],
-             MODEL_VARS[vKnown_ref[j]].name);
-    }
-    model_jacobian(c->d.time, c->d.r + VR_STATE0, c->d.r, J);
-    for (size_t i = 0; i < nUnknown; i++) {
-        double s = 0.0;
-        for (size_t j = 0; j < nKnown; j++) s += J[rows[i] * N_JAC_COLS + cols[j]] * dvKnown[j];
-        dvUnknown[i] = s;
-    }
-    return fmi2OK;
+    return STATUS(instance_directional_derivative(c, "fmi2GetDirectionalDerivative", vUnknown_ref, nUnknown,
+                                                  vKnown_ref, nKnown, dvKnown, dvUnknown));
 }
 
 /* --- Model Exchange -------------------------------------------------------------------- */
@@ -486,30 +396,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint, fm
     BEGIN(fmi2DoStep, S_STEP_COMPLETE);
     ONLY(fmi2DoStep, fmi2CoSimulation);
     (void)noSetFMUStatePriorToCurrentCommunicationPoint;
-    double t = c->d.time, tol = 1e-9 * fmax(1.0, fabs(t));
-    NEED(isfinite(communicationStepSize) && communicationStepSize > 0,
-         "fmi2DoStep: communicationStepSize %g must be positive and finite", communicationStepSize);
-    NEED(isfinite(currentCommunicationPoint) && fabs(currentCommunicationPoint - t) <= tol,
-         "fmi2DoStep: currentCommunicationPoint %.17g does not match the FMU time %.17g (steps must be contiguous)",
-         currentCommunicationPoint, t);
-    double t_end = currentCommunicationPoint + communicationStepSize;
-    NEED(t_end > currentCommunicationPoint && isfinite(t_end),
-         "fmi2DoStep: communicationStepSize %g does not advance the time %.17g (below its resolution, or past the "
-         "largest double)", communicationStepSize, currentCommunicationPoint);
-    NEED(!c->stop_time_defined || t_end <= c->stop_time + tol,
-         "fmi2DoStep: the step to %.17g would pass stopTime %.17g", t_end, c->stop_time);
-    ModelData before = c->d;
-    c->d.time = currentCommunicationPoint;
-    if (instance_do_step(c, t_end)) {
-        /* Roll back: every value then describes the last communication point, which is
-         * also fmi2LastSuccessfulTime; a restored FMU state or fmi2Reset continues. */
-        c->d = before;
-        c->d.failed = 1;
-        c->dirty = 1;
-        c->state = S_ERROR;
-        return fmi2Error;
-    }
-    return fmi2OK;
+    return STATUS(instance_do_step(c, currentCommunicationPoint, communicationStepSize));
 }
 
 fmi2Status fmi2CancelStep(fmi2Component comp) {

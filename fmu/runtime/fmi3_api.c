@@ -61,6 +61,7 @@ static void forward_log(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
 }
 
 #define ERR(...) (log_message(c, fmi2Error, LOG_ERROR, __VA_ARGS__), fmi3Error)
+#define STATUS(failed) ((failed) ? fmi3Error : fmi3OK)   /* of a call into the instance: 0 or -1 */
 
 static int allowed(ModelInstance *c, const char *fn, unsigned mask) {
     if (c->state & mask) return 1;
@@ -397,141 +398,51 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                "modelDescription.xml's ModelStructure", dependent);
 }
 
-/* --- FMU state ------------------------------------------------------------------------ */
-#define NOT_OURS(fn) #fn ": FMUState %p was not made by this instance (%s): a state is used only by the instance " \
-    "that made it, another instance's or FMU's passes through fmi3SerializeFMUState and fmi3DeserializeFMUState"
-
+/* --- FMU state (fmu_state.c) -------------------------------------------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     BEGIN(fmi3GetFMUState, MASK_FMU_STATE);
-    NEED(FMUState, "fmi3GetFMUState: FMUState is NULL");
-    ModelData *d;
-    if (*FMUState) {
-        d = instance_state_data(c, *FMUState);
-        NEED(d, NOT_OURS(fmi3GetFMUState), *FMUState, c->name);
-    } else {
-        void *made = instance_state_new(c);
-        NEED(made, "fmi3GetFMUState: out of memory");
-        *FMUState = made;
-        d = instance_state_data(c, made);
-    }
-    memcpy(d, &c->d, sizeof(ModelData));
-    return fmi3OK;
+    return STATUS(fmu_state_get(c, "fmi3GetFMUState", FMUState));
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     BEGIN(fmi3SetFMUState, MASK_FMU_STATE);
-    NEED(FMUState, "fmi3SetFMUState: FMUState is NULL");
-    const ModelData *d = instance_state_data(c, FMUState);
-    NEED(d, NOT_OURS(fmi3SetFMUState), FMUState, c->name);
-    memcpy(&c->d, d, sizeof(ModelData));
-    if (c->state == S_ERROR && !c->d.failed) c->state = c->type == fmi2CoSimulation ? S_STEP_COMPLETE : S_EVENT_MODE;
-    c->dirty = 1;
-    return fmi3OK;
+    return STATUS(fmu_state_set(c, "fmi3SetFMUState", FMUState));
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     BEGIN(fmi3FreeFMUState, MASK_FMU_STATE);
-    NEED(FMUState, "fmi3FreeFMUState: FMUState is NULL");
-    if (*FMUState) NEED(instance_state_free(c, *FMUState) == 0, NOT_OURS(fmi3FreeFMUState), *FMUState, c->name);
-    *FMUState = NULL;
-    return fmi3OK;
+    return STATUS(fmu_state_free(c, "fmi3FreeFMUState", FMUState));
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
     BEGIN(fmi3SerializedFMUStateSize, MASK_FMU_STATE);
-    NEED(FMUState && size, "fmi3SerializedFMUStateSize: FMUState or size is NULL");
-    NEED(instance_state_data(c, FMUState), NOT_OURS(fmi3SerializedFMUStateSize), FMUState, c->name);
-    *size = instance_serialized_size();
-    return fmi3OK;
+    return STATUS(fmu_state_size(c, "fmi3SerializedFMUStateSize", FMUState, size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
     BEGIN(fmi3SerializeFMUState, MASK_FMU_STATE);
-    NEED(FMUState && serializedState, "fmi3SerializeFMUState: FMUState or serializedState is NULL");
-    const ModelData *d = instance_state_data(c, FMUState);
-    NEED(d, NOT_OURS(fmi3SerializeFMUState), FMUState, c->name);
-    NEED(size >= instance_serialized_size(), "fmi3SerializeFMUState: buffer of %zu bytes is too small (%zu needed)",
-         size, instance_serialized_size());
-    instance_serialize(d, (fmi2Byte *)serializedState);
-    return fmi3OK;
+    return STATUS(fmu_state_serialize(c, "fmi3SerializeFMUState", FMUState, (fmi2Byte *)serializedState, size));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
     BEGIN(fmi3DeserializeFMUState, MASK_FMU_STATE);
-    NEED(serializedState && FMUState, "fmi3DeserializeFMUState: serializedState or FMUState is NULL");
-    const fmi2Byte *in = (const fmi2Byte *)serializedState;
-    if (instance_check_serialized(c, in, size)) return fmi3Error;
-    ModelData *tmp = (ModelData *)instance_alloc(c, sizeof(ModelData));
-    NEED(tmp, "fmi3DeserializeFMUState: out of memory");
-    instance_deserialize(in, tmp);
-    if (instance_check_values(c, tmp, "fmi3DeserializeFMUState")) {
-        instance_release(c, tmp);
-        return fmi3Error;
-    }
-    ModelData *d = NULL;
-    if (*FMUState) {
-        d = instance_state_data(c, *FMUState);
-        if (!d) instance_release(c, tmp);
-        NEED(d, NOT_OURS(fmi3DeserializeFMUState), *FMUState, c->name);
-    } else {
-        void *made = instance_state_new(c);
-        if (!made) instance_release(c, tmp);
-        NEED(made, "fmi3DeserializeFMUState: out of memory");
-        *FMUState = made;
-        d = instance_state_data(c, made);
-    }
-    memcpy(d, tmp, sizeof(ModelData));
-    instance_release(c, tmp);
-    return fmi3OK;
+    return STATUS(fmu_state_deserialize(c, "fmi3DeserializeFMUState", (const fmi2Byte *)serializedState, size,
+                                        FMUState));
 }
 
-/* --- directional derivatives ----------------------------------------------------------- */
-static const char *vr_name(fmi3ValueReference vr) {
-    return vr < N_REALS ? MODEL_VARS[vr].name : "no such variable";
-}
-
-static int index_of(const int *table, int n, fmi3ValueReference vr) {
-    for (int i = 0; i < n; i++)
-        if ((fmi3ValueReference)table[i] == vr) return i;
-    return -1;
-}
-
+/* --- directional derivatives (instance.c) --------------------------------------------- */
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
     BEGIN(fmi3GetDirectionalDerivative, AFTER_INIT);
-    double J[ALLOC_SIZE(N_JAC_ROWS * N_JAC_COLS)];
-    int rows[ALLOC_SIZE(N_JAC_ROWS)], cols[ALLOC_SIZE(N_JAC_COLS)];
     if (nUnknowns == 0) return fmi3OK;
     NEED(nSeed == nKnowns && nSensitivity == nUnknowns,
          "fmi3GetDirectionalDerivative: nSeed = %zu and nSensitivity = %zu must equal nKnowns = %zu and nUnknowns = "
          "%zu (all variables are scalars)", nSeed, nSensitivity, nKnowns, nUnknowns);
-    NEED(unknowns && sensitivity && (nKnowns == 0 || (knowns && seed)),
-         "fmi3GetDirectionalDerivative: a NULL array with nUnknowns = %zu, nKnowns = %zu", nUnknowns, nKnowns);
-    NEED(nUnknowns <= N_JAC_ROWS && nKnowns <= N_JAC_COLS,
-         "fmi3GetDirectionalDerivative: %zu unknowns and %zu knowns exceed the %d derivatives/outputs and %d "
-         "states/inputs", nUnknowns, nKnowns, N_JAC_ROWS, N_JAC_COLS);
-    for (size_t i = 0; i < nUnknowns; i++) {
-        rows[i] = index_of(JAC_ROW_VR, N_JAC_ROWS, unknowns[i]);
-        NEED(rows[i] >= 0, "fmi3GetDirectionalDerivative: unknown %u (%s) is not a state derivative or an output",
-             unknowns[i], vr_name(unknowns[i]));
-    }
-    for (size_t j = 0; j < nKnowns; j++) {
-        cols[j] = index_of(JAC_COL_VR, N_JAC_COLS, knowns[j]);
-        NEED(cols[j] >= 0, "fmi3GetDirectionalDerivative: known %u (%s) is not a continuous state or an input",
-             knowns[j], vr_name(knowns[j]));
-        NEED(isfinite(seed[j]), "fmi3GetDirectionalDerivative: seed %g for %s is not finite", seed[j],
-             MODEL_VARS[knowns[j]].name);
-    }
-    model_jacobian(c->d.time, c->d.r + VR_STATE0, c->d.r, J);
-    for (size_t i = 0; i < nUnknowns; i++) {
-        double s = 0.0;
-        for (size_t j = 0; j < nKnowns; j++) s += J[rows[i] * N_JAC_COLS + cols[j]] * seed[j];
-        sensitivity[i] = s;
-    }
-    return fmi3OK;
+    return STATUS(instance_directional_derivative(c, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns,
+                                                  nKnowns, seed, sensitivity));
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
@@ -778,32 +689,10 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     (void)noSetFMUStatePriorToCurrentPoint;
     NEED(eventHandlingNeeded && terminateSimulation && earlyReturn && lastSuccessfulTime,
          "fmi3DoStep: NULL output argument");
-    double t = c->d.time, tol = 1e-9 * fmax(1.0, fabs(t));
-    NEED(isfinite(communicationStepSize) && communicationStepSize > 0,
-         "fmi3DoStep: communicationStepSize %g must be positive and finite", communicationStepSize);
-    NEED(isfinite(currentCommunicationPoint) && fabs(currentCommunicationPoint - t) <= tol,
-         "fmi3DoStep: currentCommunicationPoint %.17g does not match the FMU time %.17g (steps must be contiguous)",
-         currentCommunicationPoint, t);
-    double t_end = currentCommunicationPoint + communicationStepSize;
-    NEED(t_end > currentCommunicationPoint && isfinite(t_end),
-         "fmi3DoStep: communicationStepSize %g does not advance the time %.17g (below its resolution, or past the "
-         "largest double)", communicationStepSize, currentCommunicationPoint);
-    NEED(!c->stop_time_defined || t_end <= c->stop_time + tol,
-         "fmi3DoStep: the step to %.17g would pass stopTime %.17g", t_end, c->stop_time);
+    int failed = instance_do_step(c, currentCommunicationPoint, communicationStepSize);
     *eventHandlingNeeded = fmi3False;    /* events are handled inside the step */
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
-    ModelData before = c->d;
-    c->d.time = currentCommunicationPoint;
-    if (instance_do_step(c, t_end)) {
-        /* Roll back: every value then describes the last communication point. */
-        c->d = before;
-        c->d.failed = 1;
-        c->dirty = 1;
-        c->state = S_ERROR;
-        *lastSuccessfulTime = c->d.time;
-        return fmi3Error;
-    }
     *lastSuccessfulTime = c->d.time;
-    return fmi3OK;
+    return STATUS(failed);
 }

@@ -1,5 +1,5 @@
 /* The instance: values, logging, the event iteration, the CoSimulation step and FMU
- * state snapshots (see instance.h). FMI call-sequence and argument checks are the
+ * state snapshots' owner (see instance.h; the snapshots themselves: fmu_state.c). FMI call-sequence and argument checks are the
  * caller's (fmi2_api.c); numerical integration is the solver's.
  */
 #include <math.h>
@@ -284,7 +284,7 @@ int event_instant(ModelInstance *c) {
 /* --- CoSimulation ---------------------------------------------------------------------- */
 #define DO_STEP(c) ((c)->fmi3 ? "fmi3DoStep" : "fmi2DoStep")   /* the function the messages come from */
 
-int instance_do_step(ModelInstance *c, double t_end) {
+static int integrate_to(ModelInstance *c, double t_end) {
     double *r = c->d.r, t = c->d.time;
     SolverRun run;
     run.rtol = c->tolerance_defined ? c->tolerance : r[VR_RTOL];
@@ -341,134 +341,70 @@ int instance_do_step(ModelInstance *c, double t_end) {
     return 0;
 }
 
-/* --- FMU state ------------------------------------------------------------------------ */
-static const char SERIAL_MAGIC[8] = {'S', 'M', 'R', 'O', 'B', 'O', 'T', '1'};
-typedef struct { char magic[8]; uint64_t token; uint64_t size; } SerialHeader;
-
-static uint64_t token_hash(void) {          /* FNV-1a of the instantiation token */
-    uint64_t h = 1469598103934665603ULL;
-    for (const char *s = INSTANTIATION_TOKEN; *s; s++) h = (h ^ (unsigned char)*s) * 1099511628211ULL;
-    return h;
-}
-
-void *instance_alloc(ModelInstance *c, size_t size) {
-    return c->cb.allocateMemory ? c->cb.allocateMemory(1, size) : calloc(1, size);
-}
-
-void instance_release(ModelInstance *c, void *p) {
-    if (c->cb.freeMemory) c->cb.freeMemory(p);
-    else free(p);
-}
-
-#define STATE_MAGIC 0x534d524f424f5453ULL   /* "SMROBOTS" */
-struct StateBox {
-    unsigned long long magic, token;        /* STATE_MAGIC and the token of the instance that made it */
-    StateBox *next;
-    ModelData d;
-};
-
-void *instance_state_new(ModelInstance *c) {
-    StateBox *b = (StateBox *)instance_alloc(c, sizeof *b);
-    if (!b) return NULL;
-    b->magic = STATE_MAGIC;
-    b->token = c->token;
-    b->next = c->states;
-    c->states = b;
-    return b;
-}
-
-static StateBox **find_state(ModelInstance *c, void *state) {
-    for (StateBox **p = &c->states; *p; p = &(*p)->next)
-        if ((void *)*p == state) return (*p)->magic == STATE_MAGIC && (*p)->token == c->token ? p : NULL;
-    return NULL;
-}
-
-ModelData *instance_state_data(ModelInstance *c, void *state) {
-    StateBox **p = state ? find_state(c, state) : NULL;
-    return p ? &(*p)->d : NULL;
-}
-
-int instance_state_free(ModelInstance *c, void *state) {
-    StateBox **p = find_state(c, state);
-    if (!p) return -1;
-    StateBox *b = *p;
-    *p = b->next;
-    b->magic = 0;                           /* a stale handle to freed memory no longer looks like a state */
-    instance_release(c, b);
-    return 0;
-}
-
-void instance_states_free(ModelInstance *c) {
-    while (c->states) instance_state_free(c, c->states);
-}
-
-int instance_check_values(ModelInstance *c, const ModelData *d, const char *fn) {
-    if (!isfinite(d->time)) {
-        log_message(c, fmi2Error, LOG_ERROR, "%s: the state's time %g is not finite", fn, d->time);
-        return -1;
-    }
-    for (int i = 0; i < N_REALS; i++) {
-        const VarInfo *v = &MODEL_VARS[i];
-        if (!isfinite(d->r[i])) {
-            log_message(c, fmi2Error, LOG_ERROR, "%s: the state's value %g for %s is not finite", fn, d->r[i], v->name);
-            return -1;
-        }
-        if ((v->kind == VK_PARAMETER || v->kind == VK_INPUT) && !(d->r[i] >= v->min && d->r[i] <= v->max)) {
-            log_message(c, fmi2Error, LOG_ERROR, "%s: the state's value %g for %s is outside its range [%g, %g]", fn,
-                        d->r[i], v->name, v->min, v->max);
-            return -1;
-        }
-    }
-    for (int k = 0; k < N_EVENTS; k++) {
-        if ((d->cond[k] != 0 && d->cond[k] != 1) || !isfinite(d->band[k]) || d->band[k] < 0) {
-            log_message(c, fmi2Error, LOG_ERROR, "%s: the state's event indicator %d is malformed", fn, k);
-            return -1;
-        }
-    }
-    if (!isfinite(d->solver.h) || d->solver.h < 0 || (d->solver.rejected != 0 && d->solver.rejected != 1) ||
-        (d->failed != 0 && d->failed != 1)) {
-        log_message(c, fmi2Error, LOG_ERROR, "%s: the state's integrator memory is malformed", fn);
+int instance_do_step(ModelInstance *c, double point, double h) {
+    double t = c->d.time, tol = 1e-9 * fmax(1.0, fabs(t));
+    if (!(isfinite(h) && h > 0)) REFUSE("%s: communicationStepSize %g must be positive and finite", DO_STEP(c), h);
+    if (!(isfinite(point) && fabs(point - t) <= tol))
+        REFUSE("%s: currentCommunicationPoint %.17g does not match the FMU time %.17g (steps must be contiguous)",
+               DO_STEP(c), point, t);
+    double t_end = point + h;
+    if (!(t_end > point && isfinite(t_end)))
+        REFUSE("%s: communicationStepSize %g does not advance the time %.17g (below its resolution, or past the "
+               "largest double)", DO_STEP(c), h, point);
+    if (c->stop_time_defined && t_end > c->stop_time + tol)
+        REFUSE("%s: the step to %.17g would pass stopTime %.17g", DO_STEP(c), t_end, c->stop_time);
+    ModelData before = c->d;
+    c->d.time = point;
+    if (integrate_to(c, t_end)) {
+        /* Roll back: every value then describes the last communication point, which is also the
+         * last successful time; a restored FMU state or a reset continues. */
+        c->d = before;
+        c->d.failed = 1;
+        c->dirty = 1;
+        c->state = S_ERROR;
         return -1;
     }
     return 0;
 }
 
-size_t instance_serialized_size(void) { return sizeof(SerialHeader) + sizeof(ModelData); }
-
-void instance_serialize(const ModelData *d, fmi2Byte *out) {
-    SerialHeader h;
-    memcpy(h.magic, SERIAL_MAGIC, sizeof h.magic);
-    h.token = token_hash();
-    h.size = sizeof(ModelData);
-    memcpy(out, &h, sizeof h);
-    memcpy(out + sizeof h, d, sizeof(ModelData));
+/* --- directional derivatives ---------------------------------------------------------- */
+static const char *vr_name(unsigned int vr) {
+    return vr < N_REALS ? MODEL_VARS[vr].name : "no such variable";
 }
 
-int instance_check_serialized(ModelInstance *c, const fmi2Byte *in, size_t size) {
-    SerialHeader h;
-    const char *fn = c->fmi3 ? "fmi3DeserializeFMUState" : "fmi2DeSerializeFMUstate";
-    if (size < sizeof h) {
-        log_message(c, fmi2Error, LOG_ERROR, "%s: %zu bytes are not a serialized smarobot FMU state", fn, size);
-        return -1;
+static int index_of(const int *table, int n, unsigned int vr) {
+    for (int i = 0; i < n; i++)
+        if ((unsigned int)table[i] == vr) return i;
+    return -1;
+}
+
+int instance_directional_derivative(ModelInstance *c, const char *fn, const unsigned int *unknowns, size_t n_unknowns,
+                                    const unsigned int *knowns, size_t n_knowns, const double *seed, double *out) {
+    double J[ALLOC_SIZE(N_JAC_ROWS * N_JAC_COLS)];
+    int rows[ALLOC_SIZE(N_JAC_ROWS)], cols[ALLOC_SIZE(N_JAC_COLS)];
+    const char *s = c->fmi3 ? "s" : "";          /* the API's argument names: nUnknown (FMI 2), nUnknowns (FMI 3) */
+    if (n_unknowns == 0) return 0;
+    if (!(unknowns && out && (n_knowns == 0 || (knowns && seed))))
+        REFUSE("%s: a NULL array with nUnknown%s = %zu, nKnown%s = %zu", fn, s, n_unknowns, s, n_knowns);
+    if (n_unknowns > N_JAC_ROWS || n_knowns > N_JAC_COLS)
+        REFUSE("%s: %zu unknowns and %zu knowns exceed the %d derivatives/outputs and %d states/inputs", fn,
+               n_unknowns, n_knowns, N_JAC_ROWS, N_JAC_COLS);
+    for (size_t i = 0; i < n_unknowns; i++) {
+        rows[i] = index_of(JAC_ROW_VR, N_JAC_ROWS, unknowns[i]);
+        if (rows[i] < 0)
+            REFUSE("%s: unknown %u (%s) is not a state derivative or an output", fn, unknowns[i], vr_name(unknowns[i]));
     }
-    memcpy(&h, in, sizeof h);
-    if (memcmp(h.magic, SERIAL_MAGIC, sizeof h.magic)) {
-        log_message(c, fmi2Error, LOG_ERROR, "%s: not a serialized smarobot FMU state", fn);
-        return -1;
+    for (size_t j = 0; j < n_knowns; j++) {
+        cols[j] = index_of(JAC_COL_VR, N_JAC_COLS, knowns[j]);
+        if (cols[j] < 0)
+            REFUSE("%s: known %u (%s) is not a continuous state or an input", fn, knowns[j], vr_name(knowns[j]));
+        if (!isfinite(seed[j])) REFUSE("%s: seed %g for %s is not finite", fn, seed[j], MODEL_VARS[knowns[j]].name);
     }
-    if (h.token != token_hash() || h.size != sizeof(ModelData)) {
-        log_message(c, fmi2Error, LOG_ERROR,
-                    "%s: the state was serialized by a different FMU (model token mismatch)", fn);
-        return -1;
-    }
-    if (size != instance_serialized_size()) {
-        log_message(c, fmi2Error, LOG_ERROR, "%s: %zu bytes given, a state of this FMU has %zu", fn, size,
-                    instance_serialized_size());
-        return -1;
+    model_jacobian(c->d.time, c->d.r + VR_STATE0, c->d.r, J);
+    for (size_t i = 0; i < n_unknowns; i++) {
+        double sum = 0.0;
+        for (size_t j = 0; j < n_knowns; j++) sum += J[rows[i] * N_JAC_COLS + cols[j]] * seed[j];
+        out[i] = sum;
     }
     return 0;
-}
-
-void instance_deserialize(const fmi2Byte *in, ModelData *d) {
-    memcpy(d, in + sizeof(SerialHeader), sizeof(ModelData));
 }

@@ -70,6 +70,13 @@ SMAROBOT_INTERNAL int instance_set_reals(ModelInstance *c, const char *fn, const
 SMAROBOT_INTERNAL void ensure_computed(ModelInstance *c);   /* derivatives, outputs, locals of the current state */
 SMAROBOT_INTERNAL int first_non_finite(ModelInstance *c);   /* first computed variable that is not finite, or -1 */
 
+/* fmi2GetDirectionalDerivative / fmi3GetDirectionalDerivative (`fn` names it): out = J seed for the
+ * unknowns (state derivatives, outputs) and knowns (states, inputs) at the current values; 0, or -1
+ * with a log message and nothing written. */
+SMAROBOT_INTERNAL int instance_directional_derivative(ModelInstance *c, const char *fn, const unsigned int *unknowns,
+                                                      size_t n_unknowns, const unsigned int *knowns, size_t n_knowns,
+                                                      const double *seed, double *out);
+
 /* Events. */
 /* 0, or -1 with a log message if one is not finite */
 SMAROBOT_INTERNAL int instance_indicators(ModelInstance *c, double *z);
@@ -86,26 +93,25 @@ SMAROBOT_INTERNAL double next_sample_time(const ModelInstance *c);  /* earliest 
 SMAROBOT_INTERNAL int sample_due(const ModelInstance *c);           /* 1 if a sample instant is due at d.time (or was passed) */
 SMAROBOT_INTERNAL int event_instant(ModelInstance *c);              /* 0 on success, -1 with a log message */
 
-/* CoSimulation: from d.time to t_end; 0 on success, -1 with a log message (values then unspecified). */
-SMAROBOT_INTERNAL int instance_do_step(ModelInstance *c, double t_end);
+/* fmi2DoStep / fmi3DoStep after the call-sequence check: the step of h from the communication point
+ * (which must be the FMU's time); 0, or -1 with a log message: a misuse changes nothing, a failure of
+ * the integration rolls back to the communication point and puts the instance in the Error state. */
+SMAROBOT_INTERNAL int instance_do_step(ModelInstance *c, double point, double h);
 
-/* FMU state snapshots: a ModelData in memory, behind the instance's token, listed by the instance that
- * made it; a handle is looked up in that list (by address, nothing read through it) before it is used,
- * so a state of another instance or FMU, freed or made up, is refused. */
-SMAROBOT_INTERNAL void *instance_state_new(ModelInstance *c);                 /* NULL: out of memory */
-SMAROBOT_INTERNAL ModelData *instance_state_data(ModelInstance *c, void *state); /* NULL: not this instance's */
-SMAROBOT_INTERNAL int instance_state_free(ModelInstance *c, void *state);      /* 0, or -1: not this instance's */
-SMAROBOT_INTERNAL void instance_states_free(ModelInstance *c);                 /* all of them (fmi2FreeInstance) */
-/* 0, or -1 with a log message: a deserialized state whose time or values are not finite, or whose
- * parameters and inputs leave their declared ranges */
-SMAROBOT_INTERNAL int instance_check_values(ModelInstance *c, const ModelData *d, const char *fn);
-/* Serialised: a ModelData behind a header with a hash of the instantiation token. */
-SMAROBOT_INTERNAL void *instance_alloc(ModelInstance *c, size_t size);
-SMAROBOT_INTERNAL void instance_release(ModelInstance *c, void *p);
-SMAROBOT_INTERNAL size_t instance_serialized_size(void);
-SMAROBOT_INTERNAL void instance_serialize(const ModelData *d, fmi2Byte *out);
-/* 0, or -1 with a log message */
-SMAROBOT_INTERNAL int instance_check_serialized(ModelInstance *c, const fmi2Byte *in, size_t size);
-SMAROBOT_INTERNAL void instance_deserialize(const fmi2Byte *in, ModelData *d);
+/* FMU state snapshots (fmu_state.c): a ModelData in memory, behind the instance's token, listed by the
+ * instance that made it; a handle is looked up in that list (by address, nothing read through it) before
+ * it is used, so a state of another instance or FMU, freed or made up, is refused. Serialised: the
+ * ModelData behind a header with a hash of the instantiation token; a deserialized state whose time or
+ * values are not finite, or whose parameters and inputs leave their declared ranges, is refused.
+ * The FMU-state functions of either API after its call-sequence check, `fn` naming it in messages:
+ * 0, or -1 with a log message and nothing changed. */
+SMAROBOT_INTERNAL int fmu_state_get(ModelInstance *c, const char *fn, void **state);   /* *state NULL: a new one */
+SMAROBOT_INTERNAL int fmu_state_set(ModelInstance *c, const char *fn, void *state);
+SMAROBOT_INTERNAL int fmu_state_free(ModelInstance *c, const char *fn, void **state);
+SMAROBOT_INTERNAL int fmu_state_size(ModelInstance *c, const char *fn, void *state, size_t *size);
+SMAROBOT_INTERNAL int fmu_state_serialize(ModelInstance *c, const char *fn, void *state, fmi2Byte *out, size_t size);
+SMAROBOT_INTERNAL int fmu_state_deserialize(ModelInstance *c, const char *fn, const fmi2Byte *in, size_t size,
+                                            void **state);
+SMAROBOT_INTERNAL void instance_states_free(ModelInstance *c);   /* all of an instance's (fmi2FreeInstance) */
 
 #endif

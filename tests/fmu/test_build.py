@@ -16,7 +16,7 @@ from smarobot.models.examples import Thermostat, VanDerPol
 def test_archive_layout(fmu_path):
     names = set(zipfile.ZipFile(fmu_path("Thermostat")).namelist())
     assert {"modelDescription.xml", "binaries/linux64/Thermostat.so", "sources/model.c", "sources/config.h",
-            "sources/fmi2_api.c", "sources/instance.c", "sources/solver.c", "sources/model.h",
+            "sources/fmi2_api.c", "sources/instance.c", "sources/fmu_state.c", "sources/solver.c", "sources/model.h",
             "sources/instance.h", "sources/solver.h", "sources/CMakeLists.txt", "sources/fmi2Functions.h",
             "sources/fmi2FunctionTypes.h", "sources/fmi2TypesPlatform.h"} <= names
 
