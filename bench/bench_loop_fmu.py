@@ -9,11 +9,11 @@ integration is the run. Prints the ratio, the internal steps of each (the master
 their own counts logged at fmi2Terminate) and how far the two runs are apart. Then the same loop
 FMU built with -DSMAROBOT_SOLVER_LEGACY_EVAL (every part of the model evaluated in every call, as
 before the solver held what reads only parameters, inputs and memories, and evaluated one indicator
-alone where one is needed; fmu/runtime/solver.c) against it, interleaved: their ratio, and whether
-the two runs agree bit for bit (they must); the loop FMU with the SMA-3 fraction blended from both
-branches, as before models/sma.py's on_branch took only the branch in use (the model's only change
-for speed), against it; and the master with its FMUs built with both, the path before these
-changes, against the loop FMU. Asserts nothing.
+alone where one is needed; fmu/runtime/solver.c) against it: their ratio, and whether the two runs
+agree bit for bit (they must); the loop FMU with the SMA-3 fraction blended from both branches, as
+before models/functions.py's on_branch took only the branch in use, against it; and the master
+with its FMUs built with both, the path before these changes, against the loop FMU. Every timed
+run is interleaved with the others, the fastest of each counts. Asserts nothing.
 
     python bench/bench_loop_fmu.py [--controller estimated_force] [--repeat 3]
 """
@@ -97,7 +97,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "fig09_step_stiffness.toml"))
     ap.add_argument("--controller", default="estimated_force")
-    ap.add_argument("--repeat", type=int, default=3, help="timed runs of each; the fastest counts")
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs of each, interleaved; the fastest counts")
     args = ap.parse_args(argv)
     sc = load(args.scenario)
     steps = int(round(sc.duration / sc.dt))
@@ -105,13 +105,13 @@ def main(argv=None):
         t0 = time.perf_counter()
         path, loop, model = export_loop(sc, args.controller, Path(tmp) / "loop.fmu")
         build = time.perf_counter() - t0
+        legacy_path = build_fmu(model, Path(tmp) / "legacy.fmu", extra_flags=LEGACY_EVAL)
+        with blended_branches():
+            blended_path, blended_loop, _ = export_loop(sc, args.controller, Path(tmp) / "blended.fmu")
+        _, rec, loop_steps = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, 1)
         with assembled(sc, args.controller) as cosim:
             cosim.run(10.0, progress=False)                      # warm-up
-            master = float("inf")
-            for _ in range(args.repeat):
-                t0 = time.perf_counter()
-                result = cosim.run(sc.duration, progress=False)
-                master = min(master, time.perf_counter() - t0)
+            result = cosim.run(sc.duration, progress=False)
             original = cosim.fmus[0].plant
             with CountingPlant(original.path) as counting:       # the plant's steps over one more run
                 cosim.fmus[0].plant = counting
@@ -126,42 +126,47 @@ def main(argv=None):
                 legacy_models = [resolve(p.md.modelName).compile() for p in originals]
             legacy_fmus = [FmuPlant(build_fmu(m, Path(tmp) / "master" / p.path.name, extra_flags=LEGACY_EVAL),
                                     p.instance_name) for m, p in zip(legacy_models, originals)]
-            for f, p in zip(cosim.fmus, legacy_fmus):
-                f.plant = p
-            master_legacy, same_master = float("inf"), True
-            for _ in range(args.repeat):
+
+            def run_master(fmus):
+                for f, p in zip(cosim.fmus, fmus):
+                    f.plant = p
                 t0 = time.perf_counter()
                 run = cosim.run(sc.duration, progress=False)
-                master_legacy = min(master_legacy, time.perf_counter() - t0)
+                return time.perf_counter() - t0, run
+
+            best = dict.fromkeys(("master", "before", "loop", "legacy", "blended"), float("inf"))
+            same_master = same_eval = same_blend = True
+            for _ in range(args.repeat):          # interleaved: the machine's drift hits every one alike
+                t, _ = run_master(originals)
+                best["master"] = min(best["master"], t)
+                t, run = run_master(legacy_fmus)
+                best["before"] = min(best["before"], t)
                 same_master &= bool(np.array_equal(run["x"], result["x"]))
+                t, _, _ = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, 1)
+                best["loop"] = min(best["loop"], t)
+                t, rec_legacy, _ = _fmu_loop(legacy_path, loop.outputs, loop.start, sc.dt, steps, 1)
+                best["legacy"] = min(best["legacy"], t)
+                same_eval &= bool(np.array_equal(rec_legacy, rec))
+                t, rec_blended, _ = _fmu_loop(blended_path, blended_loop.outputs, blended_loop.start, sc.dt,
+                                              steps, 1)
+                best["blended"] = min(best["blended"], t)
+                same_blend &= blended_loop.outputs == loop.outputs and bool(np.array_equal(rec_blended, rec))
             for f, p, q in zip(cosim.fmus, originals, legacy_fmus):
                 f.plant = p
                 q.close()
-        fmu, rec, loop_steps = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, args.repeat)
-        legacy_path = build_fmu(model, Path(tmp) / "legacy.fmu", extra_flags=LEGACY_EVAL)
-        with blended_branches():
-            blended_path, blended_loop, _ = export_loop(sc, args.controller, Path(tmp) / "blended.fmu")
-        legacy, blended, now, same_eval, same_blend = float("inf"), float("inf"), fmu, True, True
-        for _ in range(args.repeat):                              # interleaved: the machine's drift hits all three
-            t_legacy, rec_legacy, _ = _fmu_loop(legacy_path, loop.outputs, loop.start, sc.dt, steps, 1)
-            t_blended, rec_blended, _ = _fmu_loop(blended_path, blended_loop.outputs, blended_loop.start, sc.dt,
-                                                  steps, 1)
-            t_now, _, _ = _fmu_loop(path, loop.outputs, loop.start, sc.dt, steps, 1)
-            legacy, blended, now = min(legacy, t_legacy), min(blended, t_blended), min(now, t_now)
-            same_eval &= bool(np.array_equal(rec_legacy, rec))
-            same_blend &= blended_loop.outputs == loop.outputs and bool(np.array_equal(rec_blended, rec))
+    master, fmu = best["master"], best["loop"]
     x = rec[:, loop.outputs.index("x_meas")]
     print(f"{sc.name}, {args.controller}: {steps} steps of {sc.dt * 1e3:.0f} ms, {len(loop.outputs)} signals recorded")
     print(f"  loop FMU build:              {build:8.1f} s (once)")
     print(f"  Python master:               {master:8.3f} s  ({master / steps * 1e6:6.1f} us/step)")
     print(f"  loop FMU, bare fmpy loop:    {fmu:8.3f} s  ({fmu / steps * 1e6:6.1f} us/step)")
     print(f"  ratio master/loop FMU:       {master / fmu:8.2f}x")
-    print(f"  loop FMU, legacy evaluation: {legacy:8.3f} s against {now:.3f} s: {legacy / now:.2f}x "
-          f"({'bit for bit' if same_eval else 'RESULTS DIFFER'})")
-    print(f"  loop FMU, branches blended:  {blended:8.3f} s against {now:.3f} s: {blended / now:.2f}x "
-          f"({'bit for bit' if same_blend else 'RESULTS DIFFER'})")
-    print(f"  master, both before:         {master_legacy:8.3f} s ({'bit for bit' if same_master else 'RESULTS DIFFER'}"
-          f"): the path before, {master_legacy / fmu:.2f}x the loop FMU's time")
+    for label, key, same in (("loop FMU, legacy evaluation:", "legacy", same_eval),
+                             ("loop FMU, branches blended: ", "blended", same_blend)):
+        print(f"  {label} {best[key]:8.3f} s: {best[key] / fmu:.2f}x the loop FMU's "
+              f"({'bit for bit' if same else 'RESULTS DIFFER'})")
+    print(f"  master, both before:         {best['before']:8.3f} s: the path before, {best['before'] / fmu:.2f}x the "
+          f"loop FMU's time ({'bit for bit' if same_master else 'RESULTS DIFFER'} with the master now)")
     for who, (a, r, e) in (("master's plant FMU", plant_steps), ("loop FMU", loop_steps)):
         print(f"  {who + ':':27s} {a:8d} steps accepted, {r} rejected ({100 * r / (a + r):.1f} %), {e} events")
     dx = x - result["x_meas"]
