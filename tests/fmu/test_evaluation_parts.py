@@ -3,7 +3,8 @@ reads only parameters, inputs and memories once per solver call, one indicator a
 is needed, and only the states an indicator reads when its tolerance band is estimated. The
 values must be those of evaluating everything every time, bit for bit: the SoftRobot built as it
 is and with -DSMAROBOT_SOLVER_LEGACY_EVAL, driven alike (a dithering V_SMA-2 that reverses the
-SMA-2 hysteresis many times, an SMA-3 pulse), give equal outputs at every step."""
+SMA-2 hysteresis many times, an SMA-3 pulse), give equal outputs at every step. So must the SMA-3
+fraction's one branch (models/functions.py on_branch) against the blend of both it replaced."""
 
 import math
 
@@ -13,6 +14,7 @@ import pytest
 from smarobot.cosim.plant import FmuPlant
 from smarobot.fmu.build import build_fmu
 from smarobot.fmu.codegen import generate
+import smarobot.models.stiffness as stiffness
 from smarobot.models.catalog import resolve
 
 OUTPUTS = ["x", "F_d", "T2", "xi2", "sigma2", "T3", "xi3", "S_b", "R3", "V_sensor"]
@@ -39,11 +41,16 @@ def runs(tmp_path_factory):
     model = resolve("SoftRobot").compile()
     now = build_fmu(model, folder / "now" / "SoftRobot.fmu")
     legacy = build_fmu(model, folder / "legacy" / "SoftRobot.fmu", extra_flags=("-DSMAROBOT_SOLVER_LEGACY_EVAL",))
-    return _drive(now), _drive(legacy)
+    with pytest.MonkeyPatch.context() as mp:           # the fraction as before on_branch
+        mp.setattr(stiffness, "on_branch", lambda branch, heating, cooling: branch * heating + (1 - branch) * cooling)
+        blended = resolve("SoftRobot").compile()
+    assert "smarobot_on_branch" not in generate(blended).files["model.c"]
+    blend = build_fmu(blended, folder / "blend" / "SoftRobot.fmu")
+    return _drive(now), _drive(legacy), _drive(blend)
 
 
 def test_the_parts_give_the_values_of_the_whole_bit_for_bit(runs):
-    now, legacy = runs
+    now, legacy, _ = runs
     assert np.array_equal(now, legacy), np.max(np.abs(now - legacy))
     xi2, T2 = now[:, OUTPUTS.index("xi2")], now[:, OUTPUTS.index("T2")]
     inside = (xi2 > 0.05) & (xi2 < 0.95)
@@ -51,6 +58,16 @@ def test_the_parts_give_the_values_of_the_whole_bit_for_bit(runs):
     turns = np.count_nonzero(np.diff(np.sign(np.diff(T2)))[inside[2:]])
     assert turns > 50, turns                                # dithering inside it: a reversal at every turn
     assert now[:, OUTPUTS.index("xi3")].min() < 0.5         # the pulse transformed SMA-3
+
+
+def test_one_branch_gives_the_values_of_the_blend_bit_for_bit(runs):
+    now, _, blend = runs
+    assert np.array_equal(now, blend), np.max(np.abs(now - blend))
+    xi3 = now[:, OUTPUTS.index("xi3")]
+    assert xi3.min() < 0.5 and xi3[-1] > xi3.min() + 0.1     # heated, then cooling back: both branches ran
+    c = generate(resolve("SoftRobot").compile()).files["model.c"]
+    body = c.split("void model_derivatives_with(")[1].split("\n}\n")[0]
+    assert "smarobot_on_branch(r[vr_stiffness_phase_branch]" in body
 
 
 def test_the_constants_are_what_reads_no_state_and_each_indicator_stands_alone():
