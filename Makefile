@@ -28,6 +28,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_step.py
 	$(BIN)/python bench/bench_cosim.py
 	$(BIN)/python bench/bench_loop_fmu.py
+	$(BIN)/python bench/bench_tolerance.py
 	$(BIN)/python bench/bench_integrator.py
 	$(BIN)/python bench/bench_accuracy.py
 	$(BIN)/python bench/bench_sweep.py

@@ -1,0 +1,63 @@
+"""What a looser integration tolerance would buy the studies: the Fig. 9 loop FMU (estimated
+force, 460 s, 9200 steps of 50 ms) run at the plant's default tolerances (solver.rtol 1e-6,
+solver.atol 1e-9) and at looser pairs up to the loosest the FMU accepts (atol 1e-6: above it the
+SMA-2 reversal state, resolved to its 1 mK width, fires spurious reversals; fmu/layout.py), every
+run interleaved with the others, the fastest of each counting. For each pair: the wall time and
+its ratio to the default's, the integrator's attempts (accepted + rejected) and events from its
+own count, and how far the closed loop's tip x moves from the default run (RMS and largest, mm).
+
+The closed loop with its ADC and PWM quantisers is not a measure of the integration error (any
+change of the integration moves it as a new noise draw does; docs/fmu.md, "What a looser
+tolerance would buy"); bench/bench_accuracy.py measures that error on the plant alone. Asserts
+nothing.
+
+    python bench/bench_tolerance.py [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from smarobot.cosim.loop_fmu import export_loop
+from smarobot.cosim.scenario import load
+
+from bench_loop_fmu import _fmu_loop
+
+ROOT = Path(__file__).resolve().parents[1]
+PAIRS = [(1e-6, 1e-9), (1e-6, 1e-8), (1e-6, 1e-7), (1e-5, 1e-8), (1e-4, 1e-7), (1e-3, 1e-6)]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "fig09_step_stiffness.toml"))
+    ap.add_argument("--controller", default="estimated_force")
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs of each pair, interleaved; the fastest counts")
+    args = ap.parse_args(argv)
+    sc = load(args.scenario)
+    steps = int(round(sc.duration / sc.dt))
+    with tempfile.TemporaryDirectory() as tmp:
+        path, loop, _ = export_loop(sc, args.controller, Path(tmp) / "loop.fmu")
+        ix = loop.outputs.index("x")
+        best, counts, x = {}, {}, {}
+        for _ in range(args.repeat):
+            for rtol, atol in PAIRS:
+                start = dict(loop.start, **{"solver.rtol": rtol, "solver.atol": atol})
+                t, rec, n = _fmu_loop(path, loop.outputs, start, sc.dt, steps, 1)
+                best[rtol, atol] = min(best.get((rtol, atol), np.inf), t)
+                counts[rtol, atol], x[rtol, atol] = n, rec[:, ix]
+    ref = PAIRS[0]
+    print(f"{sc.name}, {args.controller}: {steps} steps of {sc.dt * 1e3:.0f} ms, best of {args.repeat} interleaved")
+    print("  rtol   atol   |  wall [s]  speed-up | attempts  events | tip x from the default: RMS, largest [mm]")
+    for pair in PAIRS:
+        accepted, rejected, events = counts[pair]
+        d = x[pair] - x[ref]
+        print(f"  {pair[0]:5.0e}  {pair[1]:5.0e} | {best[pair]:8.3f}  {best[ref] / best[pair]:7.2f}x | "
+              f"{accepted + rejected:8d}  {events:6d} | {np.sqrt(np.mean(d ** 2)):.3g}, {np.max(np.abs(d)):.3g}")
+
+
+if __name__ == "__main__":
+    main()
