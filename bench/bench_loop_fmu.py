@@ -93,14 +93,19 @@ def _fmu_loop(path: Path, outputs: list, start: dict, dt: float, steps: int, rep
     return best, rec, tuple(int(g) for g in summary[-1])
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def loop_arguments(doc: str, argv=None) -> tuple:
+    """(args, scenario, steps) of a bench of one controller's loop: --scenario, --controller, --repeat."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "fig09_step_stiffness.toml"))
     ap.add_argument("--controller", default="estimated_force")
     ap.add_argument("--repeat", type=int, default=3, help="timed runs of each, interleaved; the fastest counts")
     args = ap.parse_args(argv)
     sc = load(args.scenario)
-    steps = int(round(sc.duration / sc.dt))
+    return args, sc, int(round(sc.duration / sc.dt))
+
+
+def main(argv=None):
+    args, sc, steps = loop_arguments(__doc__, argv)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         path, loop, model = export_loop(sc, args.controller, Path(tmp) / "loop.fmu")

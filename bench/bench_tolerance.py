@@ -16,29 +16,20 @@ nothing.
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from smarobot.cosim.loop_fmu import export_loop
-from smarobot.cosim.scenario import load
 
-from bench_loop_fmu import _fmu_loop
+from bench_loop_fmu import _fmu_loop, loop_arguments
 
-ROOT = Path(__file__).resolve().parents[1]
 PAIRS = [(1e-6, 1e-9), (1e-6, 1e-8), (1e-6, 1e-7), (1e-5, 1e-8), (1e-4, 1e-7), (1e-3, 1e-6)]
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "fig09_step_stiffness.toml"))
-    ap.add_argument("--controller", default="estimated_force")
-    ap.add_argument("--repeat", type=int, default=3, help="timed runs of each pair, interleaved; the fastest counts")
-    args = ap.parse_args(argv)
-    sc = load(args.scenario)
-    steps = int(round(sc.duration / sc.dt))
+    args, sc, steps = loop_arguments(__doc__, argv)
     with tempfile.TemporaryDirectory() as tmp:
         path, loop, _ = export_loop(sc, args.controller, Path(tmp) / "loop.fmu")
         ix = loop.outputs.index("x")
