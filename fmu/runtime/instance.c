@@ -1,6 +1,7 @@
-/* The instance: values, logging, the event iteration, the CoSimulation step and FMU
- * state snapshots' owner (see instance.h; the snapshots themselves: fmu_state.c). FMI call-sequence and argument checks are the
- * caller's (fmi2_api.c); numerical integration is the solver's.
+/* The instance: values, logging, the event iteration, the CoSimulation step and the directional
+ * derivatives (see instance.h; its FMU state snapshots: fmu_state.c). The FMI call-sequence checks,
+ * and the argument checks of what one API alone has, are the caller's (fmi2_api.c, fmi3_api.c);
+ * numerical integration is the solver's.
  */
 #include <math.h>
 #include <stdarg.h>
