@@ -62,6 +62,10 @@ class _Printer(PythonCodePrinter):
     def _print_unit_step(self, expr):
         return f"(1.0 if {self._print(expr.args[0])} >= 0 else 0.0)"
 
+    def _print_on_branch(self, expr):                # the branch taken alone, as the C macro
+        b, heating, cooling = (self._print(a) for a in expr.args)
+        return f"(({heating}) if {b} > 0.5 else ({cooling}))"
+
     def _print_gauss_noise(self, expr):
         return f"gauss_noise({self._print(expr.args[0])}, {self._print(expr.args[1])})"
 

@@ -5,8 +5,10 @@ import subprocess
 
 import sympy as sp
 
+from smarobot.cosim.blocks import native
 from smarobot.fmu.cprint import CPrinter
 from smarobot.fmu.runtime import FOLDER
+from smarobot.models.block import Block, Param, Port
 from smarobot.models.functions import on_branch, python_namespace
 
 b, a, c = sp.symbols("b a c", real=True)
@@ -47,3 +49,19 @@ int main(void) {{
     exe = tmp_path / "t"
     subprocess.run(["cc", "-std=c99", "-Wall", "-I", str(FOLDER), "-o", str(exe), str(src), "-lm"], check=True)
     assert subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split() == ["1", "2", "2"]
+
+
+class Pick(Block):
+    """y = taken on branch 1, else 1/z."""
+    params = {"branch": Param(1.0, "1", "the branch")}
+    inputs = {"taken": Port("1", "the heating side"), "z": Port("1", "the cooling side's divisor")}
+    outputs = {"y": Port("1", "the branch's value")}
+
+    def output(self, t, x, u, p):
+        return {"y": on_branch(p.branch, u.taken, 1 / u.z)}
+
+
+def test_a_python_block_evaluates_only_the_branch_taken():
+    """A block on the master runs as Python printed from its equations (cosim/blocks.py)."""
+    assert native(Pick()).step(0.0, {"taken": 2.0, "z": 0.0})["y"] == 2.0      # 1/z not evaluated
+    assert native(Pick(), branch=0.0).step(0.0, {"taken": 2.0, "z": 4.0})["y"] == 0.25
