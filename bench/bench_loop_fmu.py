@@ -93,12 +93,15 @@ def _fmu_loop(path: Path, outputs: list, start: dict, dt: float, steps: int, rep
     return best, rec, tuple(int(g) for g in summary[-1])
 
 
-def loop_arguments(doc: str, argv=None) -> tuple:
-    """(args, scenario, steps) of a bench of one controller's loop: --scenario, --controller, --repeat."""
+def loop_arguments(doc: str, argv=None, seeds: int | None = None) -> tuple:
+    """(args, scenario, steps) of a bench of one controller's loop: --scenario, --controller, --repeat
+    (and --seeds, with its default, where given)."""
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "fig09_step_stiffness.toml"))
     ap.add_argument("--controller", default="estimated_force")
     ap.add_argument("--repeat", type=int, default=3, help="timed runs of each, interleaved; the fastest counts")
+    if seeds is not None:
+        ap.add_argument("--seeds", type=int, default=seeds, help="noise seeds each variant also runs with (untimed)")
     args = ap.parse_args(argv)
     sc = load(args.scenario)
     return args, sc, int(round(sc.duration / sc.dt))
