@@ -113,7 +113,7 @@ class on_branch(sp.Function):  # noqa: N801
 
     def fdiff(self, argindex=1):
         branch = self.args[0]
-        if argindex == 1:                 # a memory: constant between events
+        if argindex == 1:                 # a step in branch: zero but at 1/2 (a memory: constant between events)
             return sp.S.Zero
         return on_branch(branch, 1, 0) if argindex == 2 else on_branch(branch, 0, 1)
 
