@@ -35,7 +35,7 @@ from smarobot.cosim.loop_fmu import assembled, export_loop
 from smarobot.cosim.plant import FmuPlant, callbacks
 from smarobot.cosim.scenario import load
 from smarobot.fmu.build import build_fmu
-import smarobot.models.stiffness as stiffness
+from smarobot.models import stiffness
 from smarobot.models.catalog import resolve
 
 from bench_integrator import SUMMARY, CountingPlant

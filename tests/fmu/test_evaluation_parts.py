@@ -7,6 +7,7 @@ SMA-2 hysteresis many times, an SMA-3 pulse), give equal outputs at every step. 
 fraction's one branch (models/functions.py on_branch) against the blend of both it replaced."""
 
 import math
+import zipfile
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ import pytest
 from smarobot.cosim.plant import FmuPlant
 from smarobot.fmu.build import build_fmu
 from smarobot.fmu.codegen import generate
-import smarobot.models.stiffness as stiffness
+from smarobot.models import stiffness
 from smarobot.models.catalog import resolve
 
 OUTPUTS = ["x", "F_d", "T2", "xi2", "sigma2", "T3", "xi3", "S_b", "R3", "V_sensor"]
@@ -36,16 +37,25 @@ def _drive(path):
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def model():
+    return resolve("SoftRobot").compile()
+
+
+@pytest.fixture(scope="module")
+def generated(model):
+    return generate(model)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, model):
     folder = tmp_path_factory.mktemp("evaluation_parts")
-    model = resolve("SoftRobot").compile()
     now = build_fmu(model, folder / "now" / "SoftRobot.fmu")
     legacy = build_fmu(model, folder / "legacy" / "SoftRobot.fmu", extra_flags=("-DSMAROBOT_SOLVER_LEGACY_EVAL",))
     with pytest.MonkeyPatch.context() as mp:           # the fraction as before on_branch
         mp.setattr(stiffness, "on_branch", lambda branch, heating, cooling: branch * heating + (1 - branch) * cooling)
         blended = resolve("SoftRobot").compile()
-    assert "smarobot_on_branch" not in generate(blended).files["model.c"]
     blend = build_fmu(blended, folder / "blend" / "SoftRobot.fmu")
+    assert "smarobot_on_branch" not in zipfile.ZipFile(blend).read("sources/model.c").decode()
     return _drive(now), _drive(legacy), _drive(blend)
 
 
@@ -60,23 +70,20 @@ def test_the_parts_give_the_values_of_the_whole_bit_for_bit(runs):
     assert now[:, OUTPUTS.index("xi3")].min() < 0.5         # the pulse transformed SMA-3
 
 
-def test_one_branch_gives_the_values_of_the_blend_bit_for_bit(runs):
+def test_one_branch_gives_the_values_of_the_blend_bit_for_bit(runs, generated):
     now, _, blend = runs
     assert np.array_equal(now, blend), np.max(np.abs(now - blend))
     xi3 = now[:, OUTPUTS.index("xi3")]
     assert xi3.min() < 0.5 and xi3[-1] > xi3.min() + 0.1     # heated, then cooling back: both branches ran
-    c = generate(resolve("SoftRobot").compile()).files["model.c"]
-    body = c.split("void model_derivatives_with(")[1].split("\n}\n")[0]
+    body = generated.files["model.c"].split("void model_derivatives_with(")[1].split("\n}\n")[0]
     assert "smarobot_on_branch(r[vr_stiffness_phase_branch]" in body
 
 
-def test_the_constants_are_what_reads_no_state_and_each_indicator_stands_alone():
+def test_the_constants_are_what_reads_no_state_and_each_indicator_stands_alone(model, generated):
     """The generated C of the SoftRobot: its derivatives' and indicators' parameter-only parts are
     held in ModelConstants, and model_indicator_with has one case per event indicator, each with
     only the temporaries it reads (fewer than all of them)."""
-    model = resolve("SoftRobot").compile()
-    gen = generate(model)
-    c, config = gen.files["model.c"], gen.files["config.h"]
+    c, config = generated.files["model.c"], generated.files["config.h"]
     n_der = int(config.split("#define N_DERIVATIVE_CONSTANTS ")[1].split()[0])
     n_ind = int(config.split("#define N_INDICATOR_CONSTANTS ")[1].split()[0])
     assert n_der > 5 and n_ind > 5
